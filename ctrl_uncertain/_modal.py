@@ -1,0 +1,125 @@
+"""Modal sums: frequency response and canonical realization (paper eqs. 1, 6).
+
+Shared by the synthetic data generator and the modal-model stage, so that both
+evaluate exactly the same expression
+
+    G(s) = sum_k R_k / (s^2 + 2 zeta_k wn_k s + wn_k^2) + D,
+
+with ``R_k`` the (ny, nu) real residue (modal constant) matrix of mode k. A rigid-body
+mode is the case wn = zeta = 0, i.e. ``R_k / s^2``.
+"""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+
+__all__ = ["modal_frequency_response", "modal_statespace"]
+
+
+def modal_frequency_response(
+    s: np.ndarray,
+    wn: np.ndarray,
+    zeta: np.ndarray,
+    residues: np.ndarray,
+    feedthrough: np.ndarray | None = None,
+) -> np.ndarray:
+    """Evaluate a modal sum on complex frequencies, vectorised over a batch.
+
+    Parameters
+    ----------
+    s : ndarray, shape (L,)
+        Complex frequencies, e.g. ``1j * omega``.
+    wn, zeta : ndarray, shape (..., N)
+        Natural frequencies (rad/s) and damping ratios of N modes; leading
+        dimensions are batch dimensions (plants).
+    residues : ndarray, shape (..., N, ny, nu)
+        Modal constants ``b0`` per mode and channel.
+    feedthrough : ndarray, shape (..., ny, nu), optional
+        Constant term ``D``.
+
+    Returns
+    -------
+    ndarray, shape (..., ny, nu, L)
+        The complex frequency response.
+    """
+    s = np.asarray(s, dtype=complex)
+    wn = np.asarray(wn, dtype=float)[..., None]
+    zeta = np.asarray(zeta, dtype=float)[..., None]
+    # eq. 1 with eta = 2 zeta: 1 / (s^2 + 2 zeta wn s + wn^2), shape (..., N, L)
+    inv_den = 1.0 / (s**2 + 2.0 * zeta * wn * s + wn**2)
+    response = np.einsum("...kij,...kl->...ijl", np.asarray(residues, dtype=float), inv_den)
+    if feedthrough is not None:
+        response = response + np.asarray(feedthrough, dtype=float)[..., None]
+    return response
+
+
+def _factor_residue(residue: np.ndarray, rtol: float = 1e-12) -> list[tuple]:
+    """Split a residue matrix into rank-one terms ``c b^T`` with ``c`` normalised.
+
+    For one output (the common case) this is ``c = [1]``, ``b = residue[0]``.
+    """
+    ny = residue.shape[0]
+    if ny == 1:
+        return [(np.ones(1), residue[0].copy())]
+    u, sv, vt = np.linalg.svd(residue)
+    scale = sv[0] if sv.size else 0.0
+    terms = []
+    for r in range(sv.size):
+        if sv[r] <= rtol * max(scale, np.finfo(float).tiny):
+            break
+        c = u[:, r] * sv[r]
+        b = vt[r]
+        # normalise c so its first significant entry is 1 (makes the factor unique)
+        lead = int(np.argmax(np.abs(c) > rtol * np.abs(c).max()))
+        terms.append((c / c[lead], b * c[lead]))
+    if not terms:
+        terms.append((np.eye(ny)[0], np.zeros(residue.shape[1])))
+    return terms
+
+
+def modal_statespace(wn, zeta, residues, feedthrough=None) -> control.StateSpace:
+    """Canonical modal realization of a modal sum (DESIGN.md, paper eq. 6).
+
+    One 2x2 block per mode (per rank-one term of its residue when there are several
+    outputs), states (x, xdot): ``A_k = [[0, 1], [-wn^2, -2 zeta wn]]``, the second
+    row of ``B_k`` holds the modal constants, ``C_k = [c, 0]`` picks position.
+
+    Parameters
+    ----------
+    wn, zeta : array_like, shape (N,)
+        Natural frequencies (rad/s) and damping ratios; 0 and 0 for a rigid-body mode.
+    residues : array_like, shape (N, ny, nu)
+        Modal constants.
+    feedthrough : array_like, shape (ny, nu), optional
+        Feedthrough ``D``.
+
+    Returns
+    -------
+    control.StateSpace
+        The realization, with 2 states per block.
+    """
+    wn = np.asarray(wn, dtype=float).ravel()
+    zeta = np.asarray(zeta, dtype=float).ravel()
+    residues = np.asarray(residues, dtype=float)
+    n_modes, ny, nu = residues.shape
+    blocks = []
+    for k in range(n_modes):
+        a_k = np.array([[0.0, 1.0], [-(wn[k] ** 2), -2.0 * zeta[k] * wn[k]]])
+        for c, b in _factor_residue(residues[k]):
+            b_k = np.zeros((2, nu))
+            b_k[1] = b
+            c_k = np.zeros((ny, 2))
+            c_k[:, 0] = c
+            blocks.append((a_k, b_k, c_k))
+    n = 2 * len(blocks)
+    a = np.zeros((n, n))
+    b = np.zeros((n, nu))
+    c = np.zeros((ny, n))
+    for idx, (a_k, b_k, c_k) in enumerate(blocks):
+        sl = slice(2 * idx, 2 * idx + 2)
+        a[sl, sl] = a_k
+        b[sl] = b_k
+        c[:, sl] = c_k
+    d = np.zeros((ny, nu)) if feedthrough is None else np.asarray(feedthrough, dtype=float)
+    return control.ss(a, b, c, d)
