@@ -1,0 +1,390 @@
+"""Numerically robust H2 machinery for HDD-scale state-space models.
+
+A lightly damped modal model in physical units has natural frequencies near
+1e5 rad/s and modal constants up to 1e10; a Lyapunov solve on it in raw units
+can return an indefinite gramian (see ``notes/findings.md``, "H2 computations
+at HDD scale"). Every gramian here is therefore computed after
+
+1. **time scaling**: ``A/ω0, B/ω0, C`` realises ``G̃(s) = G(ω0 s)``, so that
+   ``‖G‖₂² = ω0 ‖G̃‖₂²`` and the observability gramian is ``Q = Q̃/ω0``;
+2. **state balancing**: a diagonal similarity from
+   :func:`scipy.linalg.matrix_balance` (no permutation), which keeps every
+   structural zero and is undone exactly by element-wise scaling.
+
+The module also splits a realization into its marginal/unstable part (for
+example the rigid-body double pole at 0 of an HDD VCM response, ``b0/s²``) and
+its stable part, which model reduction (paper §IV) and the H2 refinement
+(eqs. 22-31) need.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+import scipy.linalg as sla
+
+from ._validation import check_statespace
+
+__all__ = [
+    "MarginalSplit",
+    "balance_states",
+    "controllability_gramian",
+    "h2_norm",
+    "marginal_split",
+    "observability_gramian",
+    "time_scale",
+]
+
+#: eigenvalues with ``Re λ >= -MARGINAL_RTOL * ω0`` count as marginal/unstable
+MARGINAL_RTOL = 1e-6
+
+
+def time_scale(a) -> float:
+    """Return the time scale ω0 used to normalise a state matrix.
+
+    Parameters
+    ----------
+    a : array_like, shape (n, n)
+        State matrix in physical units (rad/s).
+
+    Returns
+    -------
+    float
+        The largest eigenvalue modulus of ``a`` (1.0 when all are zero or the
+        matrix is empty), so that ``a / ω0`` has spectral radius 1.
+
+    Examples
+    --------
+    >>> round(time_scale([[0.0, 1.0], [-1e10, -2e3]]), 6)
+    100000.0
+    """
+    a = np.asarray(a, dtype=float)
+    if a.size == 0:
+        return 1.0
+    # balance first: the spectral radius of a raw companion block is exact
+    # anyway, but the eigenvalue solver is more accurate on a balanced matrix
+    ab = sla.matrix_balance(a, permute=False)[0]
+    rho = float(np.max(np.abs(np.linalg.eigvals(ab))))
+    return rho if rho > 0 and np.isfinite(rho) else 1.0
+
+
+def balance_states(a) -> np.ndarray:
+    """Diagonal state scaling ``d`` that balances a state matrix.
+
+    Parameters
+    ----------
+    a : array_like, shape (n, n)
+        State matrix.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,)
+        Scaling vector (powers of 2): with ``T = diag(d)``, ``T⁻¹ a T`` is
+        balanced. Structural zeros of ``a`` (and of ``T⁻¹B``, ``CT``) are kept.
+
+    Examples
+    --------
+    >>> d = balance_states([[0.0, 1.0], [-1e10, -2e3]])
+    >>> bool(d[1] / d[0] > 1e4)
+    True
+    """
+    a = np.asarray(a, dtype=float)
+    if a.size == 0:
+        return np.ones(0)
+    _, (scale, _) = sla.matrix_balance(a, permute=False, separate=True)
+    return np.asarray(scale, dtype=float)
+
+
+def _scaled_lyapunov_q(a: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Observability gramian ``Aᵀ Q + Q A + Cᵀ C = 0`` via scaling + balancing.
+
+    Returns ``Q`` in the original coordinates and time units. With
+    ``Ã = T⁻¹ (A/ω0) T`` and ``C̃ = C T`` the scaled gramian solves
+    ``Ãᵀ Q̃ + Q̃ Ã + C̃ᵀ C̃ = 0``; then ``Q = T⁻ᵀ Q̃ T⁻¹ / ω0`` (element-wise,
+    exact in floating point up to rounding of each entry).
+    """
+    w0 = time_scale(a)
+    d = balance_states(a / w0)
+    at = (a / w0) / d[:, None] * d[None, :]
+    ct = c * d[None, :]
+    qt = sla.solve_continuous_lyapunov(at.T, -(ct.T @ ct))
+    qt = 0.5 * (qt + qt.T)
+    return qt / np.outer(d, d) / w0
+
+
+def _check_stable(sys: control.StateSpace, name: str) -> None:
+    if sys.nstates == 0:
+        return
+    w0 = time_scale(sys.A)
+    d = balance_states(sys.A / w0)
+    eig = np.linalg.eigvals((sys.A / w0) / d[:, None] * d[None, :])
+    if np.max(eig.real) >= -MARGINAL_RTOL:
+        worst = eig[np.argmax(eig.real)] * w0
+        raise ValueError(
+            f"{name}: system is not asymptotically stable (pole {worst:.6g}); "
+            "its H2 norm is infinite"
+        )
+
+
+def observability_gramian(sys: control.StateSpace) -> np.ndarray:
+    """Observability gramian ``Q`` of a stable system, robust at HDD scale.
+
+    Solves ``Aᵀ Q + Q A + Cᵀ C = 0`` (paper eq. 28 for the error system) on
+    the time-scaled, state-balanced realization and maps the result back.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Asymptotically stable continuous-time system.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, n)
+        Symmetric positive semi-definite gramian in the coordinates of ``sys``.
+
+    Raises
+    ------
+    ValueError
+        If ``sys`` is unstable, marginally stable or has non-finite entries.
+
+    Examples
+    --------
+    >>> import control
+    >>> q = observability_gramian(control.ss([[-2.0]], [[1.0]], [[1.0]], [[0.0]]))
+    >>> float(q[0, 0])
+    0.25
+    """
+    check_statespace(sys, "sys")
+    _check_stable(sys, "sys")
+    return _scaled_lyapunov_q(np.asarray(sys.A, float), np.asarray(sys.C, float))
+
+
+def controllability_gramian(sys: control.StateSpace) -> np.ndarray:
+    """Controllability gramian ``P`` of a stable system, robust at HDD scale.
+
+    Solves ``A P + P Aᵀ + B Bᵀ = 0`` as the observability gramian of the dual
+    (transposed) system, with the same scaling and balancing.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Asymptotically stable continuous-time system.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, n)
+        Symmetric positive semi-definite gramian in the coordinates of ``sys``.
+
+    Raises
+    ------
+    ValueError
+        If ``sys`` is unstable, marginally stable or has non-finite entries.
+
+    Examples
+    --------
+    >>> import control
+    >>> p = controllability_gramian(control.ss([[-2.0]], [[3.0]], [[1.0]], [[0.0]]))
+    >>> float(p[0, 0])
+    2.25
+    """
+    check_statespace(sys, "sys")
+    _check_stable(sys, "sys")
+    return _scaled_lyapunov_q(np.asarray(sys.A, float).T, np.asarray(sys.B, float).T)
+
+
+def h2_norm(sys: control.StateSpace) -> float:
+    """H2 norm of a stable, strictly proper continuous-time system.
+
+    ``‖G‖₂² = (1/2π) ∫ ‖G(jω)‖_F² dω = tr(Bᵀ Q B)`` (paper eq. 29), computed on
+    the time-scaled system: ``‖G‖₂² = ω0 ‖G̃‖₂²`` with ``G̃(s) = G(ω0 s)``.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Asymptotically stable, strictly proper (``D = 0``) system.
+
+    Returns
+    -------
+    float
+        The H2 norm (not squared).
+
+    Raises
+    ------
+    ValueError
+        If ``sys`` is not stable, has a nonzero feedthrough ``D`` (infinite
+        norm) or non-finite entries.
+
+    Examples
+    --------
+    >>> import control
+    >>> round(h2_norm(control.ss([[-2.0]], [[1.0]], [[1.0]], [[0.0]])), 12)
+    0.5
+    """
+    check_statespace(sys, "sys")
+    if np.any(np.asarray(sys.D) != 0):
+        raise ValueError("sys: nonzero feedthrough D, the H2 norm is infinite")
+    if sys.nstates == 0:
+        return 0.0
+    _check_stable(sys, "sys")
+    a, b, c = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C))
+    w0 = time_scale(a)
+    d = balance_states(a / w0)
+    at = (a / w0) / d[:, None] * d[None, :]
+    bt = (b / w0) / d[:, None]
+    ct = c * d[None, :]
+    qt = sla.solve_continuous_lyapunov(at.T, -(ct.T @ ct))
+    # eq. 29 on the scaled system, then ‖G‖² = ω0 ‖G̃‖²
+    val = float(np.trace(bt.T @ (0.5 * (qt + qt.T)) @ bt)) * w0
+    if val < 0:
+        # a negative value is rounding on a (nearly) zero norm
+        val = 0.0
+    return float(np.sqrt(val))
+
+
+@dataclass(frozen=True)
+class MarginalSplit:
+    """Block-diagonalising similarity separating marginal and stable states.
+
+    ``tinv @ A @ t = blockdiag(A_m, A_s)`` with the first ``n_marginal``
+    coordinates marginal/unstable (``Re λ >= -1e-6 ω0``) and the rest stable.
+
+    Parameters
+    ----------
+    t, tinv : numpy.ndarray
+        The similarity and its inverse.
+    n_marginal : int
+        Number of marginal/unstable states.
+    permutation : bool
+        True when ``t`` is a permutation (the realization was already
+        decoupled), so the marginal block is the original one, bit for bit.
+
+    Examples
+    --------
+    >>> marginal_split([[-1.0, 0.0], [0.0, 0.0]]).n_marginal
+    1
+    """
+
+    t: np.ndarray
+    tinv: np.ndarray
+    n_marginal: int
+    permutation: bool
+
+    def parts(self, sys: control.StateSpace):
+        """Return ``(marginal, stable)`` parts of ``sys`` (D goes to ``stable``).
+
+        Parameters
+        ----------
+        sys : control.StateSpace
+            The system whose ``A`` produced this split.
+
+        Returns
+        -------
+        tuple of control.StateSpace
+            Marginal part (strictly proper) and stable part (with ``sys.D``).
+
+        Examples
+        --------
+        >>> import control
+        >>> g = control.ss([[0.0, 1.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, -3.0]],
+        ...                [[0.0], [2.0], [1.0]], [[1.0, 0.0, 1.0]], [[0.0]])
+        >>> marg, stab = marginal_split(g.A).parts(g)
+        >>> marg.nstates, stab.nstates
+        (2, 1)
+        """
+        a = self.tinv @ sys.A @ self.t
+        b = self.tinv @ sys.B
+        c = sys.C @ self.t
+        m = self.n_marginal
+        zero_d = np.zeros_like(np.asarray(sys.D, dtype=float))
+        marg = control.ss(a[:m, :m], b[:m], c[:, :m], zero_d)
+        stab = control.ss(a[m:, m:], b[m:], c[:, m:], sys.D)
+        return marg, stab
+
+
+def _components(a: np.ndarray) -> list[np.ndarray]:
+    """Connected components of the sparsity graph of ``a`` (decoupled blocks)."""
+    n = a.shape[0]
+    parent = list(range(n))
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    rows, cols = np.nonzero(a)
+    for i, j in zip(rows, cols, strict=True):
+        ri, rj = find(int(i)), find(int(j))
+        if ri != rj:
+            parent[ri] = rj
+    roots = np.array([find(i) for i in range(n)])
+    return [np.flatnonzero(roots == r) for r in dict.fromkeys(roots.tolist())]
+
+
+def marginal_split(a) -> MarginalSplit:
+    """Separate the marginal/unstable states of a state matrix from the stable ones.
+
+    If ``a`` is already block diagonal up to a permutation (e.g. a modal form
+    with a rigid-body block), the split is that permutation and the marginal
+    block is kept exactly. Otherwise an ordered real Schur form
+    ``Zᵀ A Z = [[A11, A12], [0, A22]]`` is computed on the scaled, balanced
+    matrix and the coupling removed with the Sylvester equation
+    ``A11 X - X A22 = -A12`` (unique, the spectra being disjoint).
+
+    Parameters
+    ----------
+    a : array_like, shape (n, n)
+        State matrix.
+
+    Returns
+    -------
+    MarginalSplit
+        The similarity, its inverse and the number of marginal states.
+
+    Examples
+    --------
+    >>> s = marginal_split([[0.0, 1.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, -3.0]])
+    >>> s.n_marginal, s.permutation
+    (2, True)
+    """
+    a = np.asarray(a, dtype=float)
+    n = a.shape[0]
+    if n == 0:
+        return MarginalSplit(np.eye(0), np.eye(0), 0, True)
+    w0 = time_scale(a)
+    thr = -MARGINAL_RTOL
+    comps = _components(a)
+    marg_idx, stab_idx, mixed = [], [], False
+    for comp in comps:
+        sub = a[np.ix_(comp, comp)] / w0
+        sub = sla.matrix_balance(sub, permute=False)[0]
+        re = np.linalg.eigvals(sub).real
+        if np.all(re >= thr):
+            marg_idx.extend(comp.tolist())
+        elif np.all(re < thr):
+            stab_idx.extend(comp.tolist())
+        else:
+            mixed = True
+            break
+    if not mixed:
+        perm = np.array(sorted(marg_idx) + sorted(stab_idx), dtype=int)
+        t = np.eye(n)[:, perm]
+        return MarginalSplit(t, t.T.copy(), len(marg_idx), True)
+
+    d = balance_states(a / w0)
+    ab = (a / w0) / d[:, None] * d[None, :]
+    s, z, sdim = sla.schur(ab, output="real", sort=lambda re, im: re >= thr)
+    m = int(sdim)
+    a11, a12, a22 = s[:m, :m], s[:m, m:], s[m:, m:]
+    # block diagonalise: [[I, -X], [0, I]] S [[I, X], [0, I]] = diag(A11, A22)
+    # iff A11 X - X A22 + A12 = 0 (solve_sylvester solves a X + X b = q)
+    x = sla.solve_sylvester(a11, -a22, -a12)
+    upper = np.eye(n)
+    upper[:m, m:] = x
+    upper_inv = np.eye(n)
+    upper_inv[:m, m:] = -x
+    t = (d[:, None] * z) @ upper
+    tinv = upper_inv @ (z.T / d[None, :])
+    return MarginalSplit(t, tinv, m, False)

@@ -1,0 +1,309 @@
+"""Model reduction by balanced truncation, and the canonical modal form (paper §IV).
+
+Balanced truncation (square-root method, SLICOT ``AB09AD`` through slycot) is
+applied to the stable part only: the marginal/unstable part (the rigid-body
+double pole at 0 of a VCM response ``b0/s²``) is split off first and put back
+unchanged, so the reduced model keeps it exactly. :func:`modal_form` brings
+any realization to the canonical modal realization of DESIGN.md, in which the
+entries of (A, B, C, D) are comparable across plants.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import control
+import numpy as np
+import scipy.linalg as sla
+import slycot
+
+from ._validation import check_positive_int, check_statespace
+from .h2 import balance_states, marginal_split, time_scale
+
+__all__ = ["balanced_truncation", "hankel_singular_values", "modal_form"]
+
+#: relative distance (to ω0) under which two poles count as repeated
+_REPEAT_RTOL = 1e-7
+
+
+def _scaled_stable_part(sys: control.StateSpace):
+    """Stable part, time-scaled and balanced: (Ã, B̃, C̃, ω0, d, split)."""
+    split = marginal_split(sys.A)
+    _, stab = split.parts(sys)
+    a, b, c = (np.asarray(m, dtype=float) for m in (stab.A, stab.B, stab.C))
+    w0 = time_scale(a)
+    d = balance_states(a / w0)
+    # G̃(s) = G(ω0 s): Ã = A/ω0, B̃ = B/ω0, C̃ = C, then a diagonal similarity
+    at = (a / w0) / d[:, None] * d[None, :]
+    bt = (b / w0) / d[:, None]
+    ct = c * d[None, :]
+    return at, bt, ct, w0, split
+
+
+def _ab09ad(at, bt, ct, nr):
+    n, m, p = at.shape[0], bt.shape[1], ct.shape[0]
+    # square-root balance & truncate, continuous time, no extra equilibration
+    # (the input is already time-scaled and balanced)
+    return slycot.ab09ad("C", "B", "N", n, m, p, at, bt, ct, nr=nr)
+
+
+def hankel_singular_values(sys: control.StateSpace) -> np.ndarray:
+    """Hankel singular values of the stable part of ``sys``.
+
+    The marginal/unstable part (e.g. the rigid-body mode) has no finite Hankel
+    singular values and is excluded. The values are invariant under the time
+    scaling used internally (``P̃Q̃ = PQ``).
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Continuous-time system.
+
+    Returns
+    -------
+    numpy.ndarray
+        Hankel singular values of the stable part, in decreasing order.
+
+    Raises
+    ------
+    ValueError
+        If ``sys`` has non-finite entries or is not continuous-time.
+
+    Examples
+    --------
+    >>> import control
+    >>> hsv = hankel_singular_values(control.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]]))
+    >>> round(float(hsv[0]), 12)
+    0.5
+    """
+    check_statespace(sys, "sys")
+    if not sys.isctime():
+        raise ValueError("sys: continuous-time model required")
+    at, bt, ct, _, _ = _scaled_stable_part(sys)
+    if at.shape[0] == 0:
+        return np.zeros(0)
+    return np.asarray(_ab09ad(at, bt, ct, at.shape[0])[4], dtype=float)
+
+
+def balanced_truncation(
+    sys: control.StateSpace, order: int, *, modal: bool = True, return_hsv: bool = False
+):
+    """Balanced truncation of the stable part, marginal part kept (paper §IV, ref. [10]).
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Continuous-time model, e.g. the unfused modal model with redundant
+        pairs of modes.
+    order : int
+        Total order of the reduced model, marginal states included.
+    modal : bool, optional
+        If True (default), return the result in canonical modal form
+        (:func:`modal_form`), the parameterisation of the later stages.
+    return_hsv : bool, optional
+        Also return the Hankel singular values of the stable part.
+
+    Returns
+    -------
+    control.StateSpace
+        Reduced model; D is that of ``sys``. With ``return_hsv=True`` a tuple
+        ``(reduced, hsv)``.
+
+    Raises
+    ------
+    ValueError
+        If ``order`` is not in ``1..sys.nstates``, the marginal part has more
+        states than ``order``, ``sys`` has non-finite entries, or (``modal=True``)
+        the reduced model has no canonical modal form (see :func:`modal_form`).
+
+    Warns
+    -----
+    UserWarning
+        If the stable part has fewer than ``order - n_marginal`` Hankel singular
+        values above the numerical threshold; the minimal order is returned.
+
+    Examples
+    --------
+    >>> import control
+    >>> g = control.ss([[-1.0, 0], [0, -50.0]], [[1.0], [1e-3]], [[1.0, 1e-3]], [[0.0]])
+    >>> balanced_truncation(g, 1).nstates
+    1
+    """
+    check_statespace(sys, "sys")
+    if not sys.isctime():
+        raise ValueError("sys: continuous-time model required")
+    n = sys.nstates
+    order = check_positive_int(order, "order")
+    if order > n:
+        raise ValueError(f"order: must be between 1 and sys.nstates = {n}, got {order}")
+    at, bt, ct, w0, split = _scaled_stable_part(sys)
+    m = split.n_marginal
+    if m > order:
+        raise ValueError(
+            f"order: the marginal/unstable part of sys has {m} states, more than order = {order}"
+        )
+    marg, _ = split.parts(sys)
+    nr_req = order - m
+    if nr_req > 0:
+        nr, ar, br, cr, hsv = _ab09ad(at, bt, ct, nr_req)
+        if nr < nr_req:
+            warnings.warn(
+                f"balanced_truncation: stable part has numerical order {nr} < {nr_req}; "
+                f"returning order {nr + m}",
+                stacklevel=2,
+            )
+        ar, br, cr = ar[:nr, :nr], br[:nr], cr[:, :nr]
+    else:
+        ar, br, cr = np.zeros((0, 0)), np.zeros((0, sys.ninputs)), np.zeros((sys.noutputs, 0))
+        hsv = hankel_singular_values(sys) if return_hsv else None
+    # undo the time scaling: Ĝ(s) = G̃_r(s/ω0) = C_r (sI - ω0 A_r)^-1 ω0 B_r
+    a_red = sla.block_diag(marg.A, ar * w0)
+    b_red = np.vstack([marg.B, br * w0])
+    c_red = np.hstack([marg.C, cr])
+    red = control.ss(a_red, b_red, c_red, sys.D)
+    if modal:
+        red = modal_form(red)
+    if return_hsv:
+        return red, np.asarray(hsv, dtype=float)
+    return red
+
+
+def _block_normalise(mk, bk, ck, label):
+    """Canonical 2x2 block: z = O x with O = [r; r M], r = first nonzero row of C.
+
+    The similarity freedom of a block is its commutant T = αI + βM; choosing
+    z1 = r x, z2 = r M x (= ż1) fixes it so that C's row r becomes [1, 0] and
+    O M O⁻¹ = [[0, 1], [-det M, tr M]] (Cayley-Hamilton): states (x, ẋ).
+    """
+    norms = np.linalg.norm(ck, axis=1)
+    if not np.any(norms > 0):
+        raise ValueError(f"sys: {label} is unobservable; the modal form is not unique")
+    r = ck[int(np.argmax(norms > 1e-8 * norms.max()))]
+    o = np.vstack([r, r @ mk])
+    sv = np.linalg.svd(o / np.linalg.norm(o, axis=1, keepdims=True), compute_uv=False)
+    if sv[-1] < 1e-10 * sv[0]:
+        raise ValueError(
+            f"sys: {label} is not observable in position from its first output row; "
+            "the canonical modal form is undefined"
+        )
+    return o @ bk, np.linalg.solve(o.T, ck.T).T
+
+
+def modal_form(sys: control.StateSpace) -> control.StateSpace:
+    """Canonical modal realization of any realization (DESIGN.md, paper eqs. 1, 6).
+
+    One 2x2 block ``[[0, 1], [-ωn², -2ζωn]]`` per complex pole pair (states
+    (x, ẋ)), a rigid-body block ``[[0, 1], [0, 0]]`` for a double pole at 0,
+    and 1x1 blocks for real poles; blocks sorted by ωn (rigid body first).
+    Within each block, the similarity freedom (the commutant ``αI + βA_k``) is
+    fixed by making the first nonzero row of the block's C equal to ``[1, 0]``
+    (real poles: ``[1]``), so C picks position and B's second block row holds
+    the modal constants (B's first row is nonzero only for a mode with a
+    numerator zero). The realization is unique; D is unchanged.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Continuous-time system with distinct poles (apart from a rigid-body
+        double pole at 0).
+
+    Returns
+    -------
+    control.StateSpace
+        The same transfer function in canonical modal form.
+
+    Raises
+    ------
+    ValueError
+        For repeated poles (other than a rigid-body pair), a marginal part
+        other than one integrator or one rigid-body block, or a block that is
+        unobservable in position (canonical form undefined).
+
+    Examples
+    --------
+    >>> import control
+    >>> g = control.tf([3e9], [1, 2e3, 1e10])
+    >>> m = modal_form(control.ss(g))
+    >>> import numpy as np
+    >>> np.allclose(m.A, [[0, 1], [-1e10, -2e3]]), np.allclose(m.B.ravel(), [0, 3e9])
+    (True, True)
+    >>> m.C.ravel().tolist()
+    [1.0, 0.0]
+    """
+    check_statespace(sys, "sys")
+    if not sys.isctime():
+        raise ValueError("sys: continuous-time model required")
+    a, b, c = (np.asarray(x, dtype=float) for x in (sys.A, sys.B, sys.C))
+    n = a.shape[0]
+    if n == 0:
+        return control.ss(a, b, c, sys.D)
+    w0 = time_scale(a)
+    split = marginal_split(a)
+    m = split.n_marginal
+    blocks = []  # (wn, zeta, kind, basis columns in the split's coordinates)
+    if m:
+        am = split.tinv[:m] @ a @ split.t[:, :m]
+        ev = np.linalg.eigvals(am)
+        if m > 2 or np.max(np.abs(ev)) > 1e-6 * w0:
+            raise ValueError(
+                f"sys: marginal/unstable part with poles {np.round(ev, 6)}; modal_form "
+                "supports one integrator or one rigid-body double pole at 0"
+            )
+        if m == 2 and np.linalg.norm(am) <= 1e-12 * w0:
+            raise ValueError("sys: two separate integrators (repeated pole at 0, not rigid body)")
+        blocks.append((0.0, 0.0, "rigid" if m == 2 else "integrator", np.eye(n)[:, :m]))
+    ns = n - m
+    if ns:
+        a_s = split.tinv[m:] @ a @ split.t[:, m:]
+        d = balance_states(a_s / w0)
+        ev, vec = np.linalg.eig((a_s / w0) / d[:, None] * d[None, :])
+        gaps = np.abs(ev[:, None] - ev[None, :]) + np.eye(ns)
+        if np.min(gaps) < _REPEAT_RTOL:
+            i, j = np.unravel_index(np.argmin(gaps), gaps.shape)
+            raise ValueError(
+                f"sys: repeated poles {ev[i] * w0:.6g} and {ev[j] * w0:.6g}; "
+                "the modal form is not unique (defective or repeated mode)"
+            )
+        lift = np.zeros((n, ns))
+        lift[m:] = np.eye(ns)
+        for k in np.flatnonzero(ev.imag >= 0):
+            lam = ev[k] * w0
+            v = d[:, None] * vec[:, k : k + 1]  # eigenvector of the unbalanced a_s
+            if ev[k].imag > 0:
+                basis = np.hstack([v.real, v.imag])
+                wn = abs(lam)
+                blocks.append((wn, -lam.real / wn, "pair", lift @ basis))
+            else:
+                blocks.append((abs(lam.real), 1.0, "real", lift @ v.real))
+    blocks.sort(key=lambda blk: (blk[0], blk[1]))
+    # T = split.t @ [bases]; its inverse through the well-conditioned factors
+    basis = np.hstack([blk[3] for blk in blocks])
+    tt = split.t @ basis
+    tinv = np.linalg.solve(basis, split.tinv)
+    a_new, b_new, c_new = tinv @ a @ tt, tinv @ b, c @ tt
+    ao = np.zeros((n, n))
+    bo, co = np.zeros_like(b), np.zeros_like(c)
+    pos = 0
+    for wn, zeta, kind, cols in blocks:
+        k = cols.shape[1]
+        sl = slice(pos, pos + k)
+        mk, bk, ck = a_new[sl, sl], b_new[sl], c_new[:, sl]
+        label = f"mode at wn = {wn:.6g} rad/s" if kind != "rigid" else "rigid-body mode"
+        if k == 2:
+            bo[sl], co[:, sl] = _block_normalise(mk, bk, ck, label)
+            # the companion block from the (accurate, balanced) eigenvalues
+            ao[sl, sl] = [[0.0, 1.0], [0.0 - wn**2, 0.0 - 2.0 * zeta * wn]]
+        else:
+            nz = np.flatnonzero(np.abs(ck[:, 0]) > 0)
+            if nz.size == 0:
+                raise ValueError(f"sys: {label} is unobservable; the modal form is not unique")
+            scale = ck[nz[0], 0]
+            bo[sl], co[:, sl] = bk * scale, ck / scale
+            ao[sl, sl] = mk if kind == "integrator" else -wn
+            if kind == "integrator":
+                ao[sl, sl] = 0.0
+        # exact structure: C picks position ([1, 0] on the normalising row)
+        r = int(np.argmax(np.linalg.norm(ck, axis=1) > 1e-8 * np.linalg.norm(ck, axis=1).max()))
+        co[r, sl] = [1.0, 0.0][:k]
+        pos += k
+    return control.ss(ao, bo, co, sys.D)

@@ -1,0 +1,592 @@
+"""Refinement of B and C with A fixed: pointwise (eqs. 11-21) and H2 (eqs. 22-31).
+
+Both algorithms keep the state matrix fixed (the identified eigenvalues) and
+alternate between the input matrix and the output matrix, each half-step being
+an exact minimisation of a quadratic cost, so the cost history is
+non-increasing. Entries of B and C that are structural zeros can be held at
+zero so that the number of uncertain parameters does not grow (paper §III.B).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import control
+import numpy as np
+import scipy.linalg as sla
+
+from ._validation import as_finite_array, check_frequencies, check_positive_int, check_statespace
+from .h2 import (
+    MARGINAL_RTOL,
+    _scaled_lyapunov_q,
+    balance_states,
+    h2_norm,
+    marginal_split,
+    time_scale,
+)
+
+__all__ = ["RefinementResult", "h2_cost", "refine_h2", "refine_pointwise"]
+
+
+@dataclass(frozen=True)
+class RefinementResult:
+    """Result of :func:`refine_pointwise` or :func:`refine_h2`.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Refined model (same A and D as the starting model).
+    cost : numpy.ndarray
+        Cost after every iteration, starting with the initial model's cost;
+        non-increasing. ``J^p_mr`` (eq. 13) or ``J_mr`` (eq. 24).
+    n_iter : int
+        Number of (B, C) iterations done.
+    converged : bool
+        Whether the relative cost change fell below ``tol``.
+    omega : numpy.ndarray or None
+        Pointwise only: frequencies of the data (rad/s).
+    data : numpy.ndarray or None
+        Pointwise only: the FRF ``F`` (ny, nu, L) fitted.
+    weight : numpy.ndarray or None
+        Pointwise only: the weight ``W`` (ny, nu, L) used (eq. 11).
+
+    Examples
+    --------
+    See :func:`refine_pointwise` and :func:`refine_h2`, which return it.
+    """
+
+    sys: control.StateSpace
+    cost: np.ndarray
+    n_iter: int
+    converged: bool
+    omega: np.ndarray | None = None
+    data: np.ndarray | None = None
+    weight: np.ndarray | None = None
+
+
+# ----------------------------------------------------------------- helpers
+def _as_frf(data) -> tuple[np.ndarray, np.ndarray]:
+    """Adapter: FRD, or anything with ``.omega`` and ``.frf`` → (omega, F[ny,nu,L])."""
+    if isinstance(data, control.FrequencyResponseData):
+        omega, frf = np.asarray(data.omega), np.asarray(data.frdata)
+    elif hasattr(data, "omega") and hasattr(data, "frf"):
+        omega, frf = np.asarray(data.omega), np.asarray(data.frf)
+        if frf.ndim == 4:
+            if frf.shape[0] != 1:
+                raise ValueError(
+                    f"data: expected the FRF of one plant, got a batch of {frf.shape[0]}; "
+                    "select one plant (batch[p])"
+                )
+            frf = frf[0]
+    else:
+        raise TypeError(
+            "data: expected a control.FrequencyResponseData or an object with "
+            f".omega and .frf, got {type(data).__name__}"
+        )
+    omega = check_frequencies(omega, "data.omega", min_points=2)
+    frf = as_finite_array(frf, "data.frf", dtype=complex)
+    if frf.ndim != 3 or frf.shape[2] != omega.size:
+        raise ValueError(f"data.frf: expected shape (ny, nu, {omega.size}), got {frf.shape}")
+    return omega, frf
+
+
+def _pointwise_weight(weight, omega: np.ndarray, frf: np.ndarray) -> np.ndarray:
+    shape = frf.shape
+    if isinstance(weight, str):
+        if weight != "inverse":
+            raise ValueError(f"weight: unknown option {weight!r}; use 'inverse', None or an array")
+        mag = np.abs(frf)
+        if np.any(mag == 0):
+            raise ValueError("weight: 'inverse' needs |F| > 0 everywhere; data has exact zeros")
+        return 1.0 / mag
+    if weight is None:
+        return np.ones(shape)
+    if callable(weight):
+        weight = weight(omega)
+    w = as_finite_array(weight, "weight", dtype=complex)
+    if np.all(w.imag == 0):
+        w = w.real
+    if w.shape == (shape[2],):
+        return np.broadcast_to(w, shape).copy()
+    if w.shape != shape:
+        raise ValueError(f"weight: expected shape ({shape[2]},) or {shape}, got {w.shape}")
+    return w
+
+
+def _free_masks(fixed, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Boolean masks of the free (optimised) entries of B and C."""
+    if fixed is None:
+        return np.ones(b.shape, bool), np.ones(c.shape, bool)
+    if isinstance(fixed, str):
+        if fixed != "zeros":
+            raise ValueError(f"fixed: unknown option {fixed!r}; use 'zeros', None or (B, C) masks")
+        return b != 0, c != 0
+    try:
+        fb, fc = fixed
+    except (TypeError, ValueError) as exc:
+        raise ValueError("fixed: expected 'zeros', None or a pair of boolean masks") from exc
+    fb, fc = np.asarray(fb), np.asarray(fc)
+    if fb.shape != b.shape or fc.shape != c.shape:
+        raise ValueError(
+            f"fixed: mask shapes {fb.shape}, {fc.shape} do not match B {b.shape}, C {c.shape}"
+        )
+    if fb.dtype != bool or fc.dtype != bool:
+        raise ValueError("fixed: masks must be boolean arrays (True = entry held fixed)")
+    return ~fb, ~fc
+
+
+def _scaled_lstsq(m: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Real least squares of stacked real/imaginary parts (eq. 21), columns normalised."""
+    mr = np.concatenate([m.real, m.imag], axis=0)
+    yr = np.concatenate([y.real, y.imag], axis=0)
+    s = np.linalg.norm(mr, axis=0)
+    s[s == 0] = 1.0
+    sol = np.linalg.lstsq(mr / s, yr, rcond=None)[0]
+    return sol / s
+
+
+def _check_tol_iter(max_iter, tol) -> tuple[int, float]:
+    max_iter = check_positive_int(max_iter, "max_iter")
+    tol = float(as_finite_array(tol, "tol"))
+    if tol < 0:
+        raise ValueError(f"tol: must be >= 0, got {tol}")
+    return max_iter, tol
+
+
+# -------------------------------------------------------------- pointwise
+def refine_pointwise(
+    sys: control.StateSpace,
+    data,
+    weight: str | np.ndarray | Callable | None = "inverse",
+    fixed="zeros",
+    max_iter: int = 50,
+    tol: float = 1e-10,
+) -> RefinementResult:
+    """Pointwise optimisation of B and C against measured FRF data (eqs. 11-21).
+
+    With A fixed, minimise ``J^p_mr = Σ_lk Σ_i |α_i W_lk(jω_i) (G_lk - F_lk)(jω_i)|²``
+    (eq. 13, trapezoidal ``2α_i² = ω_{i+1} - ω_{i-1}``, eq. 12) alternately over
+    B (weighted least squares on stacked real/imaginary parts, eqs. 17-21) and C
+    (the same problem for the transposed system), until the relative change of
+    the cost is below ``tol``. D is kept fixed as given (it is subtracted from
+    the data).
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Starting model (continuous time); its A and D are kept.
+    data : control.FrequencyResponseData or FRF-like
+        FRF of one plant: an FRD (``frdata`` (ny, nu, L), ``omega`` rad/s) or
+        any object with ``.omega`` (L,) and ``.frf`` (ny, nu, L) or (1, ny, nu, L).
+    weight : {"inverse"}, None, array_like or callable, optional
+        ``W`` of eq. 11. ``"inverse"``: ``1/|F|`` (the paper's choice, Fig. 5);
+        None: unweighted; an array of shape (L,) or (ny, nu, L); or a callable
+        ``omega -> array`` of one of those shapes.
+    fixed : {"zeros"}, None or (mask_B, mask_C), optional
+        ``"zeros"``: entries of B and C that are exactly zero stay zero; None:
+        every entry free; or boolean masks (True = entry held at its value).
+    max_iter : int, optional
+        Maximum number of (B, C) iterations.
+    tol : float, optional
+        Stop when ``|J_k - J_{k-1}| <= tol * J_{k-1}``.
+
+    Returns
+    -------
+    RefinementResult
+        ``.sys`` the refined model, ``.cost`` the history of ``J^p_mr``.
+
+    Raises
+    ------
+    ValueError
+        On shape mismatch between ``sys`` and ``data``, non-finite input, a bad
+        ``weight`` or ``fixed``, or out-of-range ``max_iter``/``tol``.
+    TypeError
+        If ``sys`` or ``data`` has the wrong type.
+
+    Examples
+    --------
+    >>> import control, numpy as np
+    >>> true = control.ss([[0, 1], [-1e8, -2e2]], [[0], [1e8]], [[1, 0]], [[0]])
+    >>> w = np.linspace(1e3, 2e4, 400)
+    >>> frd = control.frd(true(1j * w), w)
+    >>> start = control.ss(true.A, true.B * 1.3, true.C, true.D)
+    >>> res = refine_pointwise(start, frd)
+    >>> bool(res.cost[-1] < 1e-12 * res.cost[0])
+    True
+    """
+    check_statespace(sys, "sys")
+    if not sys.isctime():
+        raise ValueError("sys: refine_pointwise needs a continuous-time model")
+    omega, frf = _as_frf(data)
+    ny, nu = sys.noutputs, sys.ninputs
+    if frf.shape[:2] != (ny, nu):
+        raise ValueError(
+            f"data: FRF has {frf.shape[0]} outputs x {frf.shape[1]} inputs, sys has {ny} x {nu}"
+        )
+    w = _pointwise_weight(weight, omega, frf)
+    max_iter, tol = _check_tol_iter(max_iter, tol)
+    a, b, c, dmat = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    free_b, free_c = _free_masks(fixed, b, c)
+    n = a.shape[0]
+
+    # balanced coordinates: diagonal similarity, keeps structural zeros
+    dsc = balance_states(a / time_scale(a))
+    ab = a / dsc[:, None] * dsc[None, :]
+    bb = b / dsc[:, None]
+    cb = c * dsc[None, :]
+
+    # trapezoidal weights, eq. 12: 2 α_i² = ω_{i+1} - ω_{i-1} (one-sided at ends)
+    dw = np.empty_like(omega)
+    dw[0] = omega[1] - omega[0]
+    dw[-1] = omega[-1] - omega[-2]
+    dw[1:-1] = omega[2:] - omega[:-2]
+    alpha = np.sqrt(dw / 2.0)
+    wa = w * alpha[None, None, :]  # (ny, nu, L): α_i W_lk(jω_i)
+    target = wa * (frf - dmat[:, :, None])  # ψ of eq. 18 with the fixed D removed
+    # resolvent for every frequency at once: R_i = (jω_i I - A)^-1, (L, n, n)
+    res = np.linalg.inv(1j * omega[:, None, None] * np.eye(n)[None] - ab[None])
+
+    def cost_of(bb_, cb_):
+        g = np.einsum("lx,ixy,yk->lki", cb_, res, bb_)
+        return float(np.sum(np.abs(wa * g - target) ** 2))
+
+    history = [cost_of(bb, cb)]
+    floor = 1e-26 * float(np.sum(np.abs(target) ** 2))
+    converged = False
+    it = 0
+    for it in range(1, max_iter + 1):  # noqa: B007 - ``it`` is reported
+        # B step (eqs. 17-21): Φ_k rows (l, i) = α_i W_lk c_l R_i, unknown b_k
+        x = np.einsum("lx,ixy->liy", cb, res)  # (ny, L, n): c_l R_i
+        for k in range(nu):
+            phi = (wa[:, k, :, None] * x).reshape(ny * omega.size, n)
+            psi = target[:, k, :].reshape(-1)
+            fr = free_b[:, k]
+            if fr.any():
+                rhs = psi - phi[:, ~fr] @ bb[~fr, k]
+                bb[fr, k] = _scaled_lstsq(phi[:, fr], rhs)
+        # C step: the transposed problem, rows (k, i) = α_i W_lk (R_i b_k)ᵀ
+        y = np.einsum("ixy,yk->kix", res, bb)  # (nu, L, n): (R_i b_k)ᵀ
+        for l_ in range(ny):
+            phi = (wa[l_, :, :, None] * y).reshape(nu * omega.size, n)
+            psi = target[l_].reshape(-1)
+            fr = free_c[l_]
+            if fr.any():
+                rhs = psi - phi[:, ~fr] @ cb[l_, ~fr]
+                cb[l_, fr] = _scaled_lstsq(phi[:, fr], rhs)
+        history.append(cost_of(bb, cb))
+        # converged: relative change below tol, or an exact fit (rounding level)
+        if abs(history[-2] - history[-1]) <= tol * history[-2] or history[-1] <= floor:
+            converged = True
+            break
+
+    out = control.ss(a, bb * dsc[:, None], cb / dsc[None, :], dmat)
+    return RefinementResult(out, np.array(history), it, converged, omega, frf, w)
+
+
+# ------------------------------------------------------------------- H2
+def _as_weight(w, name: str) -> control.StateSpace:
+    if isinstance(w, control.TransferFunction):
+        if w.ninputs != 1 or w.noutputs != 1:
+            raise ValueError(f"{name}: weights must be SISO, got {w.noutputs}x{w.ninputs}")
+        num = np.trim_zeros(np.atleast_1d(np.asarray(w.num[0][0], float)), "f")
+        den = np.trim_zeros(np.atleast_1d(np.asarray(w.den[0][0], float)), "f")
+        if num.size > den.size:
+            raise ValueError(f"{name}: weight is improper (numerator degree > denominator)")
+        w = control.ss(w)
+    if not isinstance(w, control.StateSpace):
+        raise ValueError(f"{name}: expected a control LTI system, got {type(w).__name__}")
+    if not w.isctime() or w.ninputs != 1 or w.noutputs != 1:
+        raise ValueError(f"{name}: weights must be continuous-time SISO systems")
+    if not np.all(np.isfinite(w.A)) or not (
+        np.all(np.isfinite(w.B)) and np.all(np.isfinite(w.C)) and np.all(np.isfinite(w.D))
+    ):
+        raise ValueError(f"{name}: weight has non-finite entries")
+    if w.nstates and np.max(np.linalg.eigvals(w.A / time_scale(w.A)).real) >= -MARGINAL_RTOL:
+        raise ValueError(f"{name}: weight is not stable (eq. 23 needs a stable W)")
+    return w
+
+
+def _parse_weights(weights, ny: int, nu: int):
+    if weights is None:
+        return None
+    if isinstance(weights, (control.TransferFunction, control.StateSpace)):
+        w = _as_weight(weights, "weights")
+        return [[w] * nu for _ in range(ny)]
+    try:
+        rows = list(weights)
+        ok = len(rows) == ny and all(len(list(r)) == nu for r in rows)
+    except TypeError:
+        ok = False
+    if not ok:
+        raise ValueError(f"weights: expected None, one SISO LTI or a ({ny}, {nu}) nested list")
+    return [
+        [_as_weight(w, f"weights[{i}][{j}]") for j, w in enumerate(r)] for i, r in enumerate(rows)
+    ]
+
+
+def _eval(sys_like, s: np.ndarray) -> np.ndarray:
+    a, b, c = sys_like
+    n = a.shape[0]
+    if n == 0:
+        return np.zeros((s.size, c.shape[0], b.shape[1]), complex)
+    return c[None] @ np.linalg.solve(s[:, None, None] * np.eye(n) - a[None], b[None])
+
+
+def _prepare(full, reduced, weights):
+    check_statespace(full, "full")
+    check_statespace(reduced, "reduced")
+    if (full.noutputs, full.ninputs) != (reduced.noutputs, reduced.ninputs):
+        raise ValueError(
+            f"reduced: has {reduced.noutputs}x{reduced.ninputs} channels, "
+            f"full has {full.noutputs}x{full.ninputs}"
+        )
+    if not (full.isctime() and reduced.isctime()):
+        raise ValueError("full, reduced: continuous-time models required")
+    ny, nu = full.noutputs, full.ninputs
+    wts = _parse_weights(weights, ny, nu)
+    sf, sr = marginal_split(full.A), marginal_split(reduced.A)
+    fm, fs = sf.parts(full)
+    rm, _ = sr.parts(reduced)
+    # marginal (rigid-body / unstable) parts must agree, else J_mr is infinite
+    scale = time_scale(full.A)
+    s = 1j * scale * np.array([0.01, 0.1, 1.0])
+    gm = _eval((fm.A, fm.B, fm.C), s)
+    hm = _eval((rm.A, rm.B, rm.C), s)
+    ref = max(np.max(np.abs(gm)), np.max(np.abs(_eval((fs.A, fs.B, fs.C), s))), 1e-300)
+    if fm.nstates != rm.nstates or np.max(np.abs(gm - hm)) > 1e-8 * ref:
+        raise ValueError(
+            f"reduced: its marginal/unstable part ({rm.nstates} states) differs from "
+            f"the full model's ({fm.nstates} states); J_mr (eq. 24) would be infinite. "
+            "Keep the rigid-body block identical in both models"
+        )
+    dd = np.asarray(full.D, float) - np.asarray(reduced.D, float)
+    dref = max(np.max(np.abs(full.D)), 1e-300) if full.D.size else 1.0
+    for i in range(ny):
+        for j in range(nu):
+            dw = 1.0 if wts is None else float(np.asarray(wts[i][j].D).ravel()[0])
+            if abs(dw * dd[i, j]) > 1e-12 * dref:
+                raise ValueError(
+                    f"reduced: feedthrough D[{i}, {j}] differs from full's and the weight "
+                    "is not strictly proper there; J_mr (eq. 24) would be infinite"
+                )
+    return wts, fs, sr
+
+
+def _error_channel(fs, a_r, b_r, c_r, w, i, j) -> control.StateSpace:
+    """Realization (27) of H̄_ij = W_ij (G_ij - Ĝ_ij) on the stable parts."""
+    ns, nr = fs.nstates, a_r.shape[0]
+    ci, chi = fs.C[i : i + 1], c_r[i : i + 1]
+    if w is None:
+        ah = sla.block_diag(fs.A, a_r)
+        ch = np.hstack([ci, -chi])
+        return control.ss(ah, np.vstack([fs.B[:, j : j + 1], b_r[:, j : j + 1]]), ch, 0)
+    nw = w.nstates
+    ah = np.zeros((nw + ns + nr,) * 2)
+    ah[:nw, :nw] = w.A
+    ah[:nw, nw : nw + ns] = w.B @ ci
+    ah[:nw, nw + ns :] = -w.B @ chi
+    ah[nw : nw + ns, nw : nw + ns] = fs.A
+    ah[nw + ns :, nw + ns :] = a_r
+    bh = np.vstack([np.zeros((nw, 1)), fs.B[:, j : j + 1], b_r[:, j : j + 1]])
+    ch = np.hstack([w.C, w.D @ ci, -w.D @ chi])
+    return control.ss(ah, bh, ch, 0)
+
+
+def _stable_cost(fs, a_r, b_r, c_r, wts) -> float:
+    ny, nu = c_r.shape[0], b_r.shape[1]
+    if wts is None:
+        err = control.ss(
+            sla.block_diag(fs.A, a_r), np.vstack([fs.B, b_r]), np.hstack([fs.C, -c_r]), 0
+        )
+        return h2_norm(err) ** 2 if err.nstates else 0.0
+    return float(
+        sum(
+            h2_norm(_error_channel(fs, a_r, b_r, c_r, wts[i][j], i, j)) ** 2
+            for i in range(ny)
+            for j in range(nu)
+        )
+    )
+
+
+def _b_step(fs, a_hat, b_hat, c_hat, split, wts, free_b) -> np.ndarray:
+    """Optimal free entries of B̂ given Ĉ (eqs. 27-31), marginal part held fixed."""
+    m = split.n_marginal
+    ls, rs, lm = split.tinv[m:], split.t[:, m:], split.tinv[:m]
+    a_s = ls @ a_hat @ rs
+    c_s = c_hat @ rs
+    ns, nr = fs.nstates, a_s.shape[0]
+    ny, nu = c_hat.shape[0], b_hat.shape[1]
+    b_new = b_hat.copy()
+    q_all = None
+    if wts is None:
+        # Σ_i Q_ij (eq. 31) without weights is the gramian for all outputs at once
+        q_all = _scaled_lyapunov_q(sla.block_diag(fs.A, a_s), np.hstack([fs.C, -c_s]))
+    for j in range(nu):
+        if q_all is not None:
+            q23, q33 = q_all[:ns, ns:], q_all[ns:, ns:]
+        else:
+            q23, q33 = np.zeros((ns, nr)), np.zeros((nr, nr))
+            for i in range(ny):
+                h = _error_channel(fs, a_s, np.zeros((nr, nu)), c_s, wts[i][j], i, j)
+                q = _scaled_lyapunov_q(h.A, h.C)  # eq. 28
+                nw = h.nstates - ns - nr
+                q23 += q[nw : nw + ns, nw + ns :]
+                q33 += q[nw + ns :, nw + ns :]
+        fr = free_b[:, j]
+        if not fr.any():
+            continue
+        f = np.eye(b_hat.shape[0])[:, fr]  # b̂_j = b̂_cur + F Δz
+        e = lm @ f  # marginal part L_m b̂_j held fixed: Δz ∈ null(E)
+        cs = np.linalg.norm(np.vstack([e, ls @ f]), axis=0)
+        cs[cs == 0] = 1.0
+        if e.shape[0]:
+            en = e / cs[None, :]
+            rn = np.linalg.norm(en, axis=1)
+            rn[rn == 0] = 1.0
+            nsp = sla.null_space(en / rn[:, None]) / cs[:, None]
+        else:
+            nsp = np.eye(f.shape[1])
+        if nsp.shape[1] == 0:
+            continue
+        # J_j(b̂) = const + 2 b_jᵀ Q23 L_s b̂ + b̂ᵀ L_sᵀ Q33 L_s b̂ (eq. 29, cost of eq. 24);
+        # with b̂ = b̂_cur + F N y the stationarity condition is H y = -g, which for
+        # L_s = F = N = I is exactly eq. 30: b̂_j = -(Q33)^-1 Q23ᵀ b_j
+        p = ls @ f @ nsp
+        hmat = p.T @ q33 @ p
+        g = p.T @ (q33 @ (ls @ b_hat[:, j]) + q23.T @ fs.B[:, j])
+        sc = np.sqrt(np.abs(np.diag(hmat)))
+        sc[sc == 0] = 1.0
+        y = np.linalg.lstsq(hmat / np.outer(sc, sc), -g / sc, rcond=None)[0] / sc
+        b_new[:, j] = b_hat[:, j] + f @ (nsp @ y)
+    return b_new
+
+
+def _transpose_parts(fs, split, wts):
+    fst = control.ss(fs.A.T, fs.C.T, fs.B.T, fs.D.T)
+    spt = type(split)(split.tinv.T, split.t.T, split.n_marginal, split.permutation)
+    wt = None if wts is None else [list(r) for r in zip(*wts, strict=True)]
+    return fst, spt, wt
+
+
+def h2_cost(full: control.StateSpace, reduced: control.StateSpace, weights=None) -> float:
+    """Model-reduction cost ``J_mr = Σ_ij ‖W̄_ij (G_ij - Ĝ_ij)‖₂²`` (eq. 24).
+
+    The marginal/unstable parts (e.g. a rigid-body ``b0/s²`` block) of both
+    models must be identical; they cancel and the cost is that of the stable
+    parts, computed with time scaling and state balancing (see :mod:`.h2`).
+
+    Parameters
+    ----------
+    full : control.StateSpace
+        Full-order model ``G``.
+    reduced : control.StateSpace
+        Reduced model ``Ĝ``, same inputs and outputs.
+    weights : None, control LTI or nested list, optional
+        ``W̄_ij`` of eq. 23: None (all ones), one stable proper SISO system for
+        every channel, or an (ny, nu) nested list of them.
+
+    Returns
+    -------
+    float
+        ``J_mr`` (squared H2 norms, not their square root).
+
+    Raises
+    ------
+    ValueError
+        If the marginal parts or (where the weight is not strictly proper) the
+        feedthroughs differ (infinite cost), on mismatched shapes, or for an
+        unstable, improper or non-SISO weight.
+
+    Examples
+    --------
+    >>> import control
+    >>> g = control.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]])
+    >>> round(h2_cost(g, control.ss([[-1.0]], [[0.5]], [[1.0]], [[0.0]])), 12)
+    0.125
+    """
+    wts, fs, sr = _prepare(full, reduced, weights)
+    _, rs = sr.parts(reduced)
+    return _stable_cost(fs, rs.A, rs.B, rs.C, wts)
+
+
+def refine_h2(
+    full: control.StateSpace,
+    reduced: control.StateSpace,
+    weights=None,
+    max_iter: int = 100,
+    tol: float = 1e-12,
+    fixed="zeros",
+) -> RefinementResult:
+    """H2-optimal refinement of B̂ and Ĉ of a reduced model with Â fixed (eqs. 22-31).
+
+    Alternates the closed-form input update ``b̂_j = -(Q_j^33)⁻¹ (Q_j^23)ᵀ b_j``
+    (eq. 30, with the gramians of the error realization (27) from eq. 28,
+    summed over outputs, eq. 31) and the same update on the transposed systems
+    for Ĉ, until the relative change of ``J_mr`` (eq. 24) is below ``tol``.
+    The marginal part of the reduced model (rigid-body block) must equal the
+    full model's and is kept exactly; only the stable part is optimised.
+
+    Parameters
+    ----------
+    full : control.StateSpace
+        Full-order model ``G``.
+    reduced : control.StateSpace
+        Starting reduced model ``Ĝ`` (e.g. from balanced truncation); its Â and
+        D are kept.
+    weights : None, control LTI or nested list, optional
+        ``W̄_ij`` of eq. 23 (see :func:`h2_cost`).
+    max_iter : int, optional
+        Maximum number of (B̂, Ĉ) iterations.
+    tol : float, optional
+        Relative cost change at which to stop.
+    fixed : {"zeros"}, None or (mask_B, mask_C), optional
+        Entries of B̂, Ĉ held at their value: ``"zeros"`` (structural zeros of
+        the reduced model), None, or boolean masks (True = held).
+
+    Returns
+    -------
+    RefinementResult
+        ``.sys`` the refined reduced model, ``.cost`` the history of ``J_mr``.
+
+    Raises
+    ------
+    ValueError
+        As :func:`h2_cost`, and for a bad ``fixed``, ``max_iter`` or ``tol``.
+
+    Examples
+    --------
+    >>> import control
+    >>> g = control.ss([[-1.0, 0], [0, -1.1]], [[1.0], [1.0]], [[1.0, 1.0]], [[0.0]])
+    >>> r = control.ss([[-1.05]], [[1.0]], [[1.0]], [[0.0]])
+    >>> res = refine_h2(g, r)
+    >>> bool(res.cost[-1] < res.cost[0])
+    True
+    """
+    wts, fs, sr = _prepare(full, reduced, weights)
+    max_iter, tol = _check_tol_iter(max_iter, tol)
+    a_hat = np.asarray(reduced.A, float)
+    b_hat, c_hat = np.asarray(reduced.B, float).copy(), np.asarray(reduced.C, float).copy()
+    free_b, free_c = _free_masks(fixed, b_hat, c_hat)
+    fst, srt, wtt = _transpose_parts(fs, sr, wts)
+    m = sr.n_marginal
+
+    def cost(b_, c_):
+        return _stable_cost(
+            fs, sr.tinv[m:] @ a_hat @ sr.t[:, m:], sr.tinv[m:] @ b_, c_ @ sr.t[:, m:], wts
+        )
+
+    history = [cost(b_hat, c_hat)]
+    # an exact match (rounding level of ‖G_s‖²) counts as converged
+    floor = 1e-24 * (h2_norm(control.ss(fs.A, fs.B, fs.C, 0)) ** 2 if fs.nstates else 0.0)
+    converged, it = False, 0
+    for it in range(1, max_iter + 1):  # noqa: B007 - ``it`` is reported
+        b_hat = _b_step(fs, a_hat, b_hat, c_hat, sr, wts, free_b)
+        # Ĉ: the B̂ problem for the transposed systems and weights (§IV)
+        c_hat = _b_step(fst, a_hat.T, c_hat.T, b_hat.T, srt, wtt, free_c.T).T
+        history.append(cost(b_hat, c_hat))
+        if abs(history[-2] - history[-1]) <= tol * history[-2] or history[-1] <= floor:
+            converged = True
+            break
+    out = control.ss(a_hat, b_hat, c_hat, reduced.D)
+    return RefinementResult(out, np.array(history), it, converged)
