@@ -1,0 +1,289 @@
+"""JSON and MATLAB export of :class:`~ctrl_uncertain.uncertainty.UncertainStateSpace`.
+
+JSON schema, version 1 (floats written with Python's shortest round-trip
+``repr``, so a save/load round trip is bit-exact)::
+
+    {"format": "ctrl_uncertain.UncertainStateSpace", "version": 1,
+     "states": n, "outputs": ny, "inputs": nu, "dt": 0,
+     "names": [...], "input_labels": [...], "output_labels": [...],
+     "nominal": [[...]],        # S0 = [A B; C D], (n + ny) x (n + nu)
+     "basis": [[[...]], ...],   # S_i, k x (n + ny) x (n + nu)
+     "entries": [...] | null}   # labels of characterised entries (from_models)
+
+The :class:`~ctrl_uncertain.uncertainty.characterize.Characterization` behind a
+model built by ``from_models`` is not stored; the model itself is.
+
+Both writers go through a temporary file in the destination folder and
+:func:`os.replace`, so a crash never leaves a half-written file.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import control
+import numpy as np
+
+__all__ = ["load_json", "save_json", "to_mat"]
+
+FORMAT = "ctrl_uncertain.UncertainStateSpace"
+VERSION = 1
+
+
+def _folder(path) -> tuple[Path, Path]:
+    path = Path(os.fspath(path))
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise ValueError(f"path: folder {str(folder)!r} does not exist")
+    return path, folder
+
+
+def _atomic_write(path, suffix: str, write) -> None:
+    """Call ``write(tmp_path)`` then move the temporary file onto ``path``."""
+    path, folder = _folder(path)
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=suffix)
+    os.close(fd)
+    done = False
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+        done = True
+    finally:
+        if not done and os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _dt_to_json(dt):
+    if dt is True or dt is None:
+        return dt
+    return float(dt)
+
+
+def save_json(uss, path) -> None:
+    """Write ``uss`` as versioned JSON (schema in the module docstring).
+
+    Parameters
+    ----------
+    uss : UncertainStateSpace
+        Model to write.
+    path : str or os.PathLike
+        Destination file.
+
+    Raises
+    ------
+    ValueError
+        If the destination folder does not exist.
+
+    Examples
+    --------
+    >>> import control, tempfile, os
+    >>> from ctrl_uncertain.uncertainty import UncertainStateSpace
+    >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.eye(2)])
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     save_json(u, os.path.join(d, "u.json"))
+    """
+    n, ny, nu = uss.shape
+    nom = uss.nominal
+    S0 = np.block([[nom.A, nom.B], [nom.C, nom.D]]).astype(float)
+    doc = {
+        "format": FORMAT,
+        "version": VERSION,
+        "states": n,
+        "outputs": ny,
+        "inputs": nu,
+        "dt": _dt_to_json(uss.dt),
+        "names": list(uss.names),
+        "input_labels": list(nom.input_labels),
+        "output_labels": list(nom.output_labels),
+        "nominal": S0.tolist(),
+        "basis": np.asarray(uss.basis, dtype=float).tolist(),
+        "entries": None if uss.entries is None else list(uss.entries),
+    }
+    text = json.dumps(doc, allow_nan=False, indent=1)
+
+    def write(tmp):
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(text)
+
+    _atomic_write(path, ".json", write)
+
+
+def _reject_constant(token):
+    raise ValueError(f"non-finite number {token} in JSON")
+
+
+def load_json(path, cls=None):
+    """Read a model written by :func:`save_json`.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        JSON file.
+    cls : type, optional
+        Class to build (default :class:`UncertainStateSpace`).
+
+    Returns
+    -------
+    UncertainStateSpace
+        The model, bit-identical to the saved one.
+
+    Raises
+    ------
+    ValueError
+        If the file is missing or unreadable, not JSON, not this format or version,
+        or its arrays do not have the declared shapes.
+
+    Examples
+    --------
+    >>> import control, tempfile, os
+    >>> from ctrl_uncertain.uncertainty import UncertainStateSpace
+    >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.eye(2)])
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     save_json(u, os.path.join(d, "u.json"))
+    ...     v = load_json(os.path.join(d, "u.json"))
+    >>> bool(np.array_equal(v.basis, u.basis))
+    True
+    """
+    if cls is None:
+        from .uss import UncertainStateSpace as cls
+    path = Path(os.fspath(path))
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"path: cannot read {str(path)!r} ({exc})") from exc
+    try:
+        doc = json.loads(text, parse_constant=_reject_constant)
+    except ValueError as exc:  # json.JSONDecodeError is a ValueError
+        raise ValueError(f"path: {str(path)!r} is not valid JSON ({exc})") from exc
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        found = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
+        raise ValueError(f"path: {str(path)!r} is not a {FORMAT} file (format = {found!r})")
+    version = doc.get("version")
+    if isinstance(version, bool) or version != VERSION:
+        raise ValueError(
+            f"path: unsupported {FORMAT} version {version!r} (this reader: {VERSION})"
+        )
+    required = ("states", "outputs", "inputs", "dt", "names", "nominal", "basis")
+    missing = [key for key in required if key not in doc]
+    if missing:
+        raise ValueError(f"path: {str(path)!r} lacks field(s) {missing}")
+    try:
+        n, ny, nu = (int(doc[key]) for key in ("states", "outputs", "inputs"))
+        if min(n, ny, nu) < 0:
+            raise ValueError("negative dimension")
+        shape = (n + ny, n + nu)
+        S0 = np.asarray(doc["nominal"], dtype=float)
+        if S0.shape != shape:
+            raise ValueError(f"nominal has shape {S0.shape}, expected {shape}")
+        basis = np.asarray(doc["basis"], dtype=float)
+        if basis.size == 0:
+            basis = basis.reshape(0, *shape)
+        if basis.ndim != 3 or basis.shape[1:] != shape:
+            raise ValueError(
+                f"basis has shape {basis.shape}, expected (k, {shape[0]}, {shape[1]})"
+            )
+        dt = doc["dt"]
+        if not (dt is True or dt is None or isinstance(dt, (int, float))):
+            raise ValueError(f"dt = {dt!r}")
+        if isinstance(dt, float) and (not math.isfinite(dt) or dt < 0):
+            raise ValueError(f"dt = {dt!r}")
+        if isinstance(dt, (int, float)) and not isinstance(dt, bool) and dt == 0:
+            dt = 0
+        kwargs = {}
+        if "input_labels" in doc and "output_labels" in doc:
+            kwargs = {"inputs": list(doc["input_labels"]), "outputs": list(doc["output_labels"])}
+        nominal = control.StateSpace(S0[:n, :n], S0[:n, n:], S0[n:, :n], S0[n:, n:], dt, **kwargs)
+        out = cls(nominal, list(basis), names=list(doc["names"]))
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"path: {str(path)!r} has invalid content ({exc})") from exc
+    entries = doc.get("entries")
+    out.entries = None if entries is None else tuple(str(e) for e in entries)
+    return out
+
+
+def to_mat(uss, path) -> None:
+    r"""Write ``uss`` to a MATLAB ``.mat`` file (:func:`scipy.io.savemat`).
+
+    Variables: ``A0 B0 C0 D0`` (nominal), ``S`` ((n+ny) × (n+nu) × k, ``S(:,:,i)``
+    = ``S_i``), ``names`` (cell), ``blocks`` (1 × k), ``MA MB MC MD`` (the LFT
+    plant of :meth:`UncertainStateSpace.lft`), ``n ny nu dt``, ``format``,
+    ``version``.
+
+    Rebuild in MATLAB (Robust Control Toolbox), either by substitution::
+
+        s = load('u.mat');  n = double(s.n);
+        A = s.A0; B = s.B0; C = s.C0; D = s.D0;
+        for i = 1:numel(s.names)
+            d  = ureal(s.names{i}, 0, 'Range', [-1 1]);
+            Si = s.S(:, :, i);
+            A = A + d*Si(1:n, 1:n);      B = B + d*Si(1:n, n+1:end);
+            C = C + d*Si(n+1:end, 1:n);  D = D + d*Si(n+1:end, n+1:end);
+        end
+        usys = ss(A, B, C, D);           % add s.dt as 5th argument if s.dt > 0
+
+    or through the exact LFT (same model, minimal repetitions)::
+
+        Delta = [];
+        for i = 1:numel(s.names)
+            d = ureal(s.names{i}, 0, 'Range', [-1 1]);
+            Delta = blkdiag(Delta, d*eye(double(s.blocks(i))));
+        end
+        M = ss(s.MA, s.MB, s.MC, s.MD);
+        usys2 = lft(Delta, M);           % Delta closes the first sum(blocks) I/Os
+
+    Parameters
+    ----------
+    uss : UncertainStateSpace
+        Model to write.
+    path : str or os.PathLike
+        Destination file.
+
+    Raises
+    ------
+    ValueError
+        If the destination folder does not exist.
+
+    Examples
+    --------
+    >>> import control, tempfile, os
+    >>> from ctrl_uncertain.uncertainty import UncertainStateSpace
+    >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.eye(2)])
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     to_mat(u, os.path.join(d, "u.mat"))
+    """
+    from scipy.io import savemat
+
+    M, blocks = uss.lft()
+    nom = uss.nominal
+    n, ny, nu = uss.shape
+    names = np.empty(len(uss.names), dtype=object)
+    names[:] = list(uss.names)
+    dt = uss.dt
+    content = {
+        "format": FORMAT,
+        "version": float(VERSION),
+        "A0": nom.A,
+        "B0": nom.B,
+        "C0": nom.C,
+        "D0": nom.D,
+        "S": np.moveaxis(np.asarray(uss.basis, dtype=float), 0, 2),
+        "names": names,
+        "blocks": np.asarray(blocks, dtype=float).reshape(1, -1),
+        "MA": M.A,
+        "MB": M.B,
+        "MC": M.C,
+        "MD": M.D,
+        "n": float(n),
+        "ny": float(ny),
+        "nu": float(nu),
+        "dt": -1.0 if dt is True else (0.0 if dt is None else float(dt)),
+    }
+
+    def write(tmp):
+        savemat(tmp, content, oned_as="row")
+
+    _atomic_write(path, ".mat", write)

@@ -1,0 +1,665 @@
+"""Affine uncertain state-space model (paper §V, Figs. 9–10).
+
+The uncertain parameters are the entries of ``(A, B, C, D)`` of a common
+canonical modal realisation that vary across the plants of a batch, so the
+model is affine in δ::
+
+    [A B; C D](δ) = S₀ + Σ_i δ_i S_i,     ‖δ‖∞ ≤ 1,
+
+and its LFT is exact (see :mod:`ctrl_uncertain.uncertainty.lft`).
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Mapping, Sequence
+
+import control
+import numpy as np
+
+from .._validation import (
+    as_finite_array,
+    check_frequencies,
+    check_positive_int,
+    check_statespace,
+)
+from .characterize import Characterization, characterize
+from .io import load_json as _load_json
+from .io import save_json as _save_json
+from .io import to_mat as _to_mat
+from .lft import _entry_label, _fit_affine, _pack, _ranges_to_affine, _stack_realizations
+from .lft import batch_frequency_response as _batch_frequency_response
+from .lft import uss_to_lft as _uss_to_lft
+
+__all__ = ["UncertainStateSpace"]
+
+_MAX_VERTEX_PARAMS = 16
+
+
+def _unpack(S: np.ndarray, n: int, like) -> control.StateSpace:
+    """``control.StateSpace`` from ``[A B; C D]`` with the time base and labels of ``like``."""
+    return control.StateSpace(
+        S[:n, :n],
+        S[:n, n:],
+        S[n:, :n],
+        S[n:, n:],
+        like.dt,
+        inputs=list(like.input_labels),
+        outputs=list(like.output_labels),
+    )
+
+
+class UncertainStateSpace:
+    """Affine uncertain state-space model ``[A B; C D](δ) = S₀ + Σ δ_i S_i``, ‖δ‖∞ ≤ 1.
+
+    Built from a batch of plants with :meth:`from_models` (the paper's
+    methodology, eqs. 32–46), from independent ranges with :meth:`from_ranges`
+    (like MATLAB ``ureal``), or directly from a nominal system and a basis.
+
+    Parameters
+    ----------
+    nominal : control.StateSpace
+        ``S₀`` (the model at δ = 0).
+    basis : sequence of array_like, each shape (n + ny, n + nu)
+        ``S_i`` for each uncertain parameter δ_i; may be empty (a certain model).
+        They should be linearly independent for :meth:`contains` to be meaningful.
+    names : sequence of str, optional
+        Names of the δ_i (valid identifiers, unique); default ``delta1, delta2, …``.
+
+    Attributes
+    ----------
+    nominal : control.StateSpace
+        The model at δ = 0.
+    basis : numpy.ndarray, shape (k, n + ny, n + nu)
+        The ``S_i`` (read-only).
+    names : tuple of str
+        Parameter names.
+    characterization : Characterization or None
+        The :func:`characterize` result when built by :meth:`from_models`.
+    entries : tuple of str or None
+        Labels (``"A[1, 0]"``…) of the entries characterised by :meth:`from_models`.
+
+    Raises
+    ------
+    ValueError
+        If a basis matrix has the wrong shape or non-finite entries, or the names
+        are invalid.
+    TypeError
+        If ``nominal`` is not a ``control.StateSpace``.
+
+    Examples
+    --------
+    >>> import control
+    >>> nom = control.ss([[0, 1], [-4.0, -0.4]], [[0], [1.0]], [[1.0, 0]], [[0.0]])
+    >>> S1 = np.zeros((3, 3)); S1[1, 0] = -1.0          # ±1 on -ωn²
+    >>> u = UncertainStateSpace(nom, [S1], names=["wn2"])
+    >>> u(np.array([0.5])).A[1, 0]
+    np.float64(-4.5)
+    """
+
+    def __init__(self, nominal, basis, names: Sequence[str] | None = None):
+        nominal = check_statespace(nominal, "nominal")
+        n, nu, ny = nominal.nstates, nominal.ninputs, nominal.noutputs
+        shape = (n + ny, n + nu)
+        basis = list(basis)
+        if basis:
+            arr = as_finite_array(basis, "basis")
+            if arr.ndim != 3 or arr.shape[1:] != shape:
+                raise ValueError(
+                    f"basis: each matrix must have shape {shape} (n + ny, n + nu), "
+                    f"got {arr.shape[1:] if arr.ndim == 3 else arr.shape}"
+                )
+        else:
+            arr = np.zeros((0, *shape))
+        k = arr.shape[0]
+        if names is None:
+            names = [f"delta{i + 1}" for i in range(k)]
+        names = tuple(names)
+        if len(names) != k:
+            raise ValueError(f"names: expected {k} names (one per basis matrix), got {len(names)}")
+        for nm in names:
+            if not isinstance(nm, str) or not nm.isidentifier():
+                raise ValueError(f"names: {nm!r} is not a valid identifier")
+        if len(set(names)) != k:
+            raise ValueError(f"names: duplicate names in {names}")
+        arr = arr.copy()
+        arr.setflags(write=False)
+        self._S0 = _pack(nominal)
+        self._S0.setflags(write=False)
+        self._basis = arr
+        self._names = names
+        self._n, self._nu, self._ny = n, nu, ny
+        self._dt = nominal.dt
+        self._nominal_template = nominal
+        self._nominal = self._make(self._S0)
+        self.characterization: Characterization | None = None
+        self.entries: tuple[str, ...] | None = None
+
+    # ---------------------------------------------------------------- constructors
+    @classmethod
+    def from_models(
+        cls, models, n_params: int | None = None, names: Sequence[str] | None = None
+    ) -> UncertainStateSpace:
+        """Characterise a batch of plants in a common realisation (paper §V.C).
+
+        The parameter vector of plant ``j`` is the vector of entries of its
+        ``[A B; C D]`` that are structurally non-zero (eq. 33); entries that do not
+        vary are fixed, the rest are characterised by :func:`characterize`
+        (eqs. 36, 44–46) giving ``q̂ = q₀ + G δ``, scattered back into
+        ``S₀ = [A B; C D](q₀)`` and ``S_i = [A B; C D]`` pattern of ``G[:, i]``.
+
+        Parameters
+        ----------
+        models : sequence of control.StateSpace
+            At least two plants with one structure: same sizes, same structural
+            zero pattern, same time base.
+        n_params : int, optional
+            Number of uncertain parameters; ``None`` keeps every direction of
+            variation, so every given plant is contained.
+        names : sequence of str, optional
+            Names of the δ_i.
+
+        Returns
+        -------
+        UncertainStateSpace
+            With ``characterization`` and ``entries`` set.
+
+        Raises
+        ------
+        ValueError
+            If fewer than two models are given, the structures differ (the message
+            names the model and entry), nothing varies, or ``n_params`` is too large.
+        TypeError
+            If a model is not a ``control.StateSpace``.
+
+        Examples
+        --------
+        >>> import control
+        >>> ms = [control.ss([[0, 1], [-w, -0.1]], [[0], [1.0]], [[1.0, 0]], [[0.0]])
+        ...       for w in (3.0, 4.0, 5.0)]
+        >>> UncertainStateSpace.from_models(ms).n_params
+        1
+        """
+        models = list(models)
+        S, zero0 = _stack_realizations(models)
+        ref, n = models[0], models[0].nstates
+        nz = np.argwhere(~zero0)
+        V = S[:, ~zero0]  # (plants, structurally non-zero entries), eq. 33
+        ch = characterize(V, n_params)
+        S0 = np.zeros_like(S[0])
+        S0[~zero0] = ch.q0
+        basis = np.zeros((ch.n_params, *S0.shape))
+        for i in range(ch.n_params):
+            basis[i][~zero0] = ch.G[:, i]
+        out = cls(_unpack(S0, n, ref), basis, names=names)
+        out.characterization = ch
+        out.entries = tuple(_entry_label(int(r), int(c), n) for r, c in nz)
+        return out
+
+    @classmethod
+    def from_ranges(
+        cls,
+        nominal,
+        ranges: Mapping[tuple[str, int, int], tuple[float, float]],
+        names: Sequence[str] | None = None,
+    ) -> UncertainStateSpace:
+        """Independent real parameters with ranges, like MATLAB ``ureal`` (eq. 35).
+
+        Each entry ``X[i, j]`` listed in ``ranges`` becomes
+        ``mid + half · δ`` with ``mid = (lo + hi) / 2`` and ``half = (hi − lo) / 2``
+        (the scalar characterisation, eq. 36): the nominal model's value of that
+        entry is replaced by the midpoint.
+
+        Parameters
+        ----------
+        nominal : control.StateSpace
+            Model providing every other entry.
+        ranges : mapping
+            ``{(matrix, i, j): (lo, hi)}`` with ``matrix`` in ``"A", "B", "C", "D"``
+            and ``lo < hi``; the nominal value must lie in ``[lo, hi]``.
+        names : sequence of str, optional
+            One name per range (in the mapping's order); default ``A_1_0`` style.
+
+        Returns
+        -------
+        UncertainStateSpace
+            One rank-one ``S_i`` per range.
+
+        Raises
+        ------
+        ValueError
+            If a key or range is invalid, an entry is listed twice, or the nominal
+            value lies outside its range.
+
+        Examples
+        --------
+        >>> import control
+        >>> nom = control.ss([[0, 1], [-4.0, -0.4]], [[0], [1.0]], [[1.0, 0]], [[0.0]])
+        >>> u = UncertainStateSpace.from_ranges(nom, {("A", 1, 0): (-5.0, -3.0)})
+        >>> u.names, float(u(np.array([1.0])).A[1, 0])
+        (('A_1_0',), -3.0)
+        """
+        nominal = check_statespace(nominal, "nominal")
+        S0, basis, auto = _ranges_to_affine(_pack(nominal), nominal.nstates, ranges)
+        nom = _unpack(S0, nominal.nstates, nominal)
+        return cls(nom, basis, names=auto if names is None else names)
+
+    # ---------------------------------------------------------------- properties
+    @property
+    def nominal(self) -> control.StateSpace:
+        """The model at δ = 0 (``S₀``)."""
+        return self._nominal
+
+    @property
+    def basis(self) -> np.ndarray:
+        """``S_i`` stacked, shape (k, n + ny, n + nu), read-only."""
+        return self._basis
+
+    @property
+    def n_params(self) -> int:
+        """Number k of uncertain parameters δ_i."""
+        return self._basis.shape[0]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Names of the δ_i."""
+        return self._names
+
+    @property
+    def dt(self):
+        """Time base of the model (0 for continuous time)."""
+        return self._dt
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """``(nstates, noutputs, ninputs)``."""
+        return self._n, self._ny, self._nu
+
+    def __repr__(self) -> str:
+        return (
+            f"UncertainStateSpace(states={self._n}, outputs={self._ny}, inputs={self._nu}, "
+            f"params={list(self._names)})"
+        )
+
+    # ---------------------------------------------------------------- evaluation
+    def _make(self, S: np.ndarray) -> control.StateSpace:
+        return _unpack(S, self._n, self._nominal_template)
+
+    def _check_delta(self, delta, name: str, allow_outside: bool, batch: bool) -> np.ndarray:
+        k = self.n_params
+        delta = as_finite_array(delta, name)
+        if batch:
+            if delta.ndim == 1 and k > 0 and delta.size == k:
+                delta = delta[None, :]
+            if delta.ndim != 2 or delta.shape[1] != k:
+                raise ValueError(f"{name}: expected shape (N, {k}), got {delta.shape}")
+        elif delta.shape != (k,):
+            raise ValueError(f"{name}: expected {k} values (one per parameter), got {delta.shape}")
+        if not allow_outside and delta.size and np.max(np.abs(delta)) > 1.0 + 1e-12:
+            raise ValueError(
+                f"{name}: |delta| = {np.max(np.abs(delta)):.6g} > 1 lies outside the "
+                "uncertainty box; pass allow_outside=True to evaluate anyway"
+            )
+        return delta
+
+    def matrices(self, delta) -> np.ndarray:
+        """``[A B; C D](δ) = S₀ + Σ δ_i S_i`` for a batch of δ (no box check).
+
+        Parameters
+        ----------
+        delta : array_like, shape (N, k)
+            Perturbations, one row per sample.
+
+        Returns
+        -------
+        numpy.ndarray, shape (N, n + ny, n + nu)
+            Stacked system matrices.
+
+        Raises
+        ------
+        ValueError
+            If ``delta`` has the wrong shape or non-finite entries.
+
+        Examples
+        --------
+        >>> import control
+        >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.eye(2)])
+        >>> u.matrices([[0.5]])[0].tolist()
+        [[-0.5, 1.0], [1.0, 0.5]]
+        """
+        delta = self._check_delta(delta, "delta", allow_outside=True, batch=True)
+        return self._S0 + np.tensordot(delta, self._basis, axes=(1, 0))
+
+    def __call__(self, delta, allow_outside: bool = False) -> control.StateSpace:
+        """Substitute δ (like MATLAB ``usubs``): ``S₀ + Σ δ_i S_i``.
+
+        Parameters
+        ----------
+        delta : array_like, shape (k,)
+            One value per parameter, in the order of :attr:`names`.
+        allow_outside : bool, optional
+            Allow ``‖δ‖∞ > 1`` (outside the characterised set).
+
+        Returns
+        -------
+        control.StateSpace
+            The plant at δ.
+
+        Raises
+        ------
+        ValueError
+            If ``delta`` has the wrong length, is not finite, or lies outside the
+            unit box while ``allow_outside`` is False.
+
+        Examples
+        --------
+        >>> import control
+        >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.eye(2)])
+        >>> float(u([0.5]).A[0, 0])
+        -0.5
+        """
+        delta = self._check_delta(delta, "delta", allow_outside, batch=False)
+        return self._make(self._S0 + np.tensordot(delta, self._basis, axes=(0, 0)))
+
+    def sample_delta(self, n: int, seed=0) -> np.ndarray:
+        """Draw δ uniformly in the box ``[−1, 1]^k``.
+
+        Parameters
+        ----------
+        n : int
+            Number of samples.
+        seed : int, numpy.random.Generator or None, optional
+            Seed for :func:`numpy.random.default_rng`.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, k)
+            The draws; the same as those behind ``sample(n, seed)`` and
+            ``frequency_response(omega, n, seed=seed)``.
+
+        Raises
+        ------
+        ValueError
+            If ``n`` is not a positive integer or ``seed`` is not a valid seed.
+
+        Examples
+        --------
+        >>> import control
+        >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.eye(2)])
+        >>> u.sample_delta(3, seed=1).shape
+        (3, 1)
+        """
+        n = check_positive_int(n, "n")
+        try:
+            rng = np.random.default_rng(seed)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"seed: expected an int, a numpy Generator or None ({exc})") from exc
+        return rng.uniform(-1.0, 1.0, size=(n, self.n_params))
+
+    def sample(self, n: int, seed=0) -> list[control.StateSpace]:
+        """Random plants, δ uniform in the box (see :meth:`sample_delta`).
+
+        Parameters
+        ----------
+        n : int
+            Number of samples.
+        seed : int, numpy.random.Generator or None, optional
+            Seed for :func:`numpy.random.default_rng`.
+
+        Returns
+        -------
+        list of control.StateSpace
+            ``n`` plants.
+
+        Raises
+        ------
+        ValueError
+            If ``n`` is not a positive integer.
+
+        Examples
+        --------
+        >>> import control
+        >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.eye(2)])
+        >>> len(u.sample(4))
+        4
+        """
+        return [self._make(S) for S in self.matrices(self.sample_delta(n, seed))]
+
+    def vertices(self) -> list[control.StateSpace]:
+        """The ``2^k`` plants at the corners of the box.
+
+        Returns
+        -------
+        list of control.StateSpace
+            In :func:`itertools.product` order of ``(-1, +1)`` per parameter (the
+            last parameter varies fastest).
+
+        Raises
+        ------
+        ValueError
+            If ``k > 16`` (more than 65,536 vertices).
+
+        Examples
+        --------
+        >>> import control
+        >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.eye(2), np.ones((2, 2))])
+        >>> len(u.vertices())
+        4
+        """
+        k = self.n_params
+        if k > _MAX_VERTEX_PARAMS:
+            raise ValueError(
+                f"vertices: {k} parameters give 2**{k} vertices; refused above "
+                f"{_MAX_VERTEX_PARAMS} parameters (use sample() or fewer n_params)"
+            )
+        corners = np.array(list(itertools.product((-1.0, 1.0), repeat=k))).reshape(-1, k)
+        return [self._make(S) for S in self.matrices(corners)]
+
+    def fit_delta(self, sys) -> tuple[np.ndarray, float]:
+        """Least-squares δ such that ``S₀ + Σ δ_i S_i ≈ [A B; C D]`` of ``sys``.
+
+        Entries are weighted by their scale ``max(|S₀|, Σ_i |S_i|)`` (structural
+        zeros by the largest scale of their matrix), so parameters of very
+        different magnitudes count alike.
+
+        Parameters
+        ----------
+        sys : control.StateSpace
+            Plant in the same realisation (same state coordinates).
+
+        Returns
+        -------
+        delta : numpy.ndarray, shape (k,)
+            Least-squares perturbation.
+        residual : float
+            Largest scaled residual of an entry.
+
+        Raises
+        ------
+        ValueError
+            If ``sys`` has other dimensions or another time base.
+        TypeError
+            If ``sys`` is not a ``control.StateSpace``.
+
+        Examples
+        --------
+        >>> import control
+        >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.eye(2)])
+        >>> d, res = u.fit_delta(u([0.25]))
+        >>> round(float(d[0]), 12), res < 1e-12
+        (0.25, True)
+        """
+        sys = check_statespace(sys, "sys")
+        dims = (sys.nstates, sys.noutputs, sys.ninputs)
+        if dims != self.shape:
+            raise ValueError(f"sys: (states, outputs, inputs) = {dims} differ from {self.shape}")
+        if sys.dt != self._dt:
+            raise ValueError(f"sys: dt = {sys.dt} differs from the model's dt = {self._dt}")
+        return _fit_affine(self._S0, self._basis, _pack(sys), self._n)
+
+    def contains(self, sys, tol: float = 1e-6) -> bool:
+        """Is ``sys = uss(δ)`` for some ``‖δ‖∞ ≤ 1 + tol``?
+
+        Solves the affine least-squares problem of :meth:`fit_delta` and checks
+        that the scaled residual is at most ``tol`` and that δ lies in the box
+        enlarged by ``tol``.  ``sys`` must be in the same realisation.
+
+        Parameters
+        ----------
+        sys : control.StateSpace
+            Candidate plant.
+        tol : float, optional
+            Tolerance on the residual and on the box.
+
+        Returns
+        -------
+        bool
+            Whether ``sys`` is contained.
+
+        Raises
+        ------
+        ValueError
+            If ``tol`` is negative or ``sys`` does not match the model's structure.
+        TypeError
+            If ``sys`` is not a ``control.StateSpace``.
+
+        Examples
+        --------
+        >>> import control
+        >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.eye(2)])
+        >>> u.contains(u([0.9])), u.contains(u([1.5], allow_outside=True))
+        (True, False)
+        """
+        if not np.isfinite(tol) or tol < 0:
+            raise ValueError(f"tol: must be a non-negative finite number, got {tol}")
+        delta, resid = self.fit_delta(sys)
+        inside = not delta.size or float(np.max(np.abs(delta))) <= 1.0 + tol
+        return bool(resid <= tol and inside)
+
+    # ---------------------------------------------------------------- frequency response
+    def frequency_response(self, omega, n: int | None = None, delta=None, seed=0) -> np.ndarray:
+        """Frequency responses of many samples at once, shape (N, ny, nu, L).
+
+        Vectorised over samples and frequencies by
+        :func:`~ctrl_uncertain.uncertainty.lft.batch_frequency_response`: closed-form
+        2×2 resolvents of the modal blocks in real arithmetic, ``matmul`` in chunks
+        of 16 samples (batched :func:`numpy.linalg.solve` for other structures).
+
+        Parameters
+        ----------
+        omega : array_like, shape (L,)
+            Frequencies in rad/s, positive and increasing.
+        n : int, optional
+            Number of random samples (δ from :meth:`sample_delta` with ``seed``).
+        delta : array_like, shape (N, k), optional
+            Explicit perturbations (any magnitude); excludes ``n``.  If neither
+            ``n`` nor ``delta`` is given, the nominal response, N = 1.
+        seed : int, numpy.random.Generator or None, optional
+            Seed for the random samples.
+
+        Returns
+        -------
+        numpy.ndarray, complex, shape (N, ny, nu, L)
+            ``frf[s, i, j, l]`` as in python-control's ``frdata`` with a sample axis.
+
+        Raises
+        ------
+        ValueError
+            If ``omega`` is invalid, both ``n`` and ``delta`` are given, ``delta``
+            has the wrong shape, or a frequency hits a pole.
+
+        Examples
+        --------
+        >>> import control
+        >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.eye(2)])
+        >>> u.frequency_response([1.0, 10.0], n=5).shape
+        (5, 1, 1, 2)
+        """
+        omega = check_frequencies(omega, "omega")
+        if n is not None and delta is not None:
+            raise ValueError("n, delta: give either a number of samples or explicit delta")
+        if delta is not None:
+            delta = self._check_delta(delta, "delta", allow_outside=True, batch=True)
+        elif n is not None:
+            delta = self.sample_delta(n, seed)
+        else:
+            delta = np.zeros((1, self.n_params))
+        n = self._n
+        pattern = (self._S0[:n, :n] != 0) | np.any(self._basis[:, :n, :n] != 0, axis=0)
+        return _batch_frequency_response(self.matrices(delta), n, omega, self._dt, pattern)
+
+    # ---------------------------------------------------------------- delegates
+    def bode_plot(self, n: int = 100, omega=None, seed=0, data=None, ax=None):
+        """Bode magnitude of ``n`` random samples over the nominal (Figs. 9–10).
+
+        Delegates to :func:`ctrl_uncertain.plotting.uncertainty.plot_uncertain_bode`.
+
+        Parameters
+        ----------
+        n : int, optional
+            Number of random samples.
+        omega : array_like, optional
+            Frequencies in rad/s; default from the model's modes (or the data).
+        seed : int, numpy.random.Generator or None, optional
+            Seed for the samples.
+        data : tuple (omega, frf), optional
+            Measured data to overlay: ``omega`` (L,) rad/s and ``frf`` of shape
+            (P, ny, nu, L) or (ny, nu, L).
+        ax : matplotlib Axes or array of Axes, optional
+            ``ny × nu`` axes to draw on.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+            The figure (x axis in Hz).
+
+        Raises
+        ------
+        ValueError
+            If ``n``, ``omega`` or ``data`` are invalid.
+
+        Examples
+        --------
+        >>> import control
+        >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.eye(2) * 0.1])
+        >>> fig = u.bode_plot(n=5)
+        """
+        from ..plotting.uncertainty import plot_uncertain_bode
+
+        return plot_uncertain_bode(self, n=n, omega=omega, seed=seed, data=data, ax=ax)
+
+    # exact LFT and file I/O live in lft.py / io.py; bound here as methods
+    lft = _uss_to_lft
+    save = _save_json
+    to_mat = _to_mat
+
+    @classmethod
+    def load(cls, path) -> UncertainStateSpace:
+        """Read a model written by :meth:`save` (see :func:`.io.load_json`).
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            JSON file.
+
+        Returns
+        -------
+        UncertainStateSpace
+            The model, bit-identical to the saved one.
+
+        Raises
+        ------
+        ValueError
+            If the file is missing, corrupt, of another format or version.
+
+        Examples
+        --------
+        >>> import control, tempfile, os
+        >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.eye(2)])
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     u.save(os.path.join(d, "u.json"))
+        ...     v = UncertainStateSpace.load(os.path.join(d, "u.json"))
+        >>> v.names
+        ('delta1',)
+        """
+        return _load_json(path, cls)
