@@ -1,0 +1,276 @@
+"""Identified modal models and their state-space form (paper eqs. 1, 6).
+
+A :class:`ModalModel` is one plant's list of :class:`Mode` objects plus a
+feedthrough; :meth:`ModalModel.to_statespace` gives the canonical modal
+realization of DESIGN.md as a :class:`ModalStateSpace`, a
+:class:`control.StateSpace` that also carries the modes.
+
+With data fusion a mode seen on several channels is one 2x2 block whose B row
+holds each channel's modal constant; without fusion the same physical mode is
+one block per channel (the paper's 16 states become 10 with fusion, §III.A).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import control
+import numpy as np
+
+from .._modal import modal_frequency_response, modal_statespace
+
+__all__ = ["Mode", "NuisanceTerm", "ModalModel", "ModalStateSpace"]
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One identified mode, ``residues / (s² + 2ζωn s + ωn²)`` (eq. 1 with η = 2ζ).
+
+    Parameters
+    ----------
+    name : str
+        Mode name (from its :class:`~ctrl_uncertain.modal.spec.ModeSpec`; without
+        fusion a per-channel suffix ``[output/input]`` is added).
+    wn : float
+        Natural frequency, rad/s (0 for a rigid-body mode).
+    zeta : float
+        Damping ratio ζ = η/2 (0 for a rigid-body mode).
+    residues : ndarray, shape (ny, nu)
+        Modal constants b0 per channel, 0 where the mode is absent.
+    kind : {"resonant", "rigid"}
+        Mode type.
+    diagnostics : dict
+        Per-channel circle-fit diagnostics (arc span, residual, points used, ...).
+    """
+
+    name: str
+    wn: float
+    zeta: float
+    residues: np.ndarray
+    kind: str = "resonant"
+    diagnostics: dict = field(default_factory=dict, compare=False)
+
+    @property
+    def eta(self) -> float:
+        """Loss factor η = 2ζ of eq. 1."""
+        return 2.0 * self.zeta
+
+
+@dataclass(frozen=True)
+class NuisanceTerm:
+    """A second-order term that stands in for modes outside the mode table.
+
+    ``(a s + b) / (s² + 2ζωn s + ωn²)`` on one channel. Used while fitting so
+    that out-of-band modes do not bias the listed ones (notes/findings.md); not
+    part of the exported model.
+
+    Parameters
+    ----------
+    channel : tuple of int
+        (output, input) index.
+    wn : float
+        Natural frequency, rad/s.
+    zeta : float
+        Damping ratio.
+    numerator : tuple of float
+        ``(a, b)``.
+    """
+
+    channel: tuple[int, int]
+    wn: float
+    zeta: float
+    numerator: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class ModalModel:
+    """The identified modal model of one plant (eqs. 1, 6).
+
+    Parameters
+    ----------
+    modes : tuple of Mode
+        Modes in state order.
+    feedthrough : ndarray, shape (ny, nu)
+        Constant term D (the in-band residual of the modes not listed).
+    inputs, outputs : tuple of str
+        Channel names.
+    name : str, optional
+        Plant name.
+    nuisance : tuple of NuisanceTerm, optional
+        Terms used only while fitting.
+    """
+
+    modes: tuple[Mode, ...]
+    feedthrough: np.ndarray
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    name: str = ""
+    nuisance: tuple[NuisanceTerm, ...] = ()
+
+    def mode(self, name: str) -> Mode:
+        """The mode called ``name``.
+
+        Parameters
+        ----------
+        name : str
+            Mode name.
+
+        Returns
+        -------
+        Mode
+            The mode.
+        """
+        for m in self.modes:
+            if m.name == name:
+                return m
+        raise ValueError(f"name: no mode {name!r}; modes are {[m.name for m in self.modes]}")
+
+    @property
+    def n_states(self) -> int:
+        """Number of states of :meth:`to_statespace`."""
+        return self.to_statespace().nstates
+
+    def frequency_response(self, omega, *, nuisance: bool = False) -> np.ndarray:
+        """Response of the model at ``omega`` (rad/s).
+
+        Parameters
+        ----------
+        omega : array_like, shape (L,)
+            Frequencies in rad/s.
+        nuisance : bool, optional
+            Include the fitting-only nuisance terms.
+
+        Returns
+        -------
+        ndarray, shape (ny, nu, L)
+            Complex response.
+        """
+        omega = np.asarray(omega, dtype=float)
+        s = 1j * omega
+        wn = np.array([m.wn for m in self.modes])
+        zeta = np.array([m.zeta for m in self.modes])
+        res = np.array([m.residues for m in self.modes]).reshape(
+            len(self.modes), len(self.outputs), len(self.inputs)
+        )
+        response = modal_frequency_response(s, wn, zeta, res, self.feedthrough)
+        if nuisance:
+            for term in self.nuisance:
+                a, b = term.numerator
+                den = s**2 + 2 * term.zeta * term.wn * s + term.wn**2
+                response[term.channel] += (a * s + b) / den
+        return response
+
+    def to_statespace(self) -> ModalStateSpace:
+        """Canonical modal realization (DESIGN.md; eq. 6), one block per mode.
+
+        Returns
+        -------
+        ModalStateSpace
+            ``G(s) = C (sI − A)⁻¹ B + D`` with the modes attached.
+        """
+        return ModalStateSpace.from_model(self)
+
+    def parameters(self) -> tuple[list[str], np.ndarray]:
+        """Names and values of the modal parameters of this plant.
+
+        Returns
+        -------
+        names : list of str
+            ``"<mode>.wn"``, ``"<mode>.zeta"``, ``"<mode>.b0[<out>/<in>]"`` and
+            ``"D[<out>/<in>]"`` for every present parameter.
+        values : ndarray
+            The values in the same order.
+        """
+        names, values = [], []
+        for m in self.modes:
+            if m.kind == "resonant":
+                names += [f"{m.name}.wn", f"{m.name}.zeta"]
+                values += [m.wn, m.zeta]
+            for i, j in zip(*np.nonzero(m.residues), strict=True):
+                names.append(f"{m.name}.b0[{self.outputs[i]}/{self.inputs[j]}]")
+                values.append(m.residues[i, j])
+        for i, out in enumerate(self.outputs):
+            for j, inp in enumerate(self.inputs):
+                names.append(f"D[{out}/{inp}]")
+                values.append(self.feedthrough[i, j])
+        return names, np.array(values, dtype=float)
+
+
+class ModalStateSpace(control.StateSpace):
+    """A :class:`control.StateSpace` in canonical modal form that carries its modes.
+
+    Built by :meth:`from_model` or :meth:`from_frd`; arithmetic on it returns plain
+    :class:`control.StateSpace` objects, as python-control's operators do.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        State-space matrices in canonical modal form.
+    modes : sequence of Mode
+        The modes, in block order.
+    **kwargs
+        Passed to :class:`control.StateSpace` (``inputs``, ``outputs``, ``name``).
+    """
+
+    def __init__(self, A, B, C, D, modes=(), **kwargs):  # noqa: N803 - control naming
+        super().__init__(A, B, C, D, **kwargs)
+        self.modes = tuple(modes)
+
+    @classmethod
+    def from_model(cls, model: ModalModel) -> ModalStateSpace:
+        """Realize a :class:`ModalModel` (eq. 6).
+
+        Parameters
+        ----------
+        model : ModalModel
+            Identified model of one plant.
+
+        Returns
+        -------
+        ModalStateSpace
+            The canonical realization.
+        """
+        ny, nu = len(model.outputs), len(model.inputs)
+        wn = np.array([m.wn for m in model.modes])
+        zeta = np.array([m.zeta for m in model.modes])
+        res = np.array([m.residues for m in model.modes]).reshape(len(model.modes), ny, nu)
+        sys = modal_statespace(wn, zeta, res, model.feedthrough)
+        kwargs = {"inputs": list(model.inputs), "outputs": list(model.outputs)}
+        if model.name:
+            kwargs["name"] = model.name
+        return cls(sys.A, sys.B, sys.C, sys.D, modes=model.modes, **kwargs)
+
+    @classmethod
+    def from_frd(cls, data, modes, fuse: bool = True, polish: bool = True) -> ModalStateSpace:
+        """Identify one plant's modal model from its FRF and realize it.
+
+        Parameters
+        ----------
+        data : control.FrequencyResponseData or FRFBatch
+            One plant's response (a batch must hold exactly one plant).
+        modes : sequence of ModeSpec
+            The modes to identify.
+        fuse : bool, optional
+            Fuse modes listed on several channels (eqs. 7–10).
+        polish : bool, optional
+            Joint least-squares polish after the circle fit.
+
+        Returns
+        -------
+        ModalStateSpace
+            The identified model.
+
+        Raises
+        ------
+        ValueError
+            If ``data`` holds more than one plant or the modes are invalid.
+        """
+        from ..frf import FRFBatch
+        from .fit import fit_modal
+
+        if isinstance(data, control.FrequencyResponseData):
+            data = FRFBatch.from_frd([data])
+        if not isinstance(data, FRFBatch) or data.n_plants != 1:
+            raise ValueError("data: expected a FrequencyResponseData or a one-plant FRFBatch")
+        fit = fit_modal(data, modes, fuse=fuse, polish=polish, progress=False)
+        return fit.models[0].to_statespace()

@@ -1,0 +1,266 @@
+"""Joint least-squares polish of all modes of one plant (beyond the paper).
+
+The circle fit is a local, one-mode-at-a-time estimator: its errors are biases
+from the modes next to each band and from modes outside the data
+(notes/findings.md). The polish fits every listed mode at once,
+
+    F_ij(jω) ≈ Σ_k b_ij,k / (s² + 2ζ_k ωn_k s + ωn_k²) + Σ_n (a_n s + c_n) / d_n(s) + D_ij,
+
+weighted by 1/|F| (the noise is relative, so this is close to maximum
+likelihood), started from the circle-fit values. The nonlinear unknowns are the
+ωn and ζ of the listed modes (shared across channels when fused) and of a few
+nuisance pole pairs per channel standing in for unlisted modes (the nominal
+fit's extra poles, and pairs above the band); the modal constants, the nuisance
+numerators and D enter linearly and are eliminated by variable projection
+(Golub & Pereyra): for given poles they are the weighted linear least-squares
+solution, so the optimiser only sees the pole parameters.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.optimize
+
+__all__ = ["ModeGroup", "PolishResult", "polish_plant"]
+
+
+@dataclass(frozen=True)
+class ModeGroup:
+    """One set of poles shared by some channels.
+
+    Parameters
+    ----------
+    channels : tuple of (int, int)
+        (output, input) indices where the term appears.
+    wn : float
+        Starting natural frequency, rad/s (0 for rigid).
+    zeta : float
+        Starting damping ratio (0 for rigid).
+    kind : {"resonant", "rigid", "nuisance"}
+        A listed mode (``b/den``), a rigid body (``b/s²``) or a nuisance pair
+        (``(a s + b)/den``).
+    """
+
+    channels: tuple[tuple[int, int], ...]
+    wn: float
+    zeta: float
+    kind: str = "resonant"
+
+
+@dataclass(frozen=True)
+class PolishResult:
+    """Outcome of :func:`polish_plant`.
+
+    Parameters
+    ----------
+    wn, zeta : ndarray, shape (n_groups,)
+        Final poles of every group (0 for rigid groups).
+    coefficients : list of dict
+        Per group, channel → coefficients (``b`` for modes, ``(a, b)`` for nuisance).
+    feedthrough : ndarray, shape (ny, nu)
+        Fitted constant per channel (0 where no channel is fitted).
+    cost : float
+        Final weighted sum of squares.
+    initial_cost : float
+        Weighted sum of squares at the start.
+    n_evaluations : int
+        Residual evaluations used.
+    """
+
+    wn: np.ndarray
+    zeta: np.ndarray
+    coefficients: list
+    feedthrough: np.ndarray
+    cost: float
+    initial_cost: float
+    n_evaluations: int
+
+
+class _Problem:
+    """Variable-projection residual of the joint fit (all frequencies at once)."""
+
+    def __init__(self, omega, frf, groups, channels):
+        self.scale = float(omega[-1])  # s/ω_max keeps every column O(1)
+        self.s = 1j * omega / self.scale
+        self.groups = list(groups)
+        self.channels = list(channels)
+        self.data = {c: frf[c] for c in self.channels}
+        self.weight = {c: 1.0 / np.maximum(np.abs(frf[c]), np.finfo(float).tiny) for c in channels}
+        self.free = [k for k, g in enumerate(self.groups) if g.kind != "rigid"]
+        self.last = None
+
+    def pack(self):
+        wn = np.array([self.groups[k].wn for k in self.free]) / self.scale
+        zeta = np.array([self.groups[k].zeta for k in self.free])
+        return np.concatenate([np.log(wn), np.log(zeta)])
+
+    def unpack(self, x):
+        n = len(self.free)
+        wn = np.zeros(len(self.groups))
+        zeta = np.zeros(len(self.groups))
+        wn[self.free] = np.exp(x[:n])
+        zeta[self.free] = np.exp(x[n:])
+        return wn, zeta
+
+    def _evaluate(self, x):
+        """Projected residual and Kaufman's variable-projection Jacobian at ``x``."""
+        if self.last is not None and np.array_equal(self.last[0], x):
+            return self.last
+        wn, zeta = self.unpack(x)
+        s = self.s
+        den = s[None] ** 2 + 2 * (zeta * wn)[:, None] * s[None] + (wn**2)[:, None]
+        inv_den = 1.0 / den
+        # with u = log ωn, v = log ζ: ∂den/∂u = 2ζωn s + 2ωn², ∂den/∂v = 2ζωn s
+        d_den = {
+            "u": 2 * (zeta * wn)[:, None] * s[None] + 2 * (wn**2)[:, None],
+            "v": 2 * (zeta * wn)[:, None] * s[None],
+        }
+        n_free = len(self.free)
+        position = {k: i for i, k in enumerate(self.free)}
+        residuals, jacobians, solutions = [], [], {}
+        for c in self.channels:
+            cols, parts = [], []
+            for k, g in enumerate(self.groups):
+                if c not in g.channels:
+                    continue
+                if g.kind == "rigid":
+                    cols.append(1.0 / s**2)
+                    parts.append((k, "b"))
+                    continue
+                cols.append(inv_den[k])
+                parts.append((k, "b"))
+                if g.kind == "nuisance":
+                    cols.append(s * inv_den[k])
+                    parts.append((k, "a"))
+            w = self.weight[c]
+            basis = np.column_stack(cols + [np.ones_like(s)]) * w[:, None]
+            rows = np.concatenate([basis.real, basis.imag])
+            rhs = self.data[c] * w
+            rhs = np.concatenate([rhs.real, rhs.imag])
+            norms = np.linalg.norm(rows, axis=0)
+            norms[norms == 0] = 1.0
+            q, r = np.linalg.qr(rows / norms)
+            coef = np.linalg.solve(r, q.T @ rhs) / norms
+            residual = rows @ coef - rhs
+            # Kaufman (1975): J_k ≈ P⊥ (∂Φ/∂θ_k) c, with P⊥ = I − Q Qᵀ
+            jac = np.zeros((rows.shape[0], 2 * n_free))
+            for (k, part), value in zip(parts, coef[:-1], strict=True):
+                if k not in position:
+                    continue
+                num = 1.0 if part == "b" else s
+                for offset, key in ((0, "u"), (n_free, "v")):
+                    dcol = -value * num * d_den[key][k] * inv_den[k] ** 2 * w
+                    jac[:, offset + position[k]] += np.concatenate([dcol.real, dcol.imag])
+            jac -= q @ (q.T @ jac)
+            residuals.append(residual)
+            jacobians.append(jac)
+            solutions[c] = (parts, coef)
+        self.last = (
+            x.copy(),
+            np.concatenate(residuals),
+            np.vstack(jacobians),
+            wn,
+            zeta,
+            solutions,
+        )
+        return self.last
+
+    def residual(self, x):
+        return self._evaluate(x)[1]
+
+    def jacobian(self, x):
+        return self._evaluate(x)[2]
+
+    def result(self, x, cost, initial_cost, nfev):
+        _, _, _, wn, zeta, solutions = self._evaluate(x)
+        ny = 1 + max(c[0] for c in self.channels)
+        nu = 1 + max(c[1] for c in self.channels)
+        coefficients = [dict() for _ in self.groups]
+        feedthrough = np.zeros((ny, nu))
+        sc = self.scale
+        for c, (parts, coef) in solutions.items():
+            for (k, part), value in zip(parts, coef[:-1], strict=True):
+                # undo s̃ = s/ω_s: b/(s̃² + …) = ω_s² b/(s² + …); a s̃/(…) = ω_s a s/(…)
+                factor = sc**2 if part == "b" else sc
+                if self.groups[k].kind == "nuisance":
+                    a, b = coefficients[k].get(c, (0.0, 0.0))
+                    coefficients[k][c] = (
+                        (value * factor, b) if part == "a" else (a, value * factor)
+                    )
+                else:
+                    coefficients[k][c] = value * factor
+            feedthrough[c] = coef[-1]
+        return PolishResult(wn * sc, zeta, coefficients, feedthrough, cost, initial_cost, nfev)
+
+
+def polish_plant(
+    omega,
+    frf,
+    groups: Sequence[ModeGroup],
+    *,
+    channels=None,
+    max_nfev: int | None = None,
+    xtol: float = 1e-12,
+) -> PolishResult:
+    """Joint weighted least-squares fit of every mode of one plant (variable projection).
+
+    Parameters
+    ----------
+    omega : ndarray, shape (L,)
+        Frequencies, rad/s.
+    frf : ndarray, shape (ny, nu, L)
+        Measured response of one plant.
+    groups : sequence of ModeGroup
+        Listed modes, rigid-body terms and nuisance pairs with starting values.
+    channels : sequence of (int, int), optional
+        Channels to fit (default: every channel used by a group).
+    max_nfev : int, optional
+        Limit on residual evaluations (default scipy's).
+    xtol : float, optional
+        Relative step tolerance of the optimiser.
+
+    Returns
+    -------
+    PolishResult
+        Final poles, linear coefficients, feedthrough and costs.
+
+    Raises
+    ------
+    ValueError
+        If a group has no channel or a starting pole is not positive.
+    """
+    groups = list(groups)
+    for k, g in enumerate(groups):
+        if not g.channels:
+            raise ValueError(f"groups[{k}]: a group needs at least one channel")
+        if g.kind != "rigid" and not (g.wn > 0 and g.zeta > 0):
+            raise ValueError(f"groups[{k}]: starting wn and zeta must be positive")
+    if channels is None:
+        channels = sorted({c for g in groups for c in g.channels})
+    problem = _Problem(np.asarray(omega, float), np.asarray(frf), groups, channels)
+    x0 = problem.pack()
+    r0 = problem.residual(x0)
+    initial_cost = float(r0 @ r0)
+    if x0.size == 0:
+        return problem.result(x0, initial_cost, initial_cost, 1)
+    n = len(problem.free)
+    # listed modes may move ±30 % in ωn; damping between 1e-5 and 2 (nuisance may be overdamped)
+    lower = np.concatenate([x0[:n] - 0.3, np.full(n, np.log(1e-5))])
+    upper = np.concatenate([x0[:n] + 0.3, np.full(n, np.log(2.0))])
+    x0 = np.clip(x0, lower + 1e-9, upper - 1e-9)
+    sol = scipy.optimize.least_squares(
+        problem.residual,
+        x0,
+        jac=problem.jacobian,
+        bounds=(lower, upper),
+        method="trf",
+        x_scale="jac",
+        xtol=xtol,
+        ftol=1e-12,
+        gtol=1e-12,
+        max_nfev=max_nfev,
+    )
+    return problem.result(sol.x, float(2 * sol.cost), initial_cost, int(sol.nfev))
