@@ -3,11 +3,75 @@
 From a batch of measured frequency responses of nominally identical plants to a
 low-order state-space model with a small, minimally conservative set of real
 uncertain parameters, ready for robust H2 synthesis (python-control companion).
+Equation numbers in docstrings refer to the reference paper (see README).
 """
 
 from . import datasets
 from .frf import FRFBatch
+from .h2 import h2_norm
+from .modal import (
+    ModalFit,
+    ModalModel,
+    ModalStateSpace,
+    Mode,
+    ModeSpec,
+    check_modes,
+    fit_modal,
+    load_modes,
+    modes_table,
+    save_modes,
+    suggest_modes,
+)
+from .nominal import NominalFit, fit_nominal
+from .reduce import balanced_truncation, hankel_singular_values, modal_form
+from .refine import RefinementResult, h2_cost, refine_h2, refine_pointwise
+from .uncertainty import (
+    Characterization,
+    DimensionReduction,
+    ScalarCharacterization,
+    UncertainStateSpace,
+    VectorialCharacterization,
+    characterize,
+    lft,
+    reduce_dimension,
+    scalar_characterization,
+    vectorial_characterization,
+)
 
 __version__ = "0.1.0"
 
-__all__ = ["FRFBatch", "datasets"]
+__all__ = [
+    "Characterization",
+    "DimensionReduction",
+    "FRFBatch",
+    "ModalFit",
+    "ModalModel",
+    "ModalStateSpace",
+    "Mode",
+    "ModeSpec",
+    "NominalFit",
+    "RefinementResult",
+    "ScalarCharacterization",
+    "UncertainStateSpace",
+    "VectorialCharacterization",
+    "balanced_truncation",
+    "characterize",
+    "check_modes",
+    "datasets",
+    "fit_modal",
+    "fit_nominal",
+    "h2_cost",
+    "h2_norm",
+    "hankel_singular_values",
+    "lft",
+    "load_modes",
+    "modal_form",
+    "modes_table",
+    "reduce_dimension",
+    "refine_h2",
+    "refine_pointwise",
+    "save_modes",
+    "scalar_characterization",
+    "suggest_modes",
+    "vectorial_characterization",
+]
