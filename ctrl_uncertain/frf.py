@@ -391,6 +391,43 @@ class FRFBatch:
             plants=plants,
         )
 
+    @classmethod
+    def concat(cls, batches: Iterable[FRFBatch]) -> FRFBatch:
+        """Join batches measured on the same grid and channels into one.
+
+        Parameters
+        ----------
+        batches : iterable of FRFBatch
+            Batches with identical frequencies and channel names; plant names must
+            stay unique.
+
+        Returns
+        -------
+        FRFBatch
+            All plants, in the given order.
+
+        Raises
+        ------
+        ValueError
+            If the list is empty or the grids or channels differ.
+        """
+        batches = list(batches)
+        if not batches:
+            raise ValueError("batches: need at least one FRFBatch")
+        first = batches[0]
+        for k, b in enumerate(batches[1:], start=1):
+            if not np.array_equal(b.omega, first.omega):
+                raise ValueError(f"batches[{k}]: frequency grid differs from batches[0]")
+            if (b.inputs, b.outputs) != (first.inputs, first.outputs):
+                raise ValueError(f"batches[{k}]: channels differ from batches[0]")
+        return cls(
+            first.omega,
+            np.concatenate([b.frf for b in batches]),
+            inputs=first.inputs,
+            outputs=first.outputs,
+            plants=[name for b in batches for name in b.plants],
+        )
+
     # ------------------------------------------------------------------ I/O
     def save(self, path: str | PathLike, *, format: str | None = None) -> None:  # noqa: A002
         """Write the batch to a file, atomically (temp file, then rename).

@@ -85,6 +85,9 @@ def atomic_write(path: str | PathLike, mode: str = "wb"):
         newline = "" if "b" not in mode else None
         with os.fdopen(fd, mode, newline=newline) as handle:
             yield handle, tmp
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o666 & ~mask)  # mkstemp makes 0600; give the file normal permissions
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

@@ -5,8 +5,9 @@ which of them are shared by several FRFs, so that data fusion gives them one com
 ζ (§III.A). A :class:`ModeSpec` records both for one mode: a frequency band (rad/s) that
 must hold the mode's peak for *every* plant of the batch (``notes/findings.md``, "Across a
 batch"), and the (output, input) channels in which the mode is seen. :func:`check_modes`
-validates a list of them against a batch before any fit; :func:`suggest_modes` proposes a
-first draft from the data; :func:`load_modes` / :func:`save_modes` read and write it.
+validates a list of them against a batch before any fit; :func:`load_modes` /
+:func:`save_modes` read and write it, :func:`modes_table` prints it. A first draft is
+proposed from the data by :func:`~ctrl_uncertain.modal.suggest.suggest_modes`.
 
 Mode file layout (TOML)::
 
@@ -34,14 +35,11 @@ import math
 import os
 import sys
 import tempfile
-import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.ndimage import uniform_filter1d
-from scipy.signal import find_peaks
 
 from .._validation import check_positive_int
 from ..frf import FRFBatch
@@ -51,17 +49,12 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
-__all__ = ["ModeSpec", "check_modes", "load_modes", "save_modes", "suggest_modes", "modes_table"]
+__all__ = ["ModeSpec", "check_modes", "load_modes", "save_modes", "modes_table"]
 
 _TWO_PI = 2.0 * np.pi
 _KINDS = ("resonant", "rigid")
 _UNITS = {"hz": _TWO_PI, "rad/s": 1.0}
 _MODE_KEYS = ("name", "band", "channels", "kind")
-_SMOOTH = 0.003  # relative width of the light moving-average smoothing (log frequency)
-_WINDOW = 0.15  # prominence is measured against the trend within ±15 % of the peak
-_HALF_WIDTHS = 2.0  # a plant's band: its peak ± this many half-power half-widths
-_SECONDARY = 1.0 / 3.0  # fraction of `prominence` confirming a mode in another channel
-_BASES = ("left_bases", "right_bases", "prominences")
 
 
 def _is_index(value) -> bool:
@@ -497,253 +490,3 @@ def modes_table(modes: Iterable[ModeSpec]) -> str:
     return "\n".join(
         "  ".join(r[c].ljust(widths[c]) for c in range(3)) + "  " + r[3] for r in rows
     )
-
-
-# --------------------------------------------------------------------------- suggestions
-def _log_curves(batch: FRFBatch, chans) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """dB magnitudes ``(P, C, L)``, and the same lightly smoothed on an even log-ω grid ``u``
-    about as fine as the data's finest step (at most 4x as many points)."""
-    logw = np.log(batch.omega)
-    n = np.clip(np.ceil((logw[-1] - logw[0]) / np.diff(logw).min()) + 1, logw.size, 4 * logw.size)
-    u = np.linspace(logw[0], logw[-1], int(n))
-    mag = np.abs(np.stack([batch.frf[:, i, j] for i, j in chans], axis=1))
-    mag_db = 20.0 * np.log10(np.maximum(mag, 1e-300))
-    idx = np.clip(np.searchsorted(logw, u, side="right") - 1, 0, logw.size - 2)
-    t = (u - logw[idx]) / (logw[idx + 1] - logw[idx])
-    curves = mag_db[..., idx] * (1.0 - t) + mag_db[..., idx + 1] * t
-    width = max(1, int(round(_SMOOTH / (u[1] - u[0]))) | 1)
-    return mag_db, u, uniform_filter1d(curves, width, axis=-1, mode="nearest")
-
-
-def _plant_peaks(curves: np.ndarray, a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
-    """Each plant's peak index in ``[a, b]`` and its half-power half-width (grid steps)."""
-    seg = curves[:, a : b + 1]
-    pos = np.arange(a, b + 1)
-    ip = a + np.argmax(seg, axis=1)
-    below = seg < (seg.max(axis=1) - 10.0 * np.log10(2.0))[:, None]
-    left = np.where(below & (pos < ip[:, None]), pos, -1).max(axis=1)
-    right = np.where(below & (pos > ip[:, None]), pos, b + 1).min(axis=1)
-    has_l, has_r = left >= 0, right <= b
-    dl, dr = (ip - left).astype(float), (right - ip).astype(float)
-    h = np.where(has_l & has_r, 0.5 * (dl + dr), np.where(has_l, dl, dr))
-    h = np.where(has_l | has_r, h, 0.25 * (b - a))
-    return ip, np.maximum(h, 2.0)
-
-
-def _names(batch: FRFBatch, chans, which) -> list[tuple[str, str]]:
-    return [(batch.outputs[chans[c][0]], batch.inputs[chans[c][1]]) for c in sorted(which)]
-
-
-def _low_slope(omega: np.ndarray, mag_db: np.ndarray, w_hi: float) -> tuple[float, float]:
-    """Slope (dB/decade) of ``mag_db`` below ``w_hi`` and the top of the range where it
-    stays within 1 dB of that line; slope NaN if too few points or not a straight line."""
-    sel = omega <= w_hi
-    if np.count_nonzero(sel) < 5 or omega[sel][-1] < 1.5 * omega[0]:
-        return math.nan, math.nan
-    x = np.log10(omega)
-    coef = np.polyfit(x[sel], mag_db[sel], 1)
-    dev = np.abs(np.polyval(coef, x) - mag_db)
-    if np.sqrt(np.mean(dev[sel] ** 2)) > 1.5:
-        return math.nan, math.nan
-    off = np.flatnonzero((dev > 1.0) & ~sel)
-    return float(coef[0]), float(omega[off[0] - 1] if off.size else omega[-1])
-
-
-def suggest_modes(
-    batch: FRFBatch,
-    *,
-    max_modes: int | None = None,
-    prominence: float = 3.0,
-    min_separation: float = 0.02,
-    channels: Sequence[tuple[str | int, str | int]] | None = None,
-    rigid_fraction: float = 0.3,
-) -> list[ModeSpec]:
-    """Propose a first mode list from the data, for the designer to edit.
-
-    Per channel, the dB magnitude is averaged over the plants (on an even log-frequency
-    grid, lightly smoothed) and its peaks found with :func:`scipy.signal.find_peaks`: a peak
-    counts if it stands ``prominence`` dB above the trend within ±15 % of its frequency.
-    Each plant's own peak is then located near the average peak; the band is the union over
-    plants of peak ± 2 half-power half-widths, kept between the average curve's neighbouring
-    minima, so it holds every plant's peak (``notes/findings.md``, "Across a batch"). Peaks
-    of several channels that lie in each other's band become one mode on all of them (data
-    fusion, paper §III.A); a weaker channel is also listed when most plants show a peak of
-    at least ``prominence / 3`` dB within a half-power half-width of their own peak in the
-    strongest channel. Overlapping bands of modes sharing a channel are split between the
-    two groups of plant peaks. A rigid-body mode is proposed on the channels whose
-    low-frequency magnitude (lowest decade, at most the lowest 10 % of the range, below half
-    the first resonance) falls at -40 ± 6 dB/decade; its band runs from the lowest frequency
-    to ``rigid_fraction`` times the first resonance, or to where the magnitude leaves that
-    line by 1 dB if lower.
-
-    Parameters
-    ----------
-    batch : FRFBatch
-        The measured batch (at least 16 frequencies).
-    max_modes : int, optional
-        Keep at most this many resonant modes, the most prominent ones (the rigid-body mode
-        is not counted). Default: all.
-    prominence : float, optional
-        Least prominence of an average peak, in dB.
-    min_separation : float, optional
-        Least relative distance between two peaks of one channel; the lower peak of a
-        closer pair is dropped.
-    channels : sequence of (output, input), optional
-        Channels to search, by name or index. Default: every channel.
-    rigid_fraction : float, optional
-        Top of the rigid-body band as a fraction of the first resonance, in (0, 1).
-
-    Returns
-    -------
-    list of ModeSpec
-        ``"rigid"`` (if found) then ``"mode1"``, ``"mode2"``, ... by increasing frequency;
-        channels named as in ``batch``.
-
-    Raises
-    ------
-    ValueError
-        If an argument is invalid (the message names it).
-
-    Warns
-    -----
-    UserWarning
-        If most plants show two peaks where the average shows one (batch spread larger than
-        the modes' spacing), if two bands cannot each hold all their plants' peaks, or if
-        there is no room for a rigid-body band below the first resonance.
-
-    Examples
-    --------
-    >>> import ctrl_uncertain as cu
-    >>> from ctrl_uncertain.modal.spec import suggest_modes
-    >>> batch, _ = cu.datasets.dual_stage_hdd(n_plants=5)
-    >>> [(m.name, len(m.channels)) for m in suggest_modes(batch)]
-    [('rigid', 1), ('mode1', 1), ('mode2', 2), ('mode3', 2), ('mode4', 2)]
-    """
-    _check_batch(batch)
-    if batch.n_freq < 16:
-        raise ValueError(f"batch: need at least 16 frequencies, got {batch.n_freq}")
-    if max_modes is not None:
-        max_modes = check_positive_int(max_modes, "max_modes")
-    for value, name, ok in (
-        (prominence, "prominence", lambda v: v > 0),
-        (min_separation, "min_separation", lambda v: 0 <= v < 1),
-        (rigid_fraction, "rigid_fraction", lambda v: 0 < v < 1),
-    ):
-        if not _is_number(value):
-            raise ValueError(f"{name}: expected a number, got {value!r}")
-        if not (math.isfinite(value) and ok(value)):
-            raise ValueError(f"{name}: out of range, got {value!r}")
-    if channels is None:
-        chans = [(i, j) for i in range(batch.n_outputs) for j in range(batch.n_inputs)]
-    else:
-        if not _seq(channels):
-            raise ValueError(f"channels: expected a list of (output, input), got {channels!r}")
-        chans = []
-        for k, ch in enumerate(channels):
-            if not _seq(ch) or len(ch) != 2:
-                raise ValueError(f"channels[{k}]: expected (output, input), got {ch!r}")
-            try:
-                chans.append(batch.channel_index(*ch))
-            except ValueError as exc:
-                raise ValueError(f"channels[{k}]: {exc}") from exc
-        if not chans or len(set(chans)) != len(chans):
-            raise ValueError(f"channels: need distinct channels, got {channels!r}")
-
-    omega, n_pl, w0 = batch.omega, batch.n_plants, batch.omega[0]
-    mag_db, u, curves = _log_curves(batch, chans)
-    step = u[1] - u[0]
-    wlen = 2 * int(round(np.log1p(_WINDOW) / step)) + 1
-    dist = max(1, int(round(np.log1p(min_separation) / step)))
-
-    clusters: list[dict] = []  # one per mode; indices into the log grid u
-    for c in range(len(chans)):  # peaks of the batch average, then each plant's own peak
-        pk, pr = find_peaks(curves[:, c].mean(0), prominence=prominence, wlen=wlen, distance=dist)
-        for p, a, b, prom in zip(pk, *(pr[k] for k in _BASES), strict=True):
-            ip, h = _plant_peaks(curves[:, c], int(a), int(b))
-            lo = max(a, int(np.floor(np.min(ip - _HALF_WIDTHS * h))))
-            hi = min(b, int(np.ceil(np.max(ip + _HALF_WIDTHS * h))))
-            d = dict(
-                ch={c}, peak=p, prom=prom, lo=lo, hi=hi, ip=ip, h=h, allp=[ip], win={c: (a, b)}
-            )
-            for cl in clusters:  # same frequency in another channel: one fused mode
-                if not d["ch"] & cl["ch"] and lo <= cl["peak"] <= hi and cl["lo"] <= p <= cl["hi"]:
-                    if prom > cl["prom"]:
-                        cl.update(peak=p, prom=prom, ip=ip, h=h)
-                    cl.update(lo=min(cl["lo"], lo), hi=max(cl["hi"], hi))
-                    cl["ch"] |= d["ch"]
-                    cl["allp"].append(ip)
-                    cl["win"].update(d["win"])
-                    break
-            else:
-                clusters.append(d)
-    plant_pk = [
-        [
-            find_peaks(curves[p, c], prominence=_SECONDARY * prominence, wlen=wlen)
-            for p in range(n_pl)
-        ]
-        for c in range(len(chans))
-    ]
-    for cl in clusters:
-        # list a weaker channel where most plants peak next to their own strongest-channel peak
-        for c in set(range(len(chans))) - cl["ch"]:
-            if any(c in o["ch"] and o["lo"] < cl["hi"] and cl["lo"] < o["hi"] for o in clusters):
-                continue
-            gap = [
-                np.abs(plant_pk[c][p][0] - cl["ip"][p]).min(initial=u.size) for p in range(n_pl)
-            ]
-            if 2 * np.count_nonzero(np.array(gap) <= cl["h"]) >= n_pl:
-                cl["ch"].add(c)
-        for c in cl["ch"]:
-            a, b = cl["win"].get(c, (cl["lo"], cl["hi"]))
-            many = [
-                np.count_nonzero((k >= a) & (k <= b) & (r["prominences"] >= prominence)) > 1
-                for k, r in plant_pk[c]
-            ]
-            if 2 * sum(many) > n_pl:
-                warnings.warn(
-                    f"suggest_modes: on {_names(batch, chans, [c])[0]}, most plants show two or "
-                    f"more peaks near {np.exp(u[cl['peak']]):.6g} rad/s, which the batch spread "
-                    "blurs into one average peak; split that band by hand",
-                    stacklevel=2,
-                )
-    if max_modes is not None:
-        clusters = sorted(clusters, key=lambda cl: -cl["prom"])[:max_modes]
-    clusters.sort(key=lambda cl: cl["peak"])
-    for k, cl in enumerate(clusters):
-        cl["pk"] = np.concatenate(cl["allp"])
-        if k and cl["lo"] < clusters[k - 1]["hi"] and cl["ch"] & clusters[k - 1]["ch"]:
-            left, lp, rp = clusters[k - 1], clusters[k - 1]["pk"].max(), cl["pk"].min()
-            cut = (left["hi"] + cl["lo"]) // 2
-            left["hi"] = cl["lo"] = (lp + rp) // 2 if lp < rp and not lp < cut < rp else cut
-    for k, cl in enumerate(clusters, start=1):
-        if cl["pk"].min() < cl["lo"] or cl["pk"].max() > cl["hi"]:
-            warnings.warn(
-                f"suggest_modes: mode{k} is too close to a neighbour for its band to hold "
-                "every plant's peak; re-centre the band per plant",
-                stacklevel=2,
-            )
-
-    out = []  # rigid-body mode: -40 dB/decade at the bottom of the range
-    rigid, first, line_top = set(), np.inf, np.inf
-    for c in range(len(chans)):
-        w_res = min(
-            (np.exp(u[cl["pk"].min()]) for cl in clusters if c in cl["ch"]), default=np.inf
-        )
-        w_fit = min(10.0 * w0, w0 + 0.1 * (omega[-1] - w0), 0.5 * w_res)
-        slope, w_line = _low_slope(omega, mag_db[:, c].mean(axis=0), w_fit)
-        if abs(slope + 40.0) <= 6.0:
-            rigid.add(c)
-            first, line_top = min(first, w_res), min(line_top, w_line)
-    top = min(rigid_fraction * first, line_top)
-    if rigid and top > 1.2 * w0:
-        out.append(
-            ModeSpec("rigid", (float(w0), float(top)), _names(batch, chans, rigid), "rigid")
-        )
-    elif rigid:
-        warnings.warn(
-            "suggest_modes: no room below the first resonance for a rigid-body band", stacklevel=2
-        )
-    for k, cl in enumerate(clusters, start=1):
-        band = (max(np.exp(u[cl["lo"]]), w0), min(np.exp(u[cl["hi"]]), omega[-1]))
-        out.append(ModeSpec(f"mode{k}", tuple(map(float, band)), _names(batch, chans, cl["ch"])))
-    return out

@@ -1,28 +1,31 @@
 """Uncertainty characterisation and the affine uncertain state-space model (paper §V).
 
-Re-exports the public names of :mod:`.characterize` (eqs. 32–46),
-:mod:`.uss` (``UncertainStateSpace``) and :mod:`.lft` (exact LFT, batched
-frequency responses); :mod:`.io` is used through ``UncertainStateSpace.save``,
+Re-exports the public names of :mod:`.characterize` (scalar and vectorial
+characterisation, the §V.C methodology: eqs. 32–38, 44–46), :mod:`.reduction`
+(SVD dimensionality reduction, eqs. 39–43), :mod:`.uss` (``UncertainStateSpace``),
+:mod:`.lft` (exact LFT) and :mod:`.sampling` (batched frequency responses of
+sampled realisations); :mod:`.io` is used through ``UncertainStateSpace.save``,
 ``load`` and ``to_mat``.
 
 Note: the functions ``characterize`` and ``lft`` share their names with the
 submodules ``characterize.py`` and ``lft.py``; after this package is imported the
 attributes are the functions, so reach the modules with
 ``importlib.import_module("ctrl_uncertain.uncertainty.lft")`` (``from
-ctrl_uncertain.uncertainty.lft import ...`` works as usual).
+ctrl_uncertain.uncertainty.lft import ...`` works as usual). The other submodules
+(``reduction``, ``sampling``, ``uss``, ``io``) are not shadowed.
 """
 
 from .characterize import (
     Characterization,
-    DimensionReduction,
     ScalarCharacterization,
     VectorialCharacterization,
     characterize,
-    reduce_dimension,
     scalar_characterization,
     vectorial_characterization,
 )
-from .lft import batch_frequency_response, factor_basis, lft, uss_to_lft
+from .lft import factor_basis, lft, uss_to_lft
+from .reduction import DimensionReduction, reduce_dimension
+from .sampling import batch_frequency_response
 from .uss import UncertainStateSpace
 
 __all__ = [

@@ -6,47 +6,36 @@ model is affine in δ::
 
     [A B; C D](δ) = S₀ + Σ_i δ_i S_i,     ‖δ‖∞ ≤ 1,
 
-and its LFT is exact (see :mod:`ctrl_uncertain.uncertainty.lft`).
+and its LFT is exact (see :mod:`ctrl_uncertain.uncertainty.lft`).  Sampling the model
+(random δ, box vertices, batched frequency responses) is implemented in
+:mod:`ctrl_uncertain.uncertainty.sampling`, the structure checks and packing helpers in
+``_structure.py``; both are bound here as methods or used by the constructors.
 """
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Mapping, Sequence
 
 import control
 import numpy as np
 
-from .._validation import (
-    as_finite_array,
-    check_frequencies,
-    check_positive_int,
-    check_statespace,
+from .._validation import as_finite_array, check_statespace
+from ._structure import (
+    _entry_label,
+    _fit_affine,
+    _pack,
+    _ranges_to_affine,
+    _stack_realizations,
+    _unpack,
 )
 from .characterize import Characterization, characterize
 from .io import load_json as _load_json
 from .io import save_json as _save_json
 from .io import to_mat as _to_mat
-from .lft import _entry_label, _fit_affine, _pack, _ranges_to_affine, _stack_realizations
-from .lft import batch_frequency_response as _batch_frequency_response
 from .lft import uss_to_lft as _uss_to_lft
+from .sampling import _frequency_response, _sample, _sample_delta, _vertices
 
 __all__ = ["UncertainStateSpace"]
-
-_MAX_VERTEX_PARAMS = 16
-
-
-def _unpack(S: np.ndarray, n: int, like) -> control.StateSpace:
-    """``control.StateSpace`` from ``[A B; C D]`` with the time base and labels of ``like``."""
-    return control.StateSpace(
-        S[:n, :n],
-        S[:n, n:],
-        S[n:, :n],
-        S[n:, n:],
-        like.dt,
-        inputs=list(like.input_labels),
-        outputs=list(like.output_labels),
-    )
 
 
 class UncertainStateSpace:
@@ -361,100 +350,6 @@ class UncertainStateSpace:
         delta = self._check_delta(delta, "delta", allow_outside, batch=False)
         return self._make(self._S0 + np.tensordot(delta, self._basis, axes=(0, 0)))
 
-    def sample_delta(self, n: int, seed=0) -> np.ndarray:
-        """Draw δ uniformly in the box ``[−1, 1]^k``.
-
-        Parameters
-        ----------
-        n : int
-            Number of samples.
-        seed : int, numpy.random.Generator or None, optional
-            Seed for :func:`numpy.random.default_rng`.
-
-        Returns
-        -------
-        numpy.ndarray, shape (n, k)
-            The draws; the same as those behind ``sample(n, seed)`` and
-            ``frequency_response(omega, n, seed=seed)``.
-
-        Raises
-        ------
-        ValueError
-            If ``n`` is not a positive integer or ``seed`` is not a valid seed.
-
-        Examples
-        --------
-        >>> import control
-        >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.eye(2)])
-        >>> u.sample_delta(3, seed=1).shape
-        (3, 1)
-        """
-        n = check_positive_int(n, "n")
-        try:
-            rng = np.random.default_rng(seed)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"seed: expected an int, a numpy Generator or None ({exc})") from exc
-        return rng.uniform(-1.0, 1.0, size=(n, self.n_params))
-
-    def sample(self, n: int, seed=0) -> list[control.StateSpace]:
-        """Random plants, δ uniform in the box (see :meth:`sample_delta`).
-
-        Parameters
-        ----------
-        n : int
-            Number of samples.
-        seed : int, numpy.random.Generator or None, optional
-            Seed for :func:`numpy.random.default_rng`.
-
-        Returns
-        -------
-        list of control.StateSpace
-            ``n`` plants.
-
-        Raises
-        ------
-        ValueError
-            If ``n`` is not a positive integer.
-
-        Examples
-        --------
-        >>> import control
-        >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.eye(2)])
-        >>> len(u.sample(4))
-        4
-        """
-        return [self._make(S) for S in self.matrices(self.sample_delta(n, seed))]
-
-    def vertices(self) -> list[control.StateSpace]:
-        """The ``2^k`` plants at the corners of the box.
-
-        Returns
-        -------
-        list of control.StateSpace
-            In :func:`itertools.product` order of ``(-1, +1)`` per parameter (the
-            last parameter varies fastest).
-
-        Raises
-        ------
-        ValueError
-            If ``k > 16`` (more than 65,536 vertices).
-
-        Examples
-        --------
-        >>> import control
-        >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.eye(2), np.ones((2, 2))])
-        >>> len(u.vertices())
-        4
-        """
-        k = self.n_params
-        if k > _MAX_VERTEX_PARAMS:
-            raise ValueError(
-                f"vertices: {k} parameters give 2**{k} vertices; refused above "
-                f"{_MAX_VERTEX_PARAMS} parameters (use sample() or fewer n_params)"
-            )
-        corners = np.array(list(itertools.product((-1.0, 1.0), repeat=k))).reshape(-1, k)
-        return [self._make(S) for S in self.matrices(corners)]
-
     def fit_delta(self, sys) -> tuple[np.ndarray, float]:
         """Least-squares δ such that ``S₀ + Σ δ_i S_i ≈ [A B; C D]`` of ``sys``.
 
@@ -536,58 +431,6 @@ class UncertainStateSpace:
         inside = not delta.size or float(np.max(np.abs(delta))) <= 1.0 + tol
         return bool(resid <= tol and inside)
 
-    # ---------------------------------------------------------------- frequency response
-    def frequency_response(self, omega, n: int | None = None, delta=None, seed=0) -> np.ndarray:
-        """Frequency responses of many samples at once, shape (N, ny, nu, L).
-
-        Vectorised over samples and frequencies by
-        :func:`~ctrl_uncertain.uncertainty.lft.batch_frequency_response`: closed-form
-        2×2 resolvents of the modal blocks in real arithmetic, ``matmul`` in chunks
-        of 16 samples (batched :func:`numpy.linalg.solve` for other structures).
-
-        Parameters
-        ----------
-        omega : array_like, shape (L,)
-            Frequencies in rad/s, positive and increasing.
-        n : int, optional
-            Number of random samples (δ from :meth:`sample_delta` with ``seed``).
-        delta : array_like, shape (N, k), optional
-            Explicit perturbations (any magnitude); excludes ``n``.  If neither
-            ``n`` nor ``delta`` is given, the nominal response, N = 1.
-        seed : int, numpy.random.Generator or None, optional
-            Seed for the random samples.
-
-        Returns
-        -------
-        numpy.ndarray, complex, shape (N, ny, nu, L)
-            ``frf[s, i, j, l]`` as in python-control's ``frdata`` with a sample axis.
-
-        Raises
-        ------
-        ValueError
-            If ``omega`` is invalid, both ``n`` and ``delta`` are given, ``delta``
-            has the wrong shape, or a frequency hits a pole.
-
-        Examples
-        --------
-        >>> import control
-        >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.eye(2)])
-        >>> u.frequency_response([1.0, 10.0], n=5).shape
-        (5, 1, 1, 2)
-        """
-        omega = check_frequencies(omega, "omega")
-        if n is not None and delta is not None:
-            raise ValueError("n, delta: give either a number of samples or explicit delta")
-        if delta is not None:
-            delta = self._check_delta(delta, "delta", allow_outside=True, batch=True)
-        elif n is not None:
-            delta = self.sample_delta(n, seed)
-        else:
-            delta = np.zeros((1, self.n_params))
-        n = self._n
-        pattern = (self._S0[:n, :n] != 0) | np.any(self._basis[:, :n, :n] != 0, axis=0)
-        return _batch_frequency_response(self.matrices(delta), n, omega, self._dt, pattern)
-
     # ---------------------------------------------------------------- delegates
     def bode_plot(self, n: int = 100, omega=None, seed=0, data=None, ax=None):
         """Bode magnitude of ``n`` random samples over the nominal (Figs. 9–10).
@@ -628,7 +471,12 @@ class UncertainStateSpace:
 
         return plot_uncertain_bode(self, n=n, omega=omega, seed=seed, data=data, ax=ax)
 
-    # exact LFT and file I/O live in lft.py / io.py; bound here as methods
+    # sampling (random δ, vertices, batched frequency responses), the exact LFT and
+    # file I/O live in sampling.py, lft.py and io.py; bound here as methods
+    sample_delta = _sample_delta
+    sample = _sample
+    vertices = _vertices
+    frequency_response = _frequency_response
     lft = _uss_to_lft
     save = _save_json
     to_mat = _to_mat

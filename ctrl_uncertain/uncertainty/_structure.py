@@ -1,0 +1,135 @@
+"""Packed realisations ``[A B; C D]``: private helpers of :mod:`.uss`.
+
+Packing and unpacking a ``control.StateSpace``, naming an entry, stacking a batch of
+plants with a check that they share one structure (sizes, time base, structural zero
+pattern: the precondition of ``UncertainStateSpace.from_models``), ``ureal``-like ranges
+to an affine basis, and the least-squares δ of a realisation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import control
+import numpy as np
+
+from .._validation import as_finite_array, check_statespace
+
+
+def _pack(sys) -> np.ndarray:
+    """``[A B; C D]`` of a state-space system as one float array."""
+    return np.block([[sys.A, sys.B], [sys.C, sys.D]]).astype(float)
+
+
+def _unpack(S: np.ndarray, n: int, like) -> control.StateSpace:
+    """``control.StateSpace`` from ``[A B; C D]`` with the time base and labels of ``like``."""
+    return control.StateSpace(
+        S[:n, :n],
+        S[:n, n:],
+        S[n:, :n],
+        S[n:, n:],
+        like.dt,
+        inputs=list(like.input_labels),
+        outputs=list(like.output_labels),
+    )
+
+
+def _entry_label(r: int, c: int, n: int) -> str:
+    """Name the entry (r, c) of ``[A B; C D]`` as e.g. ``"B[4, 1]"``."""
+    mat = ("A" if c < n else "B") if r < n else ("C" if c < n else "D")
+    return f"{mat}[{r if r < n else r - n}, {c if c < n else c - n}]"
+
+
+def _stack_realizations(models: list) -> tuple[np.ndarray, np.ndarray]:
+    """Stack ``[A B; C D]`` of ``models``; check sizes, time base and zero pattern.
+
+    Returns the stack (P, n + ny, n + nu) and the structural zero mask of models[0];
+    raises ValueError naming the first model and entry that differ.
+    """
+    if len(models) < 2:
+        raise ValueError(f"models: need at least two plants, got {len(models)}")
+    ref = check_statespace(models[0], "models[0]")
+    dims = (ref.nstates, ref.ninputs, ref.noutputs)
+    n = ref.nstates
+    for p, sys in enumerate(models[1:], start=1):
+        check_statespace(sys, f"models[{p}]")
+        d = (sys.nstates, sys.ninputs, sys.noutputs)
+        if d != dims:
+            raise ValueError(
+                f"models[{p}]: (states, inputs, outputs) = {d} differs from models[0] {dims}"
+            )
+        if sys.dt != ref.dt:
+            raise ValueError(f"models[{p}]: dt = {sys.dt} differs from models[0] dt = {ref.dt}")
+    S = np.stack([_pack(m) for m in models])
+    zero0 = S[0] == 0.0
+    for p in range(1, len(models)):
+        diff = (S[p] == 0.0) != zero0
+        if diff.any():
+            r, c = (int(i) for i in np.argwhere(diff)[0])
+            label = _entry_label(r, c, n)
+            if zero0[r, c]:
+                msg = f"models[{p}]: {label} is {S[p, r, c]:.3g} where models[0] has 0"
+            else:
+                msg = f"models[{p}]: {label} is zero where models[0] has {S[0, r, c]:.3g}"
+            raise ValueError(msg + " (structural zero patterns must agree)")
+    return S, zero0
+
+
+def _ranges_to_affine(S0: np.ndarray, n: int, ranges) -> tuple[np.ndarray, list, list]:
+    """``{(matrix, i, j): (lo, hi)}`` → (S0 with midpoints, rank-one basis, names)."""
+    S0 = S0.copy()
+    offsets = {"A": (0, 0), "B": (0, n), "C": (n, 0), "D": (n, n)}
+    p, q = S0.shape
+    shapes = {"A": (n, n), "B": (n, q - n), "C": (p - n, n), "D": (p - n, q - n)}
+    basis, names, seen = [], [], set()
+    if not isinstance(ranges, Mapping) or not ranges:
+        raise ValueError("ranges: expected a non-empty mapping {(matrix, i, j): (lo, hi)}")
+    for key, rng in ranges.items():
+        if (
+            not isinstance(key, tuple)
+            or len(key) != 3
+            or key[0] not in offsets
+            or not all(isinstance(v, (int, np.integer)) for v in key[1:])
+        ):
+            raise ValueError(f"ranges: key {key!r} is not (matrix in 'ABCD', int, int)")
+        mat, i, j = key[0], int(key[1]), int(key[2])
+        if not (0 <= i < shapes[mat][0] and 0 <= j < shapes[mat][1]):
+            raise ValueError(f"ranges: {mat}[{i}, {j}] is outside {mat} of shape {shapes[mat]}")
+        if (mat, i, j) in seen:
+            raise ValueError(f"ranges: {mat}[{i}, {j}] listed twice")
+        seen.add((mat, i, j))
+        lohi = as_finite_array(rng, f"ranges[{key!r}]", ndim=1)
+        if lohi.size != 2 or not lohi[0] < lohi[1]:
+            raise ValueError(f"ranges[{key!r}]: expected (lo, hi) with lo < hi, got {rng!r}")
+        lo, hi = float(lohi[0]), float(lohi[1])
+        r, c = offsets[mat][0] + i, offsets[mat][1] + j
+        if not lo <= S0[r, c] <= hi:
+            raise ValueError(
+                f"ranges[{key!r}]: nominal value {S0[r, c]:.6g} lies outside [{lo}, {hi}]"
+            )
+        # eq. 36 for one parameter: q = (hi + lo)/2 + (hi - lo)/2 δ
+        S0[r, c] = 0.5 * (hi + lo)
+        Si = np.zeros_like(S0)
+        Si[r, c] = 0.5 * (hi - lo)
+        basis.append(Si)
+        names.append(f"{mat}_{i}_{j}")
+    return S0, basis, names
+
+
+def _fit_affine(S0: np.ndarray, basis: np.ndarray, S: np.ndarray, n: int):
+    """Least-squares δ of ``S0 + Σ δ_i basis[i] ≈ S`` with per-entry scaling.
+
+    Entries are divided by ``max(|S0|, Σ_i |S_i|)`` (structural zeros by the largest
+    scale of their matrix A, B, C or D); returns (δ, largest scaled residual).
+    """
+    scale = np.maximum(np.abs(S0), np.abs(basis).sum(axis=0))
+    for rows in (slice(0, n), slice(n, None)):
+        for cols in (slice(0, n), slice(n, None)):
+            block = scale[rows, cols]
+            block[block == 0] = block.max() if block.size and block.max() > 0 else 1.0
+    target = ((S - S0) / scale).ravel()
+    k = basis.shape[0]
+    design = (basis / scale).reshape(k, -1).T
+    delta = np.linalg.lstsq(design, target, rcond=None)[0] if k else np.zeros(0)
+    resid = target - design @ delta
+    return delta, float(np.max(np.abs(resid))) if resid.size else 0.0
