@@ -27,6 +27,7 @@ computation delay ``exp(-j ω τ)``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import control
 import numpy as np
@@ -36,9 +37,22 @@ from ._modal import modal_frequency_response, modal_statespace
 from ._validation import check_frequencies, check_positive_int
 from .frf import FRFBatch
 
-__all__ = ["TrueMode", "TruePlant", "BatchTruth", "dual_stage_hdd", "DUAL_STAGE_MODES"]
+__all__ = [
+    "TrueMode",
+    "TruePlant",
+    "BatchTruth",
+    "dual_stage_hdd",
+    "DUAL_STAGE_MODES",
+    "DUAL_STAGE_MODES_FILE",
+    "DEMO_CONFIG_FILE",
+]
 
 _TWO_PI = 2.0 * np.pi
+
+#: Mode table (TOML, Hz) of the bundled batch, for :func:`ctrl_uncertain.load_modes`.
+DUAL_STAGE_MODES_FILE = Path(__file__).resolve().parent / "data" / "dual_stage_hdd_modes.toml"
+#: Run configuration of ``ctrl-uncertain demo`` (see :mod:`ctrl_uncertain.config`).
+DEMO_CONFIG_FILE = Path(__file__).resolve().parent / "data" / "dual_stage_hdd.toml"
 
 #: Nominal modes of the synthetic drive: name, frequency (Hz), damping ratio,
 #: modal constants (VCM, PZT), kind, and whether the mode is meant to be identified

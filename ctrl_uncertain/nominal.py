@@ -88,9 +88,9 @@ class NominalFit:
         Returns
         -------
         wn : ndarray
-            |a| of each complex pole, rad/s.
+            Modulus ``abs(a)`` of each complex pole a, rad/s.
         zeta : ndarray
-            −Re(a)/|a|.
+            ``-Re(a) / abs(a)``.
         """
         pairs = self.poles[self.poles.imag > 0]
         wn = np.abs(pairs)

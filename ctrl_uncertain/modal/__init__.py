@@ -4,7 +4,8 @@ from .circle import CircleFit, circle_fit_mode, fit_circle, rigid_body_constant,
 from .fit import ModalFit, fit_modal, fit_plant
 from .fusion import FusedMode, fuse_circle_fits, tangential_variance
 from .model import ModalModel, ModalStateSpace, Mode, NuisanceTerm
-from .spec import ModeSpec, check_modes, load_modes, modes_table, save_modes, suggest_modes
+from .spec import ModeSpec, check_modes, load_modes, modes_table, save_modes
+from .suggest import suggest_modes
 
 __all__ = [
     "CircleFit",

@@ -10,16 +10,17 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from concurrent.futures import Executor
+from dataclasses import dataclass, field, replace
 
 import numpy as np
-from threadpoolctl import threadpool_limits
-from tqdm.auto import tqdm
 
 from ..frf import FRFBatch
 from ..nominal import NominalFit, fit_nominal
+from ..parallel import map_plants
+from ..store import FRFStore
 from .circle import CircleFit, circle_fit_mode, rigid_body_constant
-from .fusion import fuse_circle_fits, tangential_variance
+from .fusion import FusedMode, fuse_circle_fits, tangential_variance
 from .model import ModalModel, Mode, NuisanceTerm
 from .polish import ModeGroup, polish_plant
 from .spec import ModeSpec, check_modes
@@ -37,7 +38,8 @@ class ModalFit:
     Parameters
     ----------
     models : tuple of ModalModel
-        One per plant, in batch order, all with the same modes in the same order.
+        One per successfully identified plant, in batch order, all with the same
+        modes in the same order.
     modes : tuple of ModeSpec
         The mode table used.
     fuse : bool
@@ -45,7 +47,21 @@ class ModalFit:
     polish : bool
         Whether the joint polish was applied.
     nominal : tuple of dict
-        Per plant, channel → :class:`~ctrl_uncertain.nominal.NominalFit`.
+        Per model, channel → :class:`~ctrl_uncertain.nominal.NominalFit`.
+    plant_indices : tuple of int, optional
+        Batch index of the plant of each model; default ``0, 1, ...`` (every
+        plant). Differs from that only when plants failed with
+        ``errors="collect"``.
+    errors : dict of int to str, optional
+        Failed plant index → ``"ExceptionType: message"`` (see
+        :func:`fit_modal`); empty when every plant was identified.
+
+    Notes
+    -----
+    Uncertainty characterisation needs only the parameter table, not the FRFs
+    (nor the nominal fits): ``names, V = fit.parameters()`` then
+    ``cu.characterize(V)``. For thousands of plants, fit with
+    ``diagnostics=False`` to keep the models small.
     """
 
     models: tuple[ModalModel, ...]
@@ -53,6 +69,16 @@ class ModalFit:
     fuse: bool
     polish: bool
     nominal: tuple[dict, ...] = field(default=(), repr=False)
+    plant_indices: tuple[int, ...] = ()
+    errors: dict[int, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not self.plant_indices:
+            object.__setattr__(self, "plant_indices", tuple(range(len(self.models))))
+        elif len(self.plant_indices) != len(self.models):
+            raise ValueError(
+                f"plant_indices: {len(self.plant_indices)} indices for {len(self.models)} models"
+            )
 
     def parameters(self) -> tuple[list[str], np.ndarray]:
         """Parameter names and the (plants × parameters) table.
@@ -61,14 +87,18 @@ class ModalFit:
         -------
         names : list of str
             See :meth:`ModalModel.parameters`.
-        table : ndarray, shape (n_plants, n_parameters)
-            One row per plant.
+        table : ndarray, shape (n_models, n_parameters)
+            One row per model (plant ``plant_indices[k]`` for row k). This is all
+            :func:`~ctrl_uncertain.uncertainty.characterize` needs.
 
         Raises
         ------
         ValueError
-            If the plants' parameter lists differ (a mode absent on some plant).
+            If there is no model, or the plants' parameter lists differ (a mode
+            absent on some plant).
         """
+        if not self.models:
+            raise ValueError("models: no plant was identified (see ModalFit.errors)")
         names, rows = None, []
         for model in self.models:
             n, v = model.parameters()
@@ -85,7 +115,7 @@ class ModalFit:
         Returns
         -------
         list of ModalStateSpace
-            One per plant.
+            One per model.
         """
         return [m.to_statespace() for m in self.models]
 
@@ -218,13 +248,15 @@ def _nuisance_groups(omega, checked, nominal: dict[tuple, NominalFit]) -> list[M
     return groups
 
 
-def _polish(batch, p, checked, modes, nominal):
+def _polish(batch, p, checked, modes, nominal, delay=False):
     groups = [
         ModeGroup(tuple(map(tuple, np.argwhere(m.residues != 0))), m.wn, m.zeta, m.kind)
         for m in modes
     ]
     nuisance = _nuisance_groups(batch.omega, checked, nominal)
-    result = polish_plant(batch.omega, batch.frf[p], groups + nuisance, channels=list(nominal))
+    result = polish_plant(
+        batch.omega, batch.frf[p], groups + nuisance, channels=list(nominal), delay=delay
+    )
     polished = []
     for k, m in enumerate(modes):
         res = np.zeros_like(m.residues)
@@ -243,7 +275,13 @@ def _polish(batch, p, checked, modes, nominal):
 
 
 def fit_plant(
-    batch: FRFBatch, p: int, modes: Sequence[ModeSpec], *, fuse: bool = True, polish: bool = True
+    batch: FRFBatch,
+    p: int,
+    modes: Sequence[ModeSpec],
+    *,
+    fuse: bool = True,
+    polish: bool = True,
+    delay: bool | float = False,
 ) -> tuple[ModalModel, dict]:
     """Identify the modal model of plant ``p`` (see :func:`fit_modal`).
 
@@ -259,6 +297,11 @@ def fit_plant(
         Fuse modes listed on several channels.
     polish : bool, optional
         Joint least-squares polish.
+    delay : bool or float, optional
+        ``False``: no delay in the model form (a delay in the data is then reported
+        as a misfit with a delay estimate); ``True``: the polish fits a pure delay τ
+        common to all channels (``G(s) e^{-sτ}``); a number: a known delay in s,
+        removed from the data (``F e^{+jωτ}``) before any fit.
 
     Returns
     -------
@@ -266,55 +309,120 @@ def fit_plant(
         The plant's model.
     nominal : dict
         Channel → nominal fit.
+
+    Raises
+    ------
+    ValueError
+        If the mode table does not fit the data or ``delay`` is invalid.
     """
+    known_delay = 0.0
+    if not isinstance(delay, bool):
+        known_delay = float(delay)
+        if not np.isfinite(known_delay):
+            raise ValueError(f"delay: expected True, False or a finite delay in s, got {delay!r}")
+        compensated = batch.frf[p] * np.exp(1j * batch.omega * known_delay)
+        batch = FRFBatch(batch.omega, compensated, batch.inputs, batch.outputs, [batch.plants[p]])
+        p, delay = 0, False
     checked = check_modes(modes, batch)
     nominal = _nominal_fits(batch, p, checked)
     found = _circle_modes(batch, p, checked, nominal, fuse)
-    terms = ()
+    terms, fitted_delay, fit_feed = (), 0.0, None
     if polish:
-        found, terms, _ = _polish(batch, p, checked, found, nominal)
+        found, terms, result = _polish(batch, p, checked, found, nominal, delay)
+        fitted_delay, fit_feed = result.delay, result.feedthrough
     feed = _feedthrough(batch.omega, batch.frf[p], found, list(nominal))
     model = ModalModel(
-        tuple(found), feed, batch.inputs, batch.outputs, batch.plants[p], nuisance=terms
+        tuple(found),
+        feed,
+        batch.inputs,
+        batch.outputs,
+        batch.plants[p],
+        nuisance=terms,
+        delay=fitted_delay + known_delay,
+        nuisance_feedthrough=fit_feed,
     )
-    _check_quality(batch, p, model, nominal, polish)
+    _check_quality(batch, p, model, nominal, polish, fitted=delay)
     return model, nominal
 
 
-def _check_quality(batch, p, model, nominal, polished) -> None:
-    """Warn when the model misses the data by far more than the noise.
+def _check_quality(batch, p, model, nominal, polished, fitted=False) -> None:
+    """Warn about a fitted pure delay, and when the model misses the data.
 
-    The nominal fit's relative RMS error estimates the noise. A model that is
-    several times worse cannot be explained by noise: typically dynamics outside
-    the model form, most often a pure delay (its phase −ωτ is not a modal sum).
-    The warning reports a delay estimate from a linear fit of the phase error.
+    With a fitted delay (``fit_plant(..., delay=True)``) a delay whose phase at the
+    top frequency exceeds 0.01 rad is reported: the state-space model leaves it
+    out. The nominal fit's relative RMS error estimates the noise; a model several
+    times worse than that is missing dynamics. When the phase of the misfit is
+    close to linear in ω the likely cause is a pure delay, and the warning gives
+    its estimate (slope of the phase).
     """
     if not polished:
         return
-    response = model.frequency_response(batch.omega, nuisance=True)
+    plant = batch.plants[p]
+    top = batch.omega[-1]
+    if fitted and abs(model.delay) * top > 1e-2:
+        warnings.warn(
+            f"plant {plant!r}: the data show a pure delay of {model.delay:.4g} s "
+            f"({np.degrees(model.delay * top):.3g} deg of phase at {top / (2 * np.pi):.4g} Hz);"
+            " the modes were fitted with it, the state-space model leaves it out "
+            "(ModalModel.delay)",
+            stacklevel=3,
+        )
+    response = model.frequency_response(batch.omega, nuisance=True, delay=fitted)
     for c, nom in nominal.items():
-        data = batch.frf[p][c]
-        rel = np.sqrt(np.mean(np.abs(response[c] / data - 1) ** 2))
+        ratio = batch.frf[p][c] / response[c]
+        rel = np.sqrt(np.mean(np.abs(ratio - 1) ** 2))
         if rel <= 3.0 * nom.rms_relative_error + 1e-3:
             continue
-        phase = np.unwrap(np.angle(data / response[c]))
-        slope = np.polyfit(batch.omega, phase, 1)[0]
+        hint = ""
+        phase = np.unwrap(np.angle(ratio))
+        slope, offset = np.polyfit(batch.omega, phase, 1)
+        linear = phase - (slope * batch.omega + offset)
+        if np.std(linear) < 0.2 * np.std(phase) and slope < 0:
+            hint = (
+                f"; its phase falls linearly with frequency, as from a pure delay of about "
+                f"{-slope:.3g} s: fit with delay=True or remove the delay from the data"
+            )
         warnings.warn(
-            f"plant {batch.plants[p]!r}, channel {_channel_label(batch, c)}: the modal model "
-            f"misses the data by {100 * rel:.2g} % RMS, noise is about "
-            f"{100 * nom.rms_relative_error:.2g} %; the phase error suggests a pure delay of "
-            f"{-slope:.3g} s (remove it from the data, or list the missing modes)",
+            f"plant {plant!r}, channel {_channel_label(batch, c)}: the modal model misses "
+            f"the data by {100 * rel:.2g} % RMS while the noise is about "
+            f"{100 * nom.rms_relative_error:.2g} %: dynamics outside the model form "
+            f"(unlisted modes, complex residues of non-proportional damping, sampling){hint}",
             stacklevel=3,
         )
 
 
+def _without_dense_points(diag: dict) -> dict:
+    """Diagnostics minus the circle-fit and fusion objects (they hold the dense points)."""
+    return {
+        k: _without_dense_points(v) if isinstance(v, dict) else v
+        for k, v in diag.items()
+        if not isinstance(v, (CircleFit, FusedMode))
+    }
+
+
+def _fit_modal_task(batch, p, modes, fuse, polish, delay, diagnostics) -> tuple[ModalModel, dict]:
+    """Worker of :func:`fit_modal` (module level: picklable); light models if asked."""
+    model, nominal = fit_plant(batch, p, modes, fuse=fuse, polish=polish, delay=delay)
+    if not diagnostics:
+        modes_light = tuple(
+            replace(m, diagnostics=_without_dense_points(m.diagnostics)) for m in model.modes
+        )
+        model = replace(model, modes=modes_light)
+    return model, nominal
+
+
 def fit_modal(
-    batch: FRFBatch,
+    batch: FRFBatch | FRFStore,
     modes: Sequence[ModeSpec],
     fuse: bool = True,
     polish: bool = True,
     *,
+    delay: bool | float = False,
     progress: bool = True,
+    executor: Executor | None = None,
+    chunk_size: int | None = None,
+    errors: str = "raise",
+    diagnostics: bool = True,
 ) -> ModalFit:
     """Identify the modal model of every plant of a batch (eqs. 1–10).
 
@@ -325,10 +433,16 @@ def fit_modal(
     default), a joint weighted least-squares fit of all modes started from the
     circle-fit values; finally the feedthrough D by least squares.
 
+    Plants are independent: they are processed in chunks through
+    :func:`ctrl_uncertain.parallel.map_plants`, serially or on any
+    :class:`concurrent.futures.Executor`, with results equal bit for bit.
+
     Parameters
     ----------
-    batch : FRFBatch
-        Measured FRFs.
+    batch : FRFBatch or FRFStore
+        Measured FRFs, in memory or on disk (:class:`~ctrl_uncertain.store.FRFStore`:
+        each task then reads only its own chunk, so memory is bounded by the
+        chunk size).
     modes : sequence of ModeSpec
         Mode table (see :func:`~ctrl_uncertain.modal.spec.suggest_modes`).
     fuse : bool, optional
@@ -337,20 +451,47 @@ def fit_modal(
         its own block, named ``name[output/input]``.
     polish : bool, optional
         Joint least-squares polish; ``False`` returns the paper's circle-fit result.
+    delay : bool or float, optional
+        ``False``: no delay in the model form (a delay in the data is then reported
+        as a misfit with a delay estimate); ``True``: the polish fits a pure delay τ
+        common to all channels (``G(s) e^{-sτ}``); a number: a known delay in s,
+        removed from the data (``F e^{+jωτ}``) before any fit.
     progress : bool, optional
-        Show a progress bar over plants.
+        Show a progress bar over plants (advanced as chunks complete).
+    executor : concurrent.futures.Executor, optional
+        ``None`` (default) runs in this process; a
+        :class:`~concurrent.futures.ProcessPoolExecutor` uses the local cores;
+        ``dask.distributed.Client(...).get_executor()`` runs on a Dask cluster
+        (see :func:`~ctrl_uncertain.parallel.executor_from_config`). Not shut down.
+    chunk_size : int, optional
+        Plants per task; default: the stored chunks of a chunked store, else about
+        four tasks per worker, at most 32 plants
+        (:func:`~ctrl_uncertain.parallel.default_chunk_size`).
+    errors : {"raise", "collect"}, optional
+        ``"raise"``: a failing plant raises :class:`ValueError` naming its index
+        and name, chained to the original error. ``"collect"``: the other plants
+        are identified; :attr:`ModalFit.errors` maps failed plant index → message,
+        :attr:`ModalFit.models` holds the successful plants only and
+        :attr:`ModalFit.plant_indices` says which.
+    diagnostics : bool, optional
+        Keep the full per-mode diagnostics (with ``False`` the circle-fit and
+        fusion objects, which hold the dense points, are dropped from
+        ``Mode.diagnostics``, keeping the scalar entries: about 2 kB per plant
+        instead of about 280 kB; use it for thousands of plants). Parameters are
+        the same either way.
 
     Returns
     -------
     ModalFit
-        Models of every plant.
+        Models of every (successful) plant, in plant order.
 
     Raises
     ------
     ValueError
-        If the mode table does not fit the data (see
-        :func:`~ctrl_uncertain.modal.spec.check_modes`) or a band holds no
-        resonance; the message names the mode.
+        If an argument is invalid, the mode table does not fit the data (see
+        :func:`~ctrl_uncertain.modal.spec.check_modes`), or, with
+        ``errors="raise"``, a plant fails (e.g. a band holds no resonance): the
+        message names the plant and the mode.
 
     Examples
     --------
@@ -360,16 +501,42 @@ def fit_modal(
     >>> fit = cu.fit_modal(batch, modes, progress=False)
     >>> fit.models[0].to_statespace().nstates
     10
+
+    On the local cores (a Dask client's ``get_executor()`` works the same way):
+
+    >>> from concurrent.futures import ProcessPoolExecutor
+    >>> with ProcessPoolExecutor(2) as pool:  # doctest: +SKIP
+    ...     fit = cu.fit_modal(batch, modes, executor=pool, progress=False)
     """
-    if not isinstance(batch, FRFBatch):
-        raise ValueError(f"batch: expected an FRFBatch, got {type(batch).__name__}")
+    if not isinstance(batch, (FRFBatch, FRFStore)):
+        raise ValueError(f"batch: expected an FRFBatch or an FRFStore, got {type(batch).__name__}")
+    if not isinstance(diagnostics, bool):
+        raise ValueError(f"diagnostics: expected a bool, got {diagnostics!r}")
+    if not isinstance(delay, bool) and (
+        not isinstance(delay, (int, float, np.integer, np.floating)) or not np.isfinite(delay)
+    ):
+        raise ValueError(f"delay: expected True, False or a finite delay in s, got {delay!r}")
     modes = tuple(modes)
-    check_modes(modes, batch)
-    models, nominals = [], []
-    # the per-plant problems are small dense ones: threaded BLAS only adds overhead
-    with threadpool_limits(limits=1, user_api="blas"):
-        for p in tqdm(range(batch.n_plants), desc="modal fit", disable=not progress, unit="plant"):
-            model, nominal = fit_plant(batch, p, modes, fuse=fuse, polish=polish)
-            models.append(model)
-            nominals.append(nominal)
-    return ModalFit(tuple(models), modes, fuse, polish, tuple(nominals))
+    check_modes(modes, batch if isinstance(batch, FRFBatch) else batch[0])
+    # fit_plant per plant, in chunks; each worker limits BLAS to one thread and
+    # drops the heavy diagnostics before sending back (bounded parent memory)
+    result = map_plants(
+        _fit_modal_task,
+        batch,
+        args=(modes, fuse, polish, delay, diagnostics),
+        executor=executor,
+        chunk_size=chunk_size,
+        errors=errors,
+        progress=progress,
+        desc="modal fit",
+    )
+    models = [model for model, _ in result.values]
+    return ModalFit(
+        tuple(models),
+        modes,
+        fuse,
+        polish,
+        tuple(nominal for _, nominal in result.values),
+        plant_indices=result.indices,
+        errors=result.errors,
+    )

@@ -98,6 +98,12 @@ class ModalModel:
         Plant name.
     nuisance : tuple of NuisanceTerm, optional
         Terms used only while fitting.
+    delay : float, optional
+        Pure delay τ (s) found in the data by the joint polish. The measured FRF is
+        modelled as ``G(s) e^{-sτ}``; the state-space model is ``G`` alone.
+    nuisance_feedthrough : ndarray, shape (ny, nu), optional
+        The constant fitted together with the nuisance terms (the exported
+        ``feedthrough`` instead absorbs their in-band level).
     """
 
     modes: tuple[Mode, ...]
@@ -106,6 +112,8 @@ class ModalModel:
     outputs: tuple[str, ...]
     name: str = ""
     nuisance: tuple[NuisanceTerm, ...] = ()
+    delay: float = 0.0
+    nuisance_feedthrough: np.ndarray | None = None
 
     def mode(self, name: str) -> Mode:
         """The mode called ``name``.
@@ -130,7 +138,9 @@ class ModalModel:
         """Number of states of :meth:`to_statespace`."""
         return self.to_statespace().nstates
 
-    def frequency_response(self, omega, *, nuisance: bool = False) -> np.ndarray:
+    def frequency_response(
+        self, omega, *, nuisance: bool = False, delay: bool = False
+    ) -> np.ndarray:
         """Response of the model at ``omega`` (rad/s).
 
         Parameters
@@ -139,6 +149,8 @@ class ModalModel:
             Frequencies in rad/s.
         nuisance : bool, optional
             Include the fitting-only nuisance terms.
+        delay : bool, optional
+            Include the estimated pure delay ``e^{-jωτ}`` (as the data were measured).
 
         Returns
         -------
@@ -152,12 +164,17 @@ class ModalModel:
         res = np.array([m.residues for m in self.modes]).reshape(
             len(self.modes), len(self.outputs), len(self.inputs)
         )
-        response = modal_frequency_response(s, wn, zeta, res, self.feedthrough)
+        feed = self.feedthrough
+        if nuisance and self.nuisance_feedthrough is not None:
+            feed = self.nuisance_feedthrough
+        response = modal_frequency_response(s, wn, zeta, res, feed)
         if nuisance:
             for term in self.nuisance:
                 a, b = term.numerator
                 den = s**2 + 2 * term.zeta * term.wn * s + term.wn**2
                 response[term.channel] += (a * s + b) / den
+        if delay and self.delay:
+            response = response * np.exp(-s * self.delay)
         return response
 
     def to_statespace(self) -> ModalStateSpace:

@@ -68,6 +68,8 @@ class PolishResult:
         Weighted sum of squares at the start.
     n_evaluations : int
         Residual evaluations used.
+    delay : float, optional
+        Estimated pure delay τ in s (the model is ``G(s) e^{-sτ}``), 0 when not fitted.
     """
 
     wn: np.ndarray
@@ -77,12 +79,13 @@ class PolishResult:
     cost: float
     initial_cost: float
     n_evaluations: int
+    delay: float = 0.0
 
 
 class _Problem:
     """Variable-projection residual of the joint fit (all frequencies at once)."""
 
-    def __init__(self, omega, frf, groups, channels):
+    def __init__(self, omega, frf, groups, channels, delay=False):
         self.scale = float(omega[-1])  # s/ω_max keeps every column O(1)
         self.s = 1j * omega / self.scale
         self.groups = list(groups)
@@ -90,19 +93,20 @@ class _Problem:
         self.data = {c: frf[c] for c in self.channels}
         self.weight = {c: 1.0 / np.maximum(np.abs(frf[c]), np.finfo(float).tiny) for c in channels}
         self.free = [k for k, g in enumerate(self.groups) if g.kind != "rigid"]
+        self.delay = delay
         self.last = None
 
     def pack(self):
         wn = np.array([self.groups[k].wn for k in self.free]) / self.scale
         zeta = np.array([self.groups[k].zeta for k in self.free])
-        return np.concatenate([np.log(wn), np.log(zeta)])
+        return np.concatenate([np.log(wn), np.log(zeta), [0.0] if self.delay else []])
 
     def unpack(self, x):
         n = len(self.free)
         wn = np.zeros(len(self.groups))
         zeta = np.zeros(len(self.groups))
         wn[self.free] = np.exp(x[:n])
-        zeta[self.free] = np.exp(x[n:])
+        zeta[self.free] = np.exp(x[n : 2 * n])
         return wn, zeta
 
     def _evaluate(self, x):
@@ -120,6 +124,9 @@ class _Problem:
         }
         n_free = len(self.free)
         position = {k: i for i, k in enumerate(self.free)}
+        # a delay e^{-sτ} on the model is e^{+sτ} on the data; t = τ ω_s in s̃ units
+        shift = np.exp(s * x[-1]) if self.delay else 1.0
+        n_cols = 2 * n_free + int(self.delay)
         residuals, jacobians, solutions = [], [], {}
         for c in self.channels:
             cols, parts = [], []
@@ -138,15 +145,15 @@ class _Problem:
             w = self.weight[c]
             basis = np.column_stack(cols + [np.ones_like(s)]) * w[:, None]
             rows = np.concatenate([basis.real, basis.imag])
-            rhs = self.data[c] * w
-            rhs = np.concatenate([rhs.real, rhs.imag])
+            shifted = self.data[c] * w * shift
+            rhs = np.concatenate([shifted.real, shifted.imag])
             norms = np.linalg.norm(rows, axis=0)
             norms[norms == 0] = 1.0
             q, r = np.linalg.qr(rows / norms)
             coef = np.linalg.solve(r, q.T @ rhs) / norms
             residual = rows @ coef - rhs
             # Kaufman (1975): J_k ≈ P⊥ (∂Φ/∂θ_k) c, with P⊥ = I − Q Qᵀ
-            jac = np.zeros((rows.shape[0], 2 * n_free))
+            jac = np.zeros((rows.shape[0], n_cols))
             for (k, part), value in zip(parts, coef[:-1], strict=True):
                 if k not in position:
                     continue
@@ -154,6 +161,10 @@ class _Problem:
                 for offset, key in ((0, "u"), (n_free, "v")):
                     dcol = -value * num * d_den[key][k] * inv_den[k] ** 2 * w
                     jac[:, offset + position[k]] += np.concatenate([dcol.real, dcol.imag])
+            if self.delay:
+                # r = −P⊥ y(t) with y = F w e^{s̃ t}: ∂r/∂t = −P⊥ s̃ y (exact, not Kaufman)
+                d_rhs = s * shifted
+                jac[:, -1] = -np.concatenate([d_rhs.real, d_rhs.imag])
             jac -= q @ (q.T @ jac)
             residuals.append(residual)
             jacobians.append(jac)
@@ -193,7 +204,10 @@ class _Problem:
                 else:
                     coefficients[k][c] = value * factor
             feedthrough[c] = coef[-1]
-        return PolishResult(wn * sc, zeta, coefficients, feedthrough, cost, initial_cost, nfev)
+        delay = float(x[-1] / sc) if self.delay else 0.0
+        return PolishResult(
+            wn * sc, zeta, coefficients, feedthrough, cost, initial_cost, nfev, delay
+        )
 
 
 def polish_plant(
@@ -202,6 +216,7 @@ def polish_plant(
     groups: Sequence[ModeGroup],
     *,
     channels=None,
+    delay: bool = False,
     max_nfev: int | None = None,
     xtol: float = 1e-12,
 ) -> PolishResult:
@@ -217,6 +232,9 @@ def polish_plant(
         Listed modes, rigid-body terms and nuisance pairs with starting values.
     channels : sequence of (int, int), optional
         Channels to fit (default: every channel used by a group).
+    delay : bool, optional
+        Also fit a pure delay τ common to every channel (model ``G(s) e^{-sτ}``):
+        a measurement delay then does not bias the modes, and τ is reported.
     max_nfev : int, optional
         Limit on residual evaluations (default scipy's).
     xtol : float, optional
@@ -240,16 +258,18 @@ def polish_plant(
             raise ValueError(f"groups[{k}]: starting wn and zeta must be positive")
     if channels is None:
         channels = sorted({c for g in groups for c in g.channels})
-    problem = _Problem(np.asarray(omega, float), np.asarray(frf), groups, channels)
+    problem = _Problem(np.asarray(omega, float), np.asarray(frf), groups, channels, delay)
     x0 = problem.pack()
     r0 = problem.residual(x0)
     initial_cost = float(r0 @ r0)
     if x0.size == 0:
         return problem.result(x0, initial_cost, initial_cost, 1)
     n = len(problem.free)
-    # listed modes may move ±30 % in ωn; damping between 1e-5 and 2 (nuisance may be overdamped)
-    lower = np.concatenate([x0[:n] - 0.3, np.full(n, np.log(1e-5))])
-    upper = np.concatenate([x0[:n] + 0.3, np.full(n, np.log(2.0))])
+    # listed modes may move ±30 % in ωn; damping between 1e-5 and 2 (nuisance may be overdamped);
+    # a delay of at most a few periods of the top frequency
+    extra = [np.pi * 8] if delay else []
+    lower = np.concatenate([x0[:n] - 0.3, np.full(n, np.log(1e-5)), -np.array(extra)])
+    upper = np.concatenate([x0[:n] + 0.3, np.full(n, np.log(2.0)), extra])
     x0 = np.clip(x0, lower + 1e-9, upper - 1e-9)
     sol = scipy.optimize.least_squares(
         problem.residual,

@@ -4,6 +4,7 @@ Computing modules never import this package; it only reads their results.
 """
 
 from .data import plot_batch
+from .modal import plot_circle_fit, plot_modal_fit, plot_sweep_rates
 from .reduction import plot_pointwise_refinement, plot_reduction
 from .uncertainty import (
     plot_characterization_2d,
@@ -15,9 +16,12 @@ from .uncertainty import (
 __all__ = [
     "plot_batch",
     "plot_characterization_2d",
+    "plot_circle_fit",
     "plot_cost_curve",
+    "plot_modal_fit",
     "plot_pointwise_refinement",
     "plot_reduction",
+    "plot_sweep_rates",
     "plot_uncertain_bode",
     "plot_uncertain_bode_comparison",
 ]

@@ -1,0 +1,642 @@
+"""Lazy, chunked storage of FRF batches larger than memory.
+
+An :class:`FRFStore` describes a batch of plants on disk and loads only the
+plants asked for. It reads either of two layouts:
+
+Folder of files
+    Any files :meth:`FRFBatch.load <ctrl_uncertain.frf.FRFBatch.load>` reads
+    (``.npz``, ``.mat``, ``.csv``, ``.uff``/``.unv``), one or a few plants per
+    file, in the order of the sorted file names (hidden files, starting with
+    ``.``, are skipped). Opening the store reads every file once to learn its
+    plant names and grid (for ``.npz`` only the small header arrays are read,
+    not the FRFs); all files must share grid and channel names.
+Chunked store (written by :meth:`FRFStore.write`)
+    A folder of ``.npz`` chunk files, each a regular :class:`FRFBatch` file
+    (``chunk-000000.npz``, ...), plus a small JSON manifest ``frfstore.json``
+    holding the format tag, ``omega`` (rad/s, written with :func:`repr` digits so
+    it round-trips exactly), the channel names, the plant names and the chunk
+    boundaries. Opening reads only the manifest.
+
+Why ``.npz`` chunks and not zarr
+--------------------------------
+The unit of work is a chunk of whole plants (every frequency of every channel
+of a few dozen drives, a few MB): exactly what one ``.npz`` file holds, and what
+a worker process reads in one call without any extra dependency. Zarr would add
+byte-range reads of single frequencies or channels, cloud object stores and
+compression codecs; none of these is needed by the per-plant pipeline (a plant
+is always read whole), while it would add a dependency with a 2→3 format break
+in its recent history. Each chunk being a plain ``FRFBatch`` file also means any
+chunk can be opened by hand with ``FRFBatch.load``. Should byte-range reads from
+object stores become necessary, a zarr layout can be added behind the same
+:class:`FRFStore` API (``len``, ``plants``, ``omega``, ``chunks``,
+``load_chunk``, ``[p]``).
+
+Writing is atomic at the level of the whole store: chunks and manifest go to a
+temporary folder beside the destination, which is renamed into place
+(:func:`os.replace`) only when complete.
+
+Memory use is bounded by the chunk: :meth:`FRFStore.chunks` yields one
+:class:`FRFBatch` at a time, and :func:`ctrl_uncertain.parallel.map_plants`
+(hence :func:`ctrl_uncertain.fit_modal`) sends workers only the file names and
+plant ranges of their chunk, which they read themselves.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+import tempfile
+import zipfile
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from os import PathLike
+from pathlib import Path
+
+import numpy as np
+
+from .frf import FRFBatch
+from .frf_io import FORMAT_TAG as _BATCH_TAG
+from .frf_io import atomic_write
+
+__all__ = ["FRFStore", "StoreSlice", "MANIFEST_NAME"]
+
+#: File name of the manifest of a chunked store.
+MANIFEST_NAME = "frfstore.json"
+_STORE_TAG = "ctrl_uncertain.FRFStore/1"
+_READABLE = (".npz", ".mat", ".csv", ".uff", ".unv")
+
+
+@dataclass(frozen=True)
+class _Part:
+    """One file on disk: plants ``[start, stop)`` of the store."""
+
+    path: str
+    start: int
+    stop: int
+
+
+@dataclass(frozen=True)
+class StoreSlice:
+    """A picklable reference to consecutive plants of a store (no data).
+
+    Workers receive this instead of the FRFs and read the files themselves.
+
+    Parameters
+    ----------
+    pieces : tuple of (str, int, int)
+        ``(file, first, stop)``: plants ``first:stop`` (indices inside the file)
+        of each file, in order.
+    plants : tuple of str
+        Expected plant names, checked on load (detects files changed on disk).
+    start : int
+        Store index of the first plant.
+    """
+
+    pieces: tuple[tuple[str, int, int], ...]
+    plants: tuple[str, ...]
+    start: int
+
+    def __len__(self) -> int:
+        return len(self.plants)
+
+    def load(self) -> FRFBatch:
+        """Read the plants from disk.
+
+        Returns
+        -------
+        FRFBatch
+            The plants, in store order.
+
+        Raises
+        ------
+        ValueError
+            If a file is missing or corrupt, or holds other plants than when the
+            store was opened.
+        """
+        batches = [_read(Path(path))[first:stop] for path, first, stop in self.pieces]
+        batch = _concatenate(batches)
+        if batch.plants != self.plants:
+            raise ValueError(
+                f"store: files changed on disk; expected plants {list(self.plants[:3])}..., "
+                f"found {list(batch.plants[:3])}..."
+            )
+        return batch
+
+
+def _read(path: Path) -> FRFBatch:
+    """Read one file (the single place where the store touches FRF data)."""
+    return FRFBatch.load(path)
+
+
+def _concatenate(batches: list[FRFBatch]) -> FRFBatch:
+    if len(batches) == 1:
+        return batches[0]
+    first = batches[0]
+    return FRFBatch(
+        first.omega,
+        np.concatenate([b.frf for b in batches]),
+        inputs=first.inputs,
+        outputs=first.outputs,
+        plants=[name for b in batches for name in b.plants],
+    )
+
+
+def _npz_header(path: Path) -> tuple[np.ndarray, tuple, tuple, tuple]:
+    """Grid and names of an FRFBatch ``.npz`` file without reading its FRFs."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            missing = [k for k in ("omega", "frf", "inputs", "outputs", "plants") if k not in data]
+            if missing:
+                raise ValueError(f"{path.name}: not an FRFBatch npz file: missing {missing}")
+            tag = str(data["format"]) if "format" in data else _BATCH_TAG
+            if tag != _BATCH_TAG:
+                raise ValueError(f"{path.name}: unexpected format tag {tag!r}")
+            names = [tuple(str(v) for v in np.atleast_1d(data[k])) for k in _NAME_KEYS]
+            return (np.ravel(data["omega"]).astype(float), *names)
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        raise ValueError(f"{path.name}: corrupt or unreadable npz file ({exc})") from exc
+
+
+_NAME_KEYS = ("inputs", "outputs", "plants")
+
+
+def _header(path: Path) -> tuple[np.ndarray, tuple, tuple, tuple]:
+    if path.suffix.lower() == ".npz":
+        return _npz_header(path)
+    batch = _read(path)
+    return np.asarray(batch.omega), batch.inputs, batch.outputs, batch.plants
+
+
+class FRFStore:
+    """A batch of plants on disk, read lazily chunk by chunk.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A folder: either a chunked store written by :meth:`write` (it holds
+        ``frfstore.json``) or a folder of FRF files (see the module docstring).
+
+    Raises
+    ------
+    ValueError
+        If the folder does not exist, holds no readable file, the manifest is
+        corrupt, or the files disagree in grid or channel names or repeat a plant
+        name (the message names the file).
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> import ctrl_uncertain as cu
+    >>> from ctrl_uncertain.store import FRFStore
+    >>> batch, _ = cu.datasets.dual_stage_hdd(n_plants=5, n_freq=50)
+    >>> folder = pathlib.Path(tempfile.mkdtemp()) / "drives"
+    >>> store = FRFStore.write(batch, folder, chunk_size=2)
+    >>> len(store), store.n_chunks, [len(c) for c in store.chunks()]
+    (5, 3, [2, 2, 1])
+    >>> store[3].equals(batch[3])
+    True
+    """
+
+    def __init__(self, path: str | PathLike) -> None:
+        folder = Path(path)
+        if not folder.is_dir():
+            raise ValueError(f"path: no such folder {str(folder)!r}")
+        self._path = folder
+        manifest = folder / MANIFEST_NAME
+        if manifest.is_file():
+            self._open_manifest(manifest)
+        else:
+            self._open_folder(folder)
+        self._omega.setflags(write=False)
+
+    # ------------------------------------------------------------------ opening
+    def _open_manifest(self, manifest: Path) -> None:
+        try:
+            doc = json.loads(manifest.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ValueError(f"{manifest}: corrupt manifest ({exc})") from exc
+        if not isinstance(doc, dict) or doc.get("format") != _STORE_TAG:
+            raise ValueError(f"{manifest}: not an FRFStore manifest (format tag missing)")
+        try:
+            self._omega = np.asarray(doc["omega"], dtype=float)
+            self._inputs = tuple(doc["inputs"])
+            self._outputs = tuple(doc["outputs"])
+            self._plants = tuple(doc["plants"])
+            self._parts = tuple(
+                _Part(str(self._path / c["file"]), int(c["start"]), int(c["stop"]))
+                for c in doc["chunks"]
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{manifest}: incomplete manifest ({exc!r})") from exc
+        stops = [0] + [part.stop for part in self._parts]
+        if [part.start for part in self._parts] != stops[:-1] or stops[-1] != len(self._plants):
+            raise ValueError(f"{manifest}: chunk boundaries do not cover the plants")
+        self._chunked = True
+
+    def _open_folder(self, folder: Path) -> None:
+        files = sorted(
+            f
+            for f in folder.iterdir()
+            if f.is_file() and f.suffix.lower() in _READABLE and not f.name.startswith(".")
+        )
+        if not files:
+            raise ValueError(
+                f"path: folder {str(folder)!r} holds no {MANIFEST_NAME} and no FRF file "
+                f"({', '.join(_READABLE)})"
+            )
+        parts, plants, seen = [], [], {}
+        omega = inputs = outputs = None
+        for f in files:
+            w, ins, outs, names = _header(f)
+            if omega is None:
+                omega, inputs, outputs = w, ins, outs
+            elif not np.array_equal(w, omega):
+                raise ValueError(f"{f.name}: frequency grid differs from {files[0].name}")
+            elif (ins, outs) != (inputs, outputs):
+                raise ValueError(
+                    f"{f.name}: channels {outs}/{ins} differ from {files[0].name} "
+                    f"({outputs}/{inputs})"
+                )
+            for name in names:
+                if name in seen:
+                    raise ValueError(f"{f.name}: plant {name!r} already in {seen[name]}")
+                seen[name] = f.name
+            parts.append(_Part(str(f), len(plants), len(plants) + len(names)))
+            plants.extend(names)
+        self._omega, self._inputs, self._outputs = omega, inputs, outputs
+        self._plants, self._parts, self._chunked = tuple(plants), tuple(parts), False
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def path(self) -> Path:
+        """The store's folder."""
+        return self._path
+
+    @property
+    def omega(self) -> np.ndarray:
+        """Frequencies in rad/s, shape (L,), read-only."""
+        return self._omega
+
+    @property
+    def inputs(self) -> tuple[str, ...]:
+        """Input names."""
+        return self._inputs
+
+    @property
+    def outputs(self) -> tuple[str, ...]:
+        """Output names."""
+        return self._outputs
+
+    @property
+    def plants(self) -> tuple[str, ...]:
+        """Plant names, in store order."""
+        return self._plants
+
+    @property
+    def n_plants(self) -> int:
+        """Number of plants."""
+        return len(self._plants)
+
+    @property
+    def n_chunks(self) -> int:
+        """Number of stored chunks (files)."""
+        return len(self._parts)
+
+    @property
+    def chunk_bounds(self) -> tuple[tuple[int, int], ...]:
+        """``(start, stop)`` plant range of every stored chunk (file)."""
+        return tuple((part.start, part.stop) for part in self._parts)
+
+    @property
+    def chunked(self) -> bool:
+        """True for a store written by :meth:`write`, False for a folder of files."""
+        return self._chunked
+
+    def __len__(self) -> int:
+        return len(self._plants)
+
+    def __repr__(self) -> str:
+        kind = "chunked store" if self._chunked else "folder of files"
+        return (
+            f"FRFStore({str(self._path)!r}, {kind}: {self.n_plants} plants in "
+            f"{self.n_chunks} files, outputs={list(self._outputs)}, "
+            f"inputs={list(self._inputs)}, {self._omega.size} frequencies)"
+        )
+
+    # ------------------------------------------------------------------ reading
+    def plant_index(self, plant) -> int:
+        """Index of a plant given by name or index.
+
+        Parameters
+        ----------
+        plant : int or str
+            Plant index (negative counts from the end) or name.
+
+        Returns
+        -------
+        int
+            The plant's index.
+
+        Raises
+        ------
+        ValueError
+            If the name is unknown or the index out of range.
+        """
+        n = self.n_plants
+        if isinstance(plant, (int, np.integer)) and not isinstance(plant, bool):
+            k = int(plant)
+            if not -n <= k < n:
+                raise ValueError(f"plant: index {k} out of range for {n} plants")
+            return k % n
+        if isinstance(plant, str):
+            if not hasattr(self, "_names"):
+                self._names = {name: k for k, name in enumerate(self._plants)}
+            if plant not in self._names:
+                raise ValueError(f"plant: unknown name {plant!r}")
+            return self._names[plant]
+        raise ValueError(f"plant: expected a name or an integer index, got {plant!r}")
+
+    def slice(self, start: int, stop: int) -> StoreSlice:
+        """A picklable reference to plants ``start:stop``, without reading them.
+
+        Parameters
+        ----------
+        start : int
+            First plant index (0 <= start < stop).
+        stop : int
+            One past the last plant index (<= ``len(store)``).
+
+        Returns
+        -------
+        StoreSlice
+            Call :meth:`StoreSlice.load` to read the plants.
+
+        Raises
+        ------
+        ValueError
+            If the range is empty or outside the store.
+        """
+        start, stop = int(start), int(stop)
+        if not 0 <= start < stop <= self.n_plants:
+            raise ValueError(
+                f"start, stop: need 0 <= start < stop <= {self.n_plants}, got {start}, {stop}"
+            )
+        pieces = tuple(
+            (part.path, max(start, part.start) - part.start, min(stop, part.stop) - part.start)
+            for part in self._parts
+            if part.start < stop and part.stop > start
+        )
+        return StoreSlice(pieces, self._plants[start:stop], start)
+
+    def load_range(self, start: int, stop: int) -> FRFBatch:
+        """Read plants ``start:stop``.
+
+        Parameters
+        ----------
+        start : int
+            First plant index.
+        stop : int
+            One past the last plant index.
+
+        Returns
+        -------
+        FRFBatch
+            Those plants.
+        """
+        return self.slice(start, stop).load()
+
+    def load_chunk(self, k: int) -> FRFBatch:
+        """Read stored chunk (file) ``k``.
+
+        Parameters
+        ----------
+        k : int
+            Chunk index, ``0 <= k < n_chunks`` (negative counts from the end).
+
+        Returns
+        -------
+        FRFBatch
+            The plants of that chunk.
+
+        Raises
+        ------
+        ValueError
+            If ``k`` is out of range or the file is unreadable.
+        """
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
+            raise ValueError(f"k: expected an integer chunk index, got {k!r}")
+        if not -self.n_chunks <= k < self.n_chunks:
+            raise ValueError(f"k: chunk {k} out of range for {self.n_chunks} chunks")
+        part = self._parts[int(k)]
+        return self.load_range(part.start, part.stop)
+
+    def ranges(self, chunk_size: int | None = None) -> list[tuple[int, int]]:
+        """Plant ranges of the chunks :meth:`chunks` yields.
+
+        Parameters
+        ----------
+        chunk_size : int, optional
+            Plants per chunk; ``None`` gives the stored chunks (files).
+
+        Returns
+        -------
+        list of (int, int)
+            ``(start, stop)`` per chunk.
+
+        Raises
+        ------
+        ValueError
+            If ``chunk_size`` is not a positive integer.
+        """
+        if chunk_size is None:
+            return list(self.chunk_bounds)
+        size = _check_chunk_size(chunk_size)
+        return [(s, min(s + size, self.n_plants)) for s in range(0, self.n_plants, size)]
+
+    def chunks(self, chunk_size: int | None = None) -> Iterator[FRFBatch]:
+        """Iterate over the plants, one chunk in memory at a time.
+
+        Parameters
+        ----------
+        chunk_size : int, optional
+            Plants per chunk; ``None`` gives the stored chunks (one file each).
+
+        Yields
+        ------
+        FRFBatch
+            Consecutive chunks, in store order.
+        """
+        for start, stop in self.ranges(chunk_size):
+            yield self.load_range(start, stop)
+
+    def __getitem__(self, key) -> FRFBatch:
+        """Read plants: an index or name gives a one-plant batch, a slice or list a subset."""
+        if isinstance(key, slice):
+            idx = list(range(self.n_plants))[key]
+        elif isinstance(key, (list, tuple, np.ndarray)):
+            idx = [self.plant_index(k) for k in key]
+        else:
+            idx = [self.plant_index(key)]
+        if not idx:
+            raise ValueError("plant selection is empty")
+        batches, k = [], 0
+        while k < len(idx):  # runs of consecutive indices are read in one go
+            j = k
+            while j + 1 < len(idx) and idx[j + 1] == idx[j] + 1:
+                j += 1
+            batches.append(self.load_range(idx[k], idx[j] + 1))
+            k = j + 1
+        return _concatenate(batches)
+
+    def to_batch(self) -> FRFBatch:
+        """Read every plant into one in-memory batch.
+
+        Returns
+        -------
+        FRFBatch
+            The whole store (only for stores that fit in memory).
+        """
+        return self.load_range(0, self.n_plants)
+
+    # ------------------------------------------------------------------ writing
+    @classmethod
+    def write(
+        cls,
+        batches: FRFBatch | Iterable[FRFBatch],
+        path: str | PathLike,
+        chunk_size: int | None = None,
+        *,
+        overwrite: bool = False,
+    ) -> FRFStore:
+        """Write batches to a chunked store, atomically.
+
+        The batches are consumed one at a time (a generator producing chunks keeps
+        memory bounded) and re-cut into chunks of ``chunk_size`` plants.
+
+        Parameters
+        ----------
+        batches : FRFBatch or iterable of FRFBatch
+            The plants, all on the same grid with the same channel names; plant
+            names must be unique across all batches.
+        path : str or path-like
+            Destination folder; it must not exist (or be empty) unless
+            ``overwrite=True``. Its parent folder must exist.
+        chunk_size : int, optional
+            Plants per chunk file; ``None`` writes each given batch as one chunk.
+        overwrite : bool, optional
+            Replace an existing store at ``path``.
+
+        Returns
+        -------
+        FRFStore
+            The written store, opened.
+
+        Raises
+        ------
+        ValueError
+            If no plant is given, the batches disagree in grid or channels, a plant
+            name repeats, ``chunk_size`` is not a positive integer, or ``path``
+            exists and ``overwrite`` is False. Nothing is left at ``path`` then.
+        """
+        dest = Path(path)
+        size = None if chunk_size is None else _check_chunk_size(chunk_size)
+        if not dest.parent.is_dir():
+            raise ValueError(f"path: parent folder {str(dest.parent)!r} does not exist")
+        if dest.exists() and not dest.is_dir():
+            raise ValueError(f"path: {str(dest)!r} exists and is not a folder")
+        if dest.exists() and not overwrite and any(dest.iterdir()):
+            raise ValueError(f"path: {str(dest)!r} exists; pass overwrite=True to replace it")
+        if isinstance(batches, FRFBatch):
+            batches = [batches]
+        tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent))
+        try:
+            meta = _write_chunks(batches, tmp, size)
+            with atomic_write(tmp / MANIFEST_NAME, "w") as (handle, _):
+                json.dump(meta, handle)
+            _replace_folder(tmp, dest)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        return cls(dest)
+
+
+def _check_chunk_size(chunk_size) -> int:
+    if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)):
+        raise ValueError(f"chunk_size: expected a positive integer, got {chunk_size!r}")
+    if chunk_size < 1:
+        raise ValueError(f"chunk_size: expected a positive integer, got {chunk_size}")
+    return int(chunk_size)
+
+
+def _write_chunks(batches: Iterable[FRFBatch], folder: Path, size: int | None) -> dict:
+    """Re-cut ``batches`` into chunk files in ``folder``; return the manifest."""
+    ref, plants, seen, chunks = None, [], set(), []
+    pending: list[FRFBatch] = []
+
+    def flush(parts: list[FRFBatch]) -> None:
+        batch = _concatenate(parts)
+        name = f"chunk-{len(chunks):06d}.npz"
+        batch.save(folder / name)
+        start = sum(c["stop"] - c["start"] for c in chunks)
+        chunks.append({"file": name, "start": start, "stop": start + batch.n_plants})
+
+    for k, batch in enumerate(batches):
+        if not isinstance(batch, FRFBatch):
+            raise ValueError(f"batches[{k}]: expected an FRFBatch, got {type(batch).__name__}")
+        if ref is None:
+            ref = batch
+        elif not np.array_equal(batch.omega, ref.omega):
+            raise ValueError(f"batches[{k}]: frequency grid differs from batches[0]")
+        elif (batch.inputs, batch.outputs) != (ref.inputs, ref.outputs):
+            raise ValueError(f"batches[{k}]: channel names differ from batches[0]")
+        for name in batch.plants:
+            if name in seen:
+                raise ValueError(f"batches[{k}]: plant name {name!r} repeated")
+            seen.add(name)
+        plants.extend(batch.plants)
+        if size is None:
+            flush([batch])
+            continue
+        pending.append(batch)
+        held = sum(b.n_plants for b in pending)
+        while held >= size:
+            whole = _concatenate(pending)
+            flush([whole[:size]])
+            pending = [whole[size:]] if held > size else []
+            held -= size
+    if pending:
+        flush(pending)
+    if ref is None:
+        raise ValueError("batches: no plant given")
+    return {
+        "format": _STORE_TAG,
+        "omega": [float(w) for w in ref.omega],
+        "inputs": list(ref.inputs),
+        "outputs": list(ref.outputs),
+        "plants": plants,
+        "chunk_size": size if size is not None else max(c["stop"] - c["start"] for c in chunks),
+        "chunks": chunks,
+    }
+
+
+def _replace_folder(tmp: Path, dest: Path) -> None:
+    """Move the finished folder ``tmp`` onto ``dest`` (replacing an old store)."""
+    if not dest.exists():
+        os.replace(tmp, dest)
+        return
+    if dest.is_dir() and not any(dest.iterdir()):
+        dest.rmdir()
+        os.replace(tmp, dest)
+        return
+    old = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".old", dir=dest.parent))
+    old.rmdir()
+    os.replace(dest, old)
+    try:
+        os.replace(tmp, dest)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.replace(old, dest)
+        raise
+    shutil.rmtree(old, ignore_errors=True)
