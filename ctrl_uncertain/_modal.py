@@ -14,7 +14,33 @@ from __future__ import annotations
 import control
 import numpy as np
 
-__all__ = ["modal_frequency_response", "modal_statespace"]
+__all__ = ["find_mode", "modal_frequency_response", "modal_statespace"]
+
+
+def find_mode(modes, name: str):
+    """The entry of ``modes`` whose ``.name`` is ``name``.
+
+    Parameters
+    ----------
+    modes : sequence
+        Objects with a ``name`` attribute.
+    name : str
+        Name to look for.
+
+    Returns
+    -------
+    object
+        The first match.
+
+    Raises
+    ------
+    ValueError
+        If no mode has that name (the message lists the names).
+    """
+    for m in modes:
+        if m.name == name:
+            return m
+    raise ValueError(f"name: no mode {name!r}; modes are {[m.name for m in modes]}")
 
 
 def modal_frequency_response(

@@ -33,7 +33,7 @@ import control
 import numpy as np
 import scipy.linalg
 
-from ._modal import modal_frequency_response, modal_statespace
+from ._modal import find_mode, modal_frequency_response, modal_statespace
 from ._validation import check_frequencies, check_positive_int
 from .frf import FRFBatch
 
@@ -145,10 +145,7 @@ class TruePlant:
         TrueMode
             The mode.
         """
-        for m in self.modes:
-            if m.name == name:
-                return m
-        raise ValueError(f"name: no mode {name!r}; modes are {[m.name for m in self.modes]}")
+        return find_mode(self.modes, name)
 
     def frequency_response(self, omega, *, listed_only: bool = False) -> np.ndarray:
         """Noise-free continuous-time response on ``omega`` (rad/s).

@@ -288,7 +288,7 @@ def fit_nominal(
     anchors=(),
     rigid: bool = False,
     max_extra: int = 4,
-    n_iter: int = 20,
+    n_iter: int = 8,
 ) -> NominalFit:
     """Nominal curve of one FRF by vector fitting (paper §II.B).
 
@@ -309,7 +309,8 @@ def fit_nominal(
     max_extra : int, optional
         Largest number of pairs beyond the anchors tried by the automatic choice.
     n_iter : int, optional
-        Vector-fitting iterations per order.
+        Vector-fitting iterations per order (the poles settle to the noise level in
+        about 5 relocations on HDD-like data; more do not change the fit).
 
     Returns
     -------

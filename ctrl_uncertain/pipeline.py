@@ -206,6 +206,11 @@ def run_pipeline(config, *, progress: bool = True) -> PipelineResult:
     pointwise: list[RefinementResult] = []
     if red["pointwise"]:
         models, pointwise = _pointwise_all(models, batch)
+    # channel names travel with the models into the uncertain model and its figures
+    models = [
+        control.ss(m.A, m.B, m.C, m.D, inputs=list(batch.inputs), outputs=list(batch.outputs))
+        for m in models
+    ]
     timings["reduction"] = time.perf_counter() - t0
 
     comparison = _comparison(batch, fit, fit_separate, truncation, models)

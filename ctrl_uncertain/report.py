@@ -104,19 +104,11 @@ def _figures(result, folder: Path) -> None:
         "fig08_cost_curve.png": lambda: plotting.plot_cost_curve(
             result.uncertain_all.characterization, mark=result.uncertain.n_params
         ),
-        "fig09_samples_k.png": lambda: plotting.plot_uncertain_bode(
-            result.uncertain,
-            n=result.config.output["samples"],
-            omega=batch.omega,
-            data=(batch.omega, batch.frf),
-            title=f"{result.uncertain.n_params} uncertain parameters (paper Fig. 9)",
+        "fig09_samples_k.png": lambda: _samples_figure(
+            result, result.uncertain, f"{result.uncertain.n_params} uncertain parameters", 9
         ),
-        "fig10_samples_all.png": lambda: plotting.plot_uncertain_bode(
-            result.uncertain_all,
-            n=result.config.output["samples"],
-            omega=batch.omega,
-            data=(batch.omega, batch.frf),
-            title=f"all {result.uncertain_all.n_params} parameters (paper Fig. 10)",
+        "fig10_samples_all.png": lambda: _samples_figure(
+            result, result.uncertain_all, f"all {result.uncertain_all.n_params} parameters", 10
         ),
     }
     for name in FIGURES:
@@ -132,6 +124,20 @@ def _figures(result, folder: Path) -> None:
         fig = fig if hasattr(fig, "savefig") else fig.figure
         fig.savefig(folder / name, dpi=110)
         plt.close(fig)
+
+
+def _samples_figure(result, uss, what: str, number: int):
+    """Bode magnitudes of random samples over the data (paper Figs. 9 and 10)."""
+    from .plotting import plot_uncertain_bode
+
+    batch = result.batch
+    return plot_uncertain_bode(
+        uss,
+        n=result.config.output["samples"],
+        omega=batch.omega,
+        data=(batch.omega, batch.frf),
+        title=f"{result.config.output['samples']} random samples, {what} (paper Fig. {number})",
+    )
 
 
 def _fit_labels(result):

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import control
 import numpy as np
 
-from .._modal import modal_frequency_response, modal_statespace
+from .._modal import find_mode, modal_frequency_response, modal_statespace
 
 __all__ = ["Mode", "NuisanceTerm", "ModalModel", "ModalStateSpace"]
 
@@ -128,10 +128,7 @@ class ModalModel:
         Mode
             The mode.
         """
-        for m in self.modes:
-            if m.name == name:
-                return m
-        raise ValueError(f"name: no mode {name!r}; modes are {[m.name for m in self.modes]}")
+        return find_mode(self.modes, name)
 
     @property
     def n_states(self) -> int:

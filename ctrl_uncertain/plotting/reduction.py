@@ -33,6 +33,11 @@ def _channels(ny: int, nu: int, channels):
     return [(int(i), int(j)) for i, j in channels]
 
 
+def _channel_title(sys, i: int, j: int) -> str:
+    """``"vcm → y"`` from the system's labels (python-control's default ``u[0]``, ``y[0]``)."""
+    return f"{sys.input_labels[j]} → {sys.output_labels[i]}"
+
+
 def plot_pointwise_refinement(result, start=None, *, channels=None, title=None):
     """Pointwise-refined model against the data it was fitted to (paper Fig. 5).
 
@@ -94,7 +99,7 @@ def plot_pointwise_refinement(result, start=None, *, channels=None, title=None):
         wax = mag.twinx()
         wax.semilogx(f, db(result.weight[i, j]), ":", color="C2", lw=1.0, label="weight |W|")
         wax.set_ylabel("weight |W| [dB]", color="C2")
-        mag.set_title(f"input {j} → output {i}")
+        mag.set_title(_channel_title(start if start is not None else result.sys, i, j))
         mag.set_ylabel("magnitude [dB]")
         ph.set_ylabel("phase [deg]")
         ph.set_xlabel("frequency [Hz]")
@@ -167,7 +172,7 @@ def plot_reduction(
         ax = axes[0, col]
         for r, lab, sty in zip(resp, labels, styles, strict=False):
             ax.semilogx(f, db(r[i, j]), label=lab, **sty)
-        ax.set_title(f"input {j} → output {i}")
+        ax.set_title(_channel_title(full, i, j))
         ax.set_xlabel("frequency [Hz]")
         ax.set_ylabel("magnitude [dB]")
         ax.grid(True, which="both", alpha=0.3)
