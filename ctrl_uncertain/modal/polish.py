@@ -217,7 +217,7 @@ def polish_plant(
     *,
     channels=None,
     delay: bool = False,
-    max_nfev: int | None = None,
+    max_nfev: int | None = 200,
     xtol: float = 1e-12,
 ) -> PolishResult:
     """Joint weighted least-squares fit of every mode of one plant (variable projection).
@@ -236,7 +236,9 @@ def polish_plant(
         Also fit a pure delay τ common to every channel (model ``G(s) e^{-sτ}``):
         a measurement delay then does not bias the modes, and τ is reported.
     max_nfev : int, optional
-        Limit on residual evaluations (default scipy's).
+        Limit on residual evaluations. A fit that converges needs 10–40 on HDD-like
+        data; one whose model form misses the data (see the misfit warning of
+        :func:`~ctrl_uncertain.fit_modal`) can crawl, hence the cap. None: no cap.
     xtol : float, optional
         Relative step tolerance of the optimiser.
 
