@@ -274,18 +274,20 @@ def plot_uncertain_bode(
             if data is not None:
                 dmag = 20 * np.log10(np.maximum(np.abs(data[1][:, i, j]), 1e-300))
                 for p in range(dmag.shape[0]):
+                    # thin dark lines on top of the samples: the data stay readable and
+                    # the spread of the samples shows around them (Figs. 9-10)
                     a.semilogx(
                         data[0] / _TWO_PI,
                         dmag[p],
-                        ".",
+                        "-",
                         color="k",
-                        ms=1.0,
-                        alpha=0.5,
+                        lw=0.4,
+                        alpha=0.6,
                         label="measured" if p == 0 else None,
                         zorder=3,
                     )
             mag = 20 * np.log10(np.maximum(np.abs(frf[:, i, j]), 1e-300))
-            a.semilogx(hz, mag.T, color="C0", lw=0.5, alpha=0.25, zorder=2)
+            a.semilogx(hz, mag.T, color="C0", lw=0.8, alpha=0.35, zorder=2)
             a.plot([], [], color="C0", lw=0.8, alpha=0.6, label=f"{n} random samples")
             a.semilogx(
                 hz,
