@@ -1,0 +1,167 @@
+"""Nominal h2syn vs robust H2 design on the identified dual-stage HDD batch.
+
+Run ``python benchmarks/robust_h2.py`` (``--quick`` for a short run).  Steps:
+
+1. synthetic batch (15 drives) -> ``fit_modal`` -> 15 identified modal models;
+2. ``UncertainStateSpace.from_models`` with 3 parameters and with all of them;
+3. for each: the track-following problem, the nominal ``h2syn`` controller and
+   the robust design; worst-case closed-loop H2 over the vertices, over 1,000
+   samples and over every identified plant, the guaranteed bound (k = 3 only: the
+   SDP over 2^k vertices), and times;
+4. the effect of k: each controller is also evaluated on the other model's box.
+
+Prints one table with the ratios robust / nominal.  Not a test; no timing gates.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+import warnings
+
+import numpy as np
+
+import ctrl_uncertain as cu
+from ctrl_uncertain.h2 import h2_norm
+from ctrl_uncertain.robust import (
+    robust_h2_analysis,
+    robust_h2syn,
+    track_following_problem,
+)
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+
+
+def _modes_path() -> str:
+    for p in (
+        os.path.join(ROOT, "ctrl_uncertain", "data", "dual_stage_hdd_modes.toml"),
+        os.path.join(ROOT, "examples", "dual_stage_hdd_modes.toml"),
+    ):
+        if os.path.exists(p):
+            return p
+    raise FileNotFoundError("dual_stage_hdd_modes.toml not found")
+
+
+def _plant_h2(models, K) -> np.ndarray:
+    """Closed-loop H2 of K on every identified plant (inf where unstable)."""
+    out = []
+    for g in models:
+        P, _, _ = track_following_problem(g)
+        cl = P.nominal.lft(K)
+        if np.max(cl.poles().real) >= 0:
+            out.append(np.inf)
+            continue
+        out.append(h2_norm(cl.__class__(cl.A, cl.B, cl.C, 0 * cl.D)))
+    return np.array(out)
+
+
+def _fmt(x: float) -> str:
+    return "unstable" if not np.isfinite(x) else f"{x:9.3f}"
+
+
+def _ratio(a: float, b: float) -> str:
+    if not np.isfinite(b):
+        return "  (nom. unstable)"
+    return f"{a / b:6.3f}"
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer iterations and samples")
+    ap.add_argument("--no-bound", action="store_true", help="skip the guaranteed-bound SDP")
+    args = ap.parse_args(argv)
+    n_an = 200 if args.quick else 1000
+    iters = 15 if args.quick else 30
+    warnings.simplefilter("ignore", UserWarning)
+
+    t0 = time.perf_counter()
+    batch, _ = cu.datasets.dual_stage_hdd(n_plants=15, seed=0)
+    fit = cu.fit_modal(batch, cu.load_modes(_modes_path()))
+    models = fit.statespaces()
+    t_fit = time.perf_counter() - t0
+    print(f"identified {len(models)} plants with fit_modal in {t_fit:.1f} s")
+
+    rows, designs = [], {}
+    for label, k in (("k=3", 3), ("k=all", None)):
+        uss = cu.UncertainStateSpace.from_models(models, n_params=k)
+        P, nm, nc = track_following_problem(uss)
+        kk = uss.n_params
+        t = time.perf_counter()
+        res = robust_h2syn(
+            P,
+            nm,
+            nc,
+            max_iter=iters,
+            n_samples=100,
+            analysis_samples=n_an,
+            bound=(kk <= 6 and not args.no_bound),
+        )
+        t_all = time.perf_counter() - t
+        designs[label] = (P, res)
+        for name, K, an in (
+            ("nominal h2syn", res.K_nominal, res.analysis_nominal),
+            ("robust", res.K, res.analysis),
+        ):
+            ph = _plant_h2(models, K)
+            b = an.bound.bound if an.bound is not None and an.bound.certified else np.nan
+            bt = an.times.get("sdp", np.nan) if an.bound is not None else np.nan
+            rows.append(
+                {
+                    "model": f"{label} ({kk} params)",
+                    "design": name,
+                    "nominal": an.nominal,
+                    "vertex": an.worst_vertex[0],
+                    "sample": an.worst_sample[0],
+                    "plants": float(np.max(ph)),
+                    "bound": b,
+                    "t_syn": res.time if name == "robust" else np.nan,
+                    "t_sdp": bt,
+                    "stable": an.robustly_stable and bool(np.all(np.isfinite(ph))),
+                }
+            )
+        print(f"{label}: done in {t_all:.1f} s (stages alpha = {res.history['stage_alpha']})")
+
+    print()
+    hdr = (
+        f"{'model':18s} {'design':14s} {'H2 nominal':>10s} {'worst vtx':>10s} "
+        f"{'worst smp':>10s} {'worst plant':>11s} {'bound':>9s} {'t_syn s':>8s} "
+        f"{'t_sdp s':>8s}  all stable"
+    )
+    print(hdr)
+    print("-" * len(hdr))
+    for r in rows:
+        print(
+            f"{r['model']:18s} {r['design']:14s} {_fmt(r['nominal']):>10s} "
+            f"{_fmt(r['vertex']):>10s} {_fmt(r['sample']):>10s} {_fmt(r['plants']):>11s} "
+            f"{_fmt(r['bound']) if np.isfinite(r['bound']) else '      n/a':>9s} "
+            f"{r['t_syn']:8.1f} {r['t_sdp']:8.1f}  {r['stable']}"
+        )
+    print()
+    print("ratios robust / nominal design (same model):")
+    for i in range(0, len(rows), 2):
+        nom, rob = rows[i], rows[i + 1]
+        print(
+            f"  {nom['model']:18s} nominal-point {_ratio(rob['nominal'], nom['nominal'])}  "
+            f"worst vertex {_ratio(rob['vertex'], nom['vertex'])}  "
+            f"worst sample {_ratio(rob['sample'], nom['sample'])}  "
+            f"worst plant {_ratio(rob['plants'], nom['plants'])}"
+        )
+    # effect of k: each robust controller on the other model's box
+    print()
+    print("effect of k (robust controllers cross-evaluated, worst vertex / worst sample):")
+    for design in designs:
+        K = designs[design][1].K
+        for box in designs:
+            P = designs[box][0]
+            an = robust_h2_analysis(P, K, n_samples=n_an, bound=False, vertices=P.n_params <= 16)
+            print(
+                f"  K designed on {design:6s} evaluated on {box:6s} box: "
+                f"{_fmt(an.worst_vertex[0])} / {_fmt(an.worst_sample[0])}"
+            )
+    print(f"\ntotal {time.perf_counter() - t0:.1f} s")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,45 @@
+"""Robust H2 on the affine uncertain model (issue 7).
+
+* :mod:`.interconnect` — series, parallel, feedback, LFT of an
+  :class:`~ctrl_uncertain.uncertainty.UncertainStateSpace` with certain systems,
+  affine in δ where the algebra allows (exact test of every product);
+* :mod:`.problem` — the dual-stage track-following generalised plant;
+* :mod:`.analysis` — closed-loop H2 at the nominal, vertices and samples, and a
+  guaranteed bound over the box from a common-Lyapunov SDP;
+* :mod:`.synthesis` — nominal ``h2syn`` on the scaled plant and a worst-case
+  gradient design over the box.
+"""
+
+from .analysis import (
+    ClosedLoopScaling,
+    GuaranteedBound,
+    RobustH2Analysis,
+    closed_loop,
+    closed_loop_h2,
+    guaranteed_h2_bound,
+    robust_h2_analysis,
+)
+from .interconnect import append, feedback, lft, parallel, select, series
+from .problem import TrackFollowingWeights, track_following_problem
+from .synthesis import RobustH2Result, nominal_h2syn, robust_h2syn
+
+__all__ = [
+    "ClosedLoopScaling",
+    "GuaranteedBound",
+    "RobustH2Analysis",
+    "RobustH2Result",
+    "TrackFollowingWeights",
+    "append",
+    "closed_loop",
+    "closed_loop_h2",
+    "feedback",
+    "guaranteed_h2_bound",
+    "lft",
+    "nominal_h2syn",
+    "parallel",
+    "robust_h2_analysis",
+    "robust_h2syn",
+    "select",
+    "series",
+    "track_following_problem",
+]

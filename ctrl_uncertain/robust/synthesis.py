@@ -1,0 +1,516 @@
+"""Robust H2 synthesis on an affine uncertain generalised plant.
+
+Nominal design
+--------------
+:func:`nominal_h2syn` calls :func:`control.h2syn` (SLICOT ``SB10HD``) on the
+time-scaled, state-balanced plant ``P̃(s) = P(ω₀ s)`` (``A/ω₀, B/ω₀, C, D`` then
+a diagonal similarity) and maps the controller back, ``K(s) = K̃(s/ω₀)``:
+``A_K = ω₀ Ã_K``, ``B_K = ω₀ B̃_K``, ``C_K = C̃_K``.  On the HDD problem in raw
+units ``SB10HD`` returns a destabilising controller; scaled, it is optimal.
+
+Robust design
+-------------
+:func:`robust_h2syn` minimises the worst closed-loop H2 norm over a finite
+scenario set (the box vertices — all of them for ``2^k ≤ max_vertices``, else a
+random subset — plus the worst of random samples, refreshed between stages)
+over a strictly proper controller ``(A_K, B_K, C_K)`` of chosen order
+(``D_K = 0`` keeps the closed loop affine in δ and its feedthrough zero).  For
+one scenario, with ``A_cl P + P A_clᵀ + B_cl B_clᵀ = 0`` and
+``A_clᵀ Q + Q A_cl + C_clᵀ C_cl = 0``, ``J = tr(C_cl P C_clᵀ)`` has the
+gradient (adjoint Lyapunov equation; Rautert & Sachs 1997, Apkarian & Noll
+2006)::
+
+    ∂J/∂A_cl = 2 Q P,   ∂J/∂B_cl = 2 Q B_cl,   ∂J/∂C_cl = 2 C_cl P,
+
+and through ``A_cl = [[A, B₂C_K], [B_K C₂, A_K + B_K D₂₂ C_K]]``,
+``B_cl = [B₁; B_K D₂₁]``, ``C_cl = [C₁, D₁₂ C_K]``::
+
+    ∂J/∂A_K = G₂₂
+    ∂J/∂B_K = G₂₁ C₂ᵀ + G₂₂ C_Kᵀ D₂₂ᵀ + H₂ D₂₁ᵀ
+    ∂J/∂C_K = B₂ᵀ G₁₂ + D₂₂ᵀ B_Kᵀ G₂₂ + D₁₂ᵀ E₂
+
+(``G = 2QP`` in blocks, ``H₂`` the controller rows of ``2QB_cl``, ``E₂`` the
+controller columns of ``2C_clP``).  The maximum over scenarios is smoothed by a
+log-sum-exp ``(1/β) log Σ exp(β J_i / J_ref)`` and minimised by BFGS with a
+backtracking line search that rejects any step destabilising a scenario.
+
+The nominal H2 controller of a lightly damped plant often destabilises part
+of the box; the optimisation therefore runs a continuation on the box size: at
+each stage the largest ``α ≤ 1`` for which the current controller stabilises
+every scenario of the ``α``-box (with a margin) is found by bisection and the
+worst-case cost is minimised on that box; minimising the H2 norm pushes the
+closed-loop poles away from the axis, so ``α`` grows stage by stage until the
+full box (``α = 1``) is reached; the design is accepted once a fresh sample
+of ``max(n_samples, analysis_samples)`` points of the full box is stable too
+(destabilised points join the scenario set otherwise).
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+
+import control
+import numpy as np
+import scipy.linalg as sla
+
+from .._validation import check_positive_int
+from ..h2 import balance_states, time_scale
+from ..uncertainty.uss import UncertainStateSpace
+from .analysis import RobustH2Analysis, _corners, robust_h2_analysis
+
+__all__ = ["RobustH2Result", "nominal_h2syn", "robust_h2syn"]
+
+
+def _check_plant(P, nmeas, ncon) -> tuple[UncertainStateSpace, int, int]:
+    if isinstance(P, control.StateSpace):
+        P = UncertainStateSpace(P, [])
+    if not isinstance(P, UncertainStateSpace):
+        raise ValueError(
+            f"P: expected an UncertainStateSpace or control.StateSpace, got {type(P).__name__}"
+        )
+    n, ny, nu = P.shape
+    nmeas = check_positive_int(nmeas, "nmeas")
+    ncon = check_positive_int(ncon, "ncon")
+    if nmeas >= ny or ncon >= nu:
+        raise ValueError(
+            f"nmeas, ncon: ({nmeas}, {ncon}) leave no performance channel in P with "
+            f"{ny} outputs and {nu} inputs"
+        )
+    if P.dt not in (0, None):
+        raise ValueError(f"P: must be continuous time, got dt = {P.dt}")
+    nz, nw = ny - nmeas, nu - ncon
+    D11 = np.concatenate([P.nominal.D[None, :nz, :nw], P.basis[:, n : n + nz, n : n + nw]])
+    if np.any(D11 != 0):
+        raise ValueError("P: D11 (from w to z) must be zero for every delta (finite H2 norm)")
+    return P, nmeas, ncon
+
+
+@dataclass(frozen=True)
+class _PlantScaling:
+    w0: float
+    d: np.ndarray
+
+    @classmethod
+    def of(cls, A: np.ndarray) -> _PlantScaling:
+        w0 = time_scale(A)
+        return cls(w0, balance_states(A / w0))
+
+    def plant(self, S: np.ndarray, n: int) -> np.ndarray:
+        """Scaled packed ``[A B; C D]`` (stacked), ``(T⁻¹AT/ω₀, T⁻¹B/ω₀, CT, D)``."""
+        d, w0 = self.d, self.w0
+        out = np.array(S, dtype=float, copy=True)
+        out[..., :n, :n] = S[..., :n, :n] / d[:, None] * d[None, :] / w0
+        out[..., :n, n:] = S[..., :n, n:] / d[:, None] / w0
+        out[..., n:, :n] = S[..., n:, :n] * d[None, :]
+        return out
+
+    def controller_back(self, Ak, Bk, Ck) -> control.StateSpace:
+        w0 = self.w0
+        return control.ss(Ak * w0, Bk * w0, Ck, np.zeros((Ck.shape[0], Bk.shape[1])))
+
+
+def nominal_h2syn(P, nmeas: int, ncon: int) -> control.StateSpace:
+    """H2-optimal controller of the nominal plant, computed on the scaled plant.
+
+    Parameters
+    ----------
+    P : UncertainStateSpace or control.StateSpace
+        Generalised plant (its nominal is used), ``D₁₁ = 0``, ``D₁₂`` full column
+        rank, ``D₂₁`` full row rank.
+    nmeas : int
+        Number of measurements (last outputs).
+    ncon : int
+        Number of controls (last inputs).
+
+    Returns
+    -------
+    control.StateSpace
+        Strictly proper controller of the plant's order, in the plant's units.
+
+    Raises
+    ------
+    ValueError
+        If the sizes are wrong, ``D₁₁ ≠ 0``, the assumptions of ``SB10HD`` fail,
+        or the controller does not stabilise the nominal plant.
+
+    Examples
+    --------
+    >>> import control
+    >>> P = control.ss(1.0, [[1.0, 0.0, 1.0]], [[1.0], [0.0], [1.0]],
+    ...                [[0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
+    >>> K = nominal_h2syn(P, 1, 1)
+    >>> bool(np.all(P.lft(K).poles().real < 0))
+    True
+    """
+    P, nmeas, ncon = _check_plant(P, nmeas, ncon)
+    nom = P.nominal
+    n = nom.nstates
+    sc = _PlantScaling.of(np.asarray(nom.A, float))
+    S = sc.plant(np.block([[nom.A, nom.B], [nom.C, nom.D]]), n)
+    Ps = control.ss(S[:n, :n], S[:n, n:], S[n:, :n], S[n:, n:])
+    try:
+        Ks = control.h2syn(Ps, nmeas, ncon)
+    except (ValueError, ArithmeticError) as exc:
+        raise ValueError(f"P: control.h2syn failed on the scaled nominal plant ({exc})") from exc
+    if np.any(np.asarray(Ks.D) != 0):
+        warnings.warn("nominal_h2syn: h2syn returned D_K != 0; it is dropped", stacklevel=2)
+    K = sc.controller_back(np.asarray(Ks.A), np.asarray(Ks.B), np.asarray(Ks.C))
+    poles = nom.lft(K).poles()
+    if poles.size and np.max(poles.real) >= 0:
+        raise ValueError(
+            "P: the nominal H2 controller does not stabilise the plant (check "
+            "stabilisability/detectability and the rank conditions of control.h2syn)"
+        )
+    return K
+
+
+@dataclass(frozen=True)
+class RobustH2Result:
+    """Result of :func:`robust_h2syn` (H2 norms in the plant's units).
+
+    Parameters
+    ----------
+    K : control.StateSpace
+        The robust controller (strictly proper).
+    K_nominal : control.StateSpace
+        The nominal ``h2syn`` controller the design started from.
+    analysis : RobustH2Analysis
+        Analysis of ``K`` (nominal, vertices, samples, bound).
+    analysis_nominal : RobustH2Analysis
+        The same analysis of ``K_nominal``.
+    history : dict
+        ``"stage_alpha"``, ``"stage_worst"`` (worst scenario H2 norm at the end
+        of each stage, on that stage's box), ``"cost"`` (smoothed cost per
+        iteration) and ``"n_scenarios"``.
+    time : float
+        Seconds spent optimising (excluding the final analyses).
+
+    Examples
+    --------
+    >>> RobustH2Result.__name__
+    'RobustH2Result'
+    """
+
+    K: control.StateSpace
+    K_nominal: control.StateSpace
+    analysis: RobustH2Analysis
+    analysis_nominal: RobustH2Analysis
+    history: dict = field(default_factory=dict)
+    time: float = 0.0
+
+    @property
+    def nominal_h2(self) -> float:
+        """Closed-loop H2 norm of ``K`` at δ = 0."""
+        return self.analysis.nominal
+
+    @property
+    def worst_h2(self) -> float:
+        """Worst H2 norm of ``K`` found at the vertices and samples."""
+        return self.analysis.worst
+
+    @property
+    def bound(self) -> float:
+        """Guaranteed H2 bound of ``K`` over the box (``nan`` if not computed)."""
+        b = self.analysis.bound
+        return b.bound if b is not None else float("nan")
+
+
+class _Scenarios:
+    """Scaled plant blocks for a set of δ, and cost/gradient of a controller."""
+
+    def __init__(self, Ss: np.ndarray, n: int, nz: int, nw: int):
+        self.n, self.nz, self.nw = n, nz, nw
+        self.A = Ss[:, :n, :n]
+        self.B1, self.B2 = Ss[:, :n, n : n + nw], Ss[:, :n, n + nw :]
+        self.C1, self.C2 = Ss[:, n : n + nz, :n], Ss[:, n + nz :, :n]
+        self.D12 = Ss[:, n : n + nz, n + nw :]
+        self.D21, self.D22 = Ss[:, n + nz :, n : n + nw], Ss[:, n + nz :, n + nw :]
+
+    @property
+    def size(self) -> int:
+        return self.A.shape[0]
+
+    def closed(self, s: int, Ak, Bk, Ck):
+        A = np.block([[self.A[s], self.B2[s] @ Ck], [Bk @ self.C2[s], Ak + Bk @ self.D22[s] @ Ck]])
+        B = np.vstack([self.B1[s], Bk @ self.D21[s]])
+        C = np.hstack([self.C1[s], self.D12[s] @ Ck])
+        return A, B, C
+
+    def abscissa(self, Ak, Bk, Ck) -> np.ndarray:
+        As = np.stack([self.closed(s, Ak, Bk, Ck)[0] for s in range(self.size)])
+        return np.max(np.linalg.eigvals(As).real, axis=1)
+
+    def cost(self, Ak, Bk, Ck, grad: bool):
+        n = self.n
+        J = np.empty(self.size)
+        gA, gB, gC = [], [], []
+        for s in range(self.size):
+            A, B, C = self.closed(s, Ak, Bk, Ck)
+            Pg = sla.solve_continuous_lyapunov(A, -(B @ B.T))
+            Pg = 0.5 * (Pg + Pg.T)
+            J[s] = float(np.einsum("ij,jk,ik->", C, Pg, C))
+            if not grad:
+                continue
+            Qg = sla.solve_continuous_lyapunov(A.T, -(C.T @ C))
+            Qg = 0.5 * (Qg + Qg.T)
+            G = 2.0 * Qg @ Pg
+            H = 2.0 * Qg @ B
+            E = 2.0 * C @ Pg
+            G12, G21, G22 = G[:n, n:], G[n:, :n], G[n:, n:]
+            gA.append(G22)
+            gB.append(G21 @ self.C2[s].T + G22 @ Ck.T @ self.D22[s].T + H[n:] @ self.D21[s].T)
+            gC.append(self.B2[s].T @ G12 + self.D22[s].T @ Bk.T @ G22 + self.D12[s].T @ E[:, n:])
+        if not grad:
+            return J, None
+        return J, (np.stack(gA), np.stack(gB), np.stack(gC))
+
+
+def _pack_theta(Ak, Bk, Ck) -> np.ndarray:
+    return np.concatenate([Ak.ravel(), Bk.ravel(), Ck.ravel()])
+
+
+def _unpack_theta(th, nk, ny, nu):
+    a, b = nk * nk, nk * nk + nk * ny
+    return th[:a].reshape(nk, nk), th[a:b].reshape(nk, ny), th[b:].reshape(nu, nk)
+
+
+def _softmax(J, Jref, beta):
+    x = beta * J / Jref
+    m = np.max(x)
+    w = np.exp(x - m)
+    f = (m + np.log(np.sum(w))) / beta
+    return f, w / np.sum(w)
+
+
+def _bfgs(fun, th0, max_iter, stable, history, tol=1e-6):
+    """BFGS with Armijo backtracking; steps that destabilise a scenario are rejected."""
+    f, g = fun(th0)
+    th, H = th0.copy(), np.eye(th0.size) / max(np.linalg.norm(g), 1e-12)
+    for _ in range(max_iter):
+        p = -H @ g
+        if g @ p >= 0:
+            H = np.eye(th.size) / max(np.linalg.norm(g), 1e-12)
+            p = -H @ g
+        t, accepted = 1.0, False
+        for _ls in range(30):
+            cand = th + t * p
+            if stable(cand):
+                fc, gc = fun(cand)
+                if np.isfinite(fc) and fc <= f + 1e-4 * t * (g @ p):
+                    accepted = True
+                    break
+            t *= 0.5
+        if not accepted:
+            break
+        s, y = cand - th, gc - g
+        th, f_old, f, g = cand, f, fc, gc
+        history.append(f)
+        sy = s @ y
+        if sy > 1e-12 * np.linalg.norm(s) * np.linalg.norm(y):
+            rho = 1.0 / sy
+            V = np.eye(th.size) - rho * np.outer(s, y)
+            H = V @ H @ V.T + rho * np.outer(s, s)
+        if abs(f_old - f) <= tol * max(abs(f), 1.0):
+            break
+    return th
+
+
+def robust_h2syn(
+    P,
+    nmeas: int,
+    ncon: int,
+    order: int | None = None,
+    n_samples: int = 200,
+    max_iter: int = 100,
+    seed=0,
+    max_vertices: int = 64,
+    n_worst: int = 8,
+    beta: float = 50.0,
+    max_stages: int = 12,
+    analysis_samples: int = 1000,
+    bound: bool = True,
+) -> RobustH2Result:
+    """Worst-case H2 design over the box, started from the nominal ``h2syn`` controller.
+
+    See the module docstring for the cost, its analytic gradient, the smoothing
+    and the continuation on the box size.
+
+    Parameters
+    ----------
+    P : UncertainStateSpace
+        Affine generalised plant, inputs ``[w; u]``, outputs ``[z; y]``,
+        ``D₁₁(δ) = 0`` (e.g. from :func:`track_following_problem`).
+    nmeas : int
+        Number of measurements (last outputs of ``P``).
+    ncon : int
+        Number of controls (last inputs of ``P``).
+    order : int, optional
+        Controller order; default the plant's (the nominal ``h2syn`` order).  A
+        lower order starts from a balanced truncation of the nominal controller.
+    n_samples : int, optional
+        Random δ drawn at each stage to find the worst scenarios.
+    max_iter : int, optional
+        BFGS iterations per stage.
+    seed : int, optional
+        Seed of every random draw.
+    max_vertices : int, optional
+        Use every vertex if ``2^k ≤ max_vertices``, else that many random ones.
+    n_worst : int, optional
+        Worst samples added to the scenario set at each stage.
+    beta : float, optional
+        Sharpness of the log-sum-exp smooth maximum (of costs normalised to ~1).
+    max_stages : int, optional
+        Maximum number of continuation stages (the last one is on the full box).
+    analysis_samples : int, optional
+        Samples of the final :func:`robust_h2_analysis` of both controllers.
+    bound : bool, optional
+        Compute the guaranteed bounds in the final analyses.
+
+    Returns
+    -------
+    RobustH2Result
+        The controller, analyses of it and of the nominal design, and history.
+
+    Raises
+    ------
+    ValueError
+        If the plant or sizes are invalid (see :func:`nominal_h2syn`), ``order``
+        is not in ``[1, n]``, or the reduced initial controller does not
+        stabilise the nominal plant.
+
+    Examples
+    --------
+    >>> import control
+    >>> from ctrl_uncertain.uncertainty import UncertainStateSpace
+    >>> g = control.ss(1.0, [[1.0, 0.0, 1.0]], [[1.0], [0.0], [1.0]],
+    ...                [[0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
+    >>> S1 = np.zeros((4, 4)); S1[0, 0] = 0.5
+    >>> res = robust_h2syn(UncertainStateSpace(g, [S1]), 1, 1, max_iter=20,
+    ...                    analysis_samples=50, bound=False)
+    >>> bool(res.worst_h2 <= res.analysis_nominal.worst + 1e-9)
+    True
+    """
+    P, nmeas, ncon = _check_plant(P, nmeas, ncon)
+    max_iter = check_positive_int(max_iter, "max_iter", minimum=0)
+    n_samples = check_positive_int(n_samples, "n_samples", minimum=0)
+    max_vertices = check_positive_int(max_vertices, "max_vertices")
+    n_worst = check_positive_int(n_worst, "n_worst", minimum=0)
+    max_stages = check_positive_int(max_stages, "max_stages")
+    if not (np.isfinite(beta) and beta > 0):
+        raise ValueError(f"beta: must be a positive number, got {beta}")
+    n, ny, nu = P.shape
+    nz, nw = ny - nmeas, nu - ncon
+    k = P.n_params
+    rng = np.random.default_rng(seed)
+    t_start = time.perf_counter()
+    K0 = nominal_h2syn(P, nmeas, ncon)
+    if order is None:
+        order = K0.nstates
+    order = check_positive_int(order, "order")
+    if order > K0.nstates:
+        raise ValueError(f"order: must be at most the plant order {K0.nstates}, got {order}")
+    Kinit = K0
+    if order < K0.nstates:
+        try:
+            Kinit = control.balred(K0, order, method="truncate")
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            raise ValueError(
+                f"order: balanced truncation of the nominal controller failed ({exc})"
+            ) from exc
+        if np.max(P.nominal.lft(Kinit).poles().real) >= 0:
+            raise ValueError(
+                f"order: the order-{order} truncation of the nominal controller does not "
+                "stabilise the nominal plant"
+            )
+        Kinit = control.ss(Kinit.A, Kinit.B, Kinit.C, np.zeros_like(Kinit.D))
+    sc = _PlantScaling.of(np.asarray(P.nominal.A, float))
+    # controller in scaled time: K̃(s) = K(ω₀ s) -> (A/ω₀, B/ω₀, C)
+    Ak = np.asarray(Kinit.A, float) / sc.w0
+    Bk = np.asarray(Kinit.B, float) / sc.w0
+    Ck = np.asarray(Kinit.C, float)
+    # balance the controller states too
+    dk = balance_states(Ak) if order else np.ones(0)
+    Ak, Bk, Ck = Ak / dk[:, None] * dk[None, :], Bk / dk[:, None], Ck * dk[None, :]
+
+    if 2**k <= max_vertices:
+        vert = _corners(k)
+    else:
+        vert = rng.choice([-1.0, 1.0], size=(max_vertices, k))
+    base = np.vstack([np.zeros((1, k)), vert])
+
+    def scen_for(deltas):
+        return _Scenarios(sc.plant(P.matrices(deltas), n), n, nz, nw)
+
+    margin = 1e-6  # abscissa margin (scaled units, i.e. 1e-6 ω₀ rad/s)
+
+    def alpha_max(deltas, Ak, Bk, Ck) -> float:
+        if not np.all(scen_for(deltas).abscissa(Ak, Bk, Ck) < -margin):
+            lo, hi = 0.0, 1.0
+            for _ in range(12):
+                mid = 0.5 * (lo + hi)
+                ok = np.all(scen_for(mid * deltas).abscissa(Ak, Bk, Ck) < -margin)
+                lo, hi = (mid, hi) if ok else (lo, mid)
+            return lo
+        return 1.0
+
+    history: dict = {"stage_alpha": [], "stage_worst": [], "cost": [], "n_scenarios": []}
+    extra = np.zeros((0, k))
+    alpha = 0.0
+    for stage in range(max_stages):
+        samp = rng.uniform(-1.0, 1.0, size=(n_samples, k)) if n_samples and k else extra[:0]
+        deltas = np.vstack([base, extra, samp])
+        a_stab = alpha_max(deltas, Ak, Bk, Ck)
+        # step the box up; stay slightly inside the stability limit
+        alpha = 1.0 if a_stab >= 1.0 else 0.95 * a_stab
+        if alpha <= 0:
+            warnings.warn(
+                "robust_h2syn: the controller destabilises the box at any size", stacklevel=2
+            )
+            break
+        if samp.shape[0]:
+            sc_s = scen_for(alpha * samp)
+            Js, _ = sc_s.cost(Ak, Bk, Ck, grad=False)
+            worst = samp[np.argsort(Js)[::-1][:n_worst]]
+            extra = np.vstack([extra, worst])[-4 * n_worst :]
+        scen = scen_for(alpha * np.vstack([base, extra]))
+        J0, _ = scen.cost(Ak, Bk, Ck, grad=False)
+        Jref = float(np.max(J0))
+        nk = Ak.shape[0]
+
+        def fun(th, scen=scen, Jref=Jref, nk=nk):
+            a, b, c = _unpack_theta(th, nk, nmeas, ncon)
+            J, (gA, gB, gC) = scen.cost(a, b, c, grad=True)
+            if not np.all(np.isfinite(J)):
+                return np.inf, None
+            f, w = _softmax(J, Jref, beta)
+            g = _pack_theta(np.tensordot(w, gA, 1), np.tensordot(w, gB, 1), np.tensordot(w, gC, 1))
+            return f, g / Jref
+
+        def stable(th, scen=scen, nk=nk):
+            a, b, c = _unpack_theta(th, nk, nmeas, ncon)
+            return bool(np.all(scen.abscissa(a, b, c) < -margin))
+
+        th = _bfgs(fun, _pack_theta(Ak, Bk, Ck), max_iter, stable, history["cost"])
+        Ak, Bk, Ck = _unpack_theta(th, nk, nmeas, ncon)
+        Jend, _ = scen.cost(Ak, Bk, Ck, grad=False)
+        history["stage_alpha"].append(alpha)
+        history["stage_worst"].append(float(np.sqrt(np.max(Jend) * sc.w0)))
+        history["n_scenarios"].append(scen.size)
+        if alpha >= 1.0 and stage > 0:
+            # accept only if a fresh, larger sample of the box is stable too
+            chk = rng.uniform(-1.0, 1.0, size=(max(n_samples, analysis_samples), k))
+            bad = chk[scen_for(chk).abscissa(Ak, Bk, Ck) >= -margin] if k else chk[:0]
+            if bad.shape[0] == 0:
+                break
+            extra = np.vstack([extra[-3 * n_worst :], bad[: max(n_worst, 1)]])
+    K = sc.controller_back(Ak, Bk, Ck)
+    t_opt = time.perf_counter() - t_start
+    an = robust_h2_analysis(
+        P, K, n_samples=analysis_samples, seed=seed, bound=bound, vertices=k <= 16
+    )
+    an0 = robust_h2_analysis(
+        P, K0, n_samples=analysis_samples, seed=seed, bound=bound, vertices=k <= 16
+    )
+    return RobustH2Result(K, K0, an, an0, history, t_opt)
