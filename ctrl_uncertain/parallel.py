@@ -46,6 +46,17 @@ Configuration
 -------------
 :func:`executor_from_config` turns the ``[compute]`` table of a run configuration
 into an executor (``serial``, ``processes``, ``dask``).
+
+Dask workers and ``MALLOC_TRIM_THRESHOLD_``
+-------------------------------------------
+By default the Dask nanny starts workers with ``MALLOC_TRIM_THRESHOLD_=65536``.
+Setting that variable also freezes glibc's mmap threshold, so every NumPy
+temporary above 128 kB is a fresh ``mmap`` (about 27,000 page faults per plant
+here): the per-plant CPU cost roughly doubles. The local cluster started by
+:func:`executor_from_config` unsets it; for a cluster of your own, start the
+workers with the Dask config
+``distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_: null``
+(and without the variable in their environment).
 """
 
 from __future__ import annotations
@@ -497,6 +508,8 @@ def _chunk_results(func, task, ranges, args, errors, executor, n_workers) -> Ite
 
 
 # ---------------------------------------------------------------------------- configuration
+#: Dask config key of the environment variable the nanny sets in workers by default
+_TRIM_KEY = "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_"
 _MODES = {
     "serial": {"mode"},
     "processes": {"mode", "workers", "start_method"},
@@ -591,6 +604,7 @@ def executor_from_config(table: dict | None) -> Iterator[cf.Executor | None]:
     if scheduler != "local" and "workers" in table:
         raise ValueError("compute.workers: only for scheduler = 'local' (a cluster has its own)")
     try:
+        import dask
         from distributed import Client, LocalCluster
     except ImportError as exc:
         raise ImportError(
@@ -598,14 +612,17 @@ def executor_from_config(table: dict | None) -> Iterator[cf.Executor | None]:
         ) from exc
     with contextlib.ExitStack() as stack:
         if scheduler == "local":
-            cluster = stack.enter_context(
-                LocalCluster(
-                    n_workers=workers,
-                    threads_per_worker=1,
-                    processes=True,
-                    dashboard_address=None,
+            # the nanny's default MALLOC_TRIM_THRESHOLD_ doubles the CPU cost per plant
+            with dask.config.set({_TRIM_KEY: None}):
+                cluster = stack.enter_context(
+                    LocalCluster(
+                        n_workers=workers,
+                        threads_per_worker=1,
+                        processes=True,
+                        host="127.0.0.1",  # loopback only
+                        dashboard_address=None,
+                    )
                 )
-            )
             client = stack.enter_context(Client(cluster))
         else:
             client = stack.enter_context(Client(scheduler))

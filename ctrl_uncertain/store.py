@@ -9,13 +9,15 @@ Folder of files
     file, in the order of the sorted file names (hidden files, starting with
     ``.``, are skipped). Opening the store reads every file once to learn its
     plant names and grid (for ``.npz`` only the small header arrays are read,
-    not the FRFs); all files must share grid and channel names.
+    not the FRFs); all files must share grid, channel names and measurement
+    settings.
 Chunked store (written by :meth:`FRFStore.write`)
     A folder of ``.npz`` chunk files, each a regular :class:`FRFBatch` file
     (``chunk-000000.npz``, ...), plus a small JSON manifest ``frfstore.json``
     holding the format tag, ``omega`` (rad/s, written with :func:`repr` digits so
-    it round-trips exactly), the channel names, the plant names and the chunk
-    boundaries. Opening reads only the manifest.
+    it round-trips exactly), the channel names, the plant names, the measurement
+    settings (:class:`~ctrl_uncertain.measurement.Measurement` JSON, or null) and
+    the chunk boundaries. Opening reads only the manifest.
 
 Why ``.npz`` chunks and not zarr
 --------------------------------
@@ -59,6 +61,7 @@ import numpy as np
 from .frf import FRFBatch
 from .frf_io import FORMAT_TAG as _BATCH_TAG
 from .frf_io import atomic_write
+from .measurement import Measurement
 
 __all__ = ["FRFStore", "StoreSlice", "MANIFEST_NAME"]
 
@@ -131,19 +134,16 @@ def _read(path: Path) -> FRFBatch:
 
 
 def _concatenate(batches: list[FRFBatch]) -> FRFBatch:
-    if len(batches) == 1:
-        return batches[0]
-    first = batches[0]
-    return FRFBatch(
-        first.omega,
-        np.concatenate([b.frf for b in batches]),
-        inputs=first.inputs,
-        outputs=first.outputs,
-        plants=[name for b in batches for name in b.plants],
-    )
+    return batches[0] if len(batches) == 1 else FRFBatch.concat(batches)
 
 
-def _npz_header(path: Path) -> tuple[np.ndarray, tuple, tuple, tuple]:
+def _measurement(text) -> Measurement | None:
+    """Measurement settings from their JSON text (None or empty: none)."""
+    text = "" if text is None else str(text)
+    return Measurement.from_json(text) if text else None
+
+
+def _npz_header(path: Path) -> tuple:
     """Grid and names of an FRFBatch ``.npz`` file without reading its FRFs."""
     try:
         with np.load(path, allow_pickle=False) as data:
@@ -154,7 +154,8 @@ def _npz_header(path: Path) -> tuple[np.ndarray, tuple, tuple, tuple]:
             if tag != _BATCH_TAG:
                 raise ValueError(f"{path.name}: unexpected format tag {tag!r}")
             names = [tuple(str(v) for v in np.atleast_1d(data[k])) for k in _NAME_KEYS]
-            return (np.ravel(data["omega"]).astype(float), *names)
+            measurement = _measurement(data["measurement"] if "measurement" in data else None)
+            return (np.ravel(data["omega"]).astype(float), *names, measurement)
     except (zipfile.BadZipFile, OSError, EOFError) as exc:
         raise ValueError(f"{path.name}: corrupt or unreadable npz file ({exc})") from exc
 
@@ -162,11 +163,12 @@ def _npz_header(path: Path) -> tuple[np.ndarray, tuple, tuple, tuple]:
 _NAME_KEYS = ("inputs", "outputs", "plants")
 
 
-def _header(path: Path) -> tuple[np.ndarray, tuple, tuple, tuple]:
+def _header(path: Path) -> tuple:
+    """``(omega, inputs, outputs, plants, measurement)`` of one file."""
     if path.suffix.lower() == ".npz":
         return _npz_header(path)
     batch = _read(path)
-    return np.asarray(batch.omega), batch.inputs, batch.outputs, batch.plants
+    return np.asarray(batch.omega), batch.inputs, batch.outputs, batch.plants, batch.measurement
 
 
 class FRFStore:
@@ -224,6 +226,7 @@ class FRFStore:
             self._inputs = tuple(doc["inputs"])
             self._outputs = tuple(doc["outputs"])
             self._plants = tuple(doc["plants"])
+            self._measurement = _measurement(doc.get("measurement"))
             self._parts = tuple(
                 _Part(str(self._path / c["file"]), int(c["start"]), int(c["stop"]))
                 for c in doc["chunks"]
@@ -247,17 +250,21 @@ class FRFStore:
                 f"({', '.join(_READABLE)})"
             )
         parts, plants, seen = [], [], {}
-        omega = inputs = outputs = None
+        omega = inputs = outputs = measurement = None
         for f in files:
-            w, ins, outs, names = _header(f)
+            w, ins, outs, names, meas = _header(f)
             if omega is None:
-                omega, inputs, outputs = w, ins, outs
+                omega, inputs, outputs, measurement = w, ins, outs, meas
             elif not np.array_equal(w, omega):
                 raise ValueError(f"{f.name}: frequency grid differs from {files[0].name}")
             elif (ins, outs) != (inputs, outputs):
                 raise ValueError(
                     f"{f.name}: channels {outs}/{ins} differ from {files[0].name} "
                     f"({outputs}/{inputs})"
+                )
+            elif meas != measurement:
+                raise ValueError(
+                    f"{f.name}: measurement {meas} differs from {files[0].name}'s {measurement}"
                 )
             for name in names:
                 if name in seen:
@@ -266,6 +273,7 @@ class FRFStore:
             parts.append(_Part(str(f), len(plants), len(plants) + len(names)))
             plants.extend(names)
         self._omega, self._inputs, self._outputs = omega, inputs, outputs
+        self._measurement = measurement
         self._plants, self._parts, self._chunked = tuple(plants), tuple(parts), False
 
     # ------------------------------------------------------------------ properties
@@ -293,6 +301,11 @@ class FRFStore:
     def plants(self) -> tuple[str, ...]:
         """Plant names, in store order."""
         return self._plants
+
+    @property
+    def measurement(self) -> Measurement | None:
+        """Sampled-data measurement settings shared by every plant (None: continuous)."""
+        return self._measurement
 
     @property
     def n_plants(self) -> int:
@@ -591,6 +604,8 @@ def _write_chunks(batches: Iterable[FRFBatch], folder: Path, size: int | None) -
             raise ValueError(f"batches[{k}]: frequency grid differs from batches[0]")
         elif (batch.inputs, batch.outputs) != (ref.inputs, ref.outputs):
             raise ValueError(f"batches[{k}]: channel names differ from batches[0]")
+        elif batch.measurement != ref.measurement:
+            raise ValueError(f"batches[{k}]: measurement settings differ from batches[0]")
         for name in batch.plants:
             if name in seen:
                 raise ValueError(f"batches[{k}]: plant name {name!r} repeated")
@@ -616,6 +631,7 @@ def _write_chunks(batches: Iterable[FRFBatch], folder: Path, size: int | None) -
         "inputs": list(ref.inputs),
         "outputs": list(ref.outputs),
         "plants": plants,
+        "measurement": None if ref.measurement is None else ref.measurement.to_json(),
         "chunk_size": size if size is not None else max(c["stop"] - c["start"] for c in chunks),
         "chunks": chunks,
     }

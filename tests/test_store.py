@@ -190,9 +190,9 @@ def test_slice_is_a_small_picklable_reference(tmp_path, batch):
 
 
 def test_chunks_bound_memory(tmp_path, monkeypatch):
-    """200 plants x 2 channels x 2000 frequencies (12.8 MB): chunks of 10 never hold it all."""
-    store = FRFStore.write(_generate(10, 20, n_freq=2000), tmp_path / "s", chunk_size=10)
-    total = 200 * 2 * 2000 * 16
+    """400 plants x 2 channels x 2000 frequencies (25.6 MB): chunks of 10 never hold it all."""
+    store = FRFStore.write(_generate(20, 20, n_freq=2000), tmp_path / "s", chunk_size=10)
+    total = 400 * 2 * 2000 * 16
     loaded = []
     read = store_mod._read
 
@@ -211,8 +211,9 @@ def test_chunks_bound_memory(tmp_path, monkeypatch):
         _, peak_map = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
-    assert len(sums) == 20 and len(res.values) == 200
+    assert len(sums) == 40 and len(res.values) == 400
     assert max(loaded) == 10  # never more than one chunk file's plants per read
+    # a chunk is 0.64 MB; the peak is a few chunks (file buffer, copies), not the store
     assert peak_iter < 0.25 * total, peak_iter
     assert peak_map < 0.25 * total, peak_map
 
@@ -241,3 +242,27 @@ def test_write_refuses_a_file(tmp_path, batch):
     (tmp_path / "f").write_text("x")
     with pytest.raises(ValueError, match="exists and is not a folder"):
         FRFStore.write(batch, tmp_path / "f", overwrite=True)
+
+
+def test_measurement_is_kept(tmp_path, batch):
+    from ctrl_uncertain.measurement import Measurement
+
+    m = Measurement(sample_time=np.pi / 1.26e5, delay=1e-6)
+    sampled = cu.FRFBatch(
+        batch.omega, batch.frf, batch.inputs, batch.outputs, batch.plants, measurement=m
+    )
+    store = FRFStore.write(sampled, tmp_path / "s", chunk_size=4)
+    assert FRFStore(tmp_path / "s").measurement == m
+    assert store[2:7].equals(sampled[2:7]) and store[5].measurement == m
+    folder = tmp_path / "drives"
+    folder.mkdir()
+    sampled[:3].save(folder / "a.npz")
+    sampled[3:].save(folder / "b.csv")
+    assert FRFStore(folder).measurement == m
+    assert FRFStore(folder).to_batch().equals(sampled)
+    batch[:1].save(folder / "c.npz")  # continuous: does not match
+    with pytest.raises(ValueError, match="c.npz: measurement None differs"):
+        FRFStore(folder)
+    with pytest.raises(ValueError, match=r"batches\[1\]: measurement settings differ"):
+        FRFStore.write([sampled[:2], batch[2:]], tmp_path / "t")
+    assert FRFStore.write(batch, tmp_path / "u").measurement is None
