@@ -6,9 +6,10 @@ uncertain parameters, ready for robust H2 synthesis (python-control companion).
 Equation numbers in docstrings refer to the reference paper (see README).
 """
 
-from . import datasets
+from . import datasets, robust
 from .frf import FRFBatch
 from .h2 import h2_norm
+from .measurement import Measurement
 from .modal import (
     ModalFit,
     ModalModel,
@@ -23,8 +24,21 @@ from .modal import (
     suggest_modes,
 )
 from .nominal import NominalFit, fit_nominal
+from .parallel import executor_from_config, map_plants
 from .reduce import balanced_truncation, hankel_singular_values, modal_form
 from .refine import RefinementResult, h2_cost, refine_h2, refine_pointwise
+from .robust import (
+    GuaranteedBound,
+    RobustH2Analysis,
+    RobustH2Result,
+    TrackFollowingWeights,
+    guaranteed_h2_bound,
+    nominal_h2syn,
+    robust_h2_analysis,
+    robust_h2syn,
+    track_following_problem,
+)
+from .store import FRFStore
 from .uncertainty import (
     Characterization,
     DimensionReduction,
@@ -44,14 +58,20 @@ __all__ = [
     "Characterization",
     "DimensionReduction",
     "FRFBatch",
+    "FRFStore",
+    "GuaranteedBound",
     "ModalFit",
     "ModalModel",
     "ModalStateSpace",
     "Mode",
+    "Measurement",
     "ModeSpec",
     "NominalFit",
     "RefinementResult",
+    "RobustH2Analysis",
+    "RobustH2Result",
     "ScalarCharacterization",
+    "TrackFollowingWeights",
     "UncertainStateSpace",
     "VectorialCharacterization",
     "balanced_truncation",
@@ -59,19 +79,27 @@ __all__ = [
     "check_modes",
     "datasets",
     "fit_modal",
+    "executor_from_config",
     "fit_nominal",
+    "guaranteed_h2_bound",
     "h2_cost",
     "h2_norm",
     "hankel_singular_values",
     "lft",
     "load_modes",
+    "map_plants",
     "modal_form",
     "modes_table",
+    "nominal_h2syn",
     "reduce_dimension",
     "refine_h2",
     "refine_pointwise",
+    "robust",
+    "robust_h2_analysis",
+    "robust_h2syn",
     "save_modes",
     "scalar_characterization",
     "suggest_modes",
+    "track_following_problem",
     "vectorial_characterization",
 ]

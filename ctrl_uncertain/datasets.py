@@ -36,6 +36,7 @@ import scipy.linalg
 from ._modal import find_mode, modal_frequency_response, modal_statespace
 from ._validation import check_frequencies, check_positive_int
 from .frf import FRFBatch
+from .measurement import Measurement
 
 __all__ = [
     "TrueMode",
@@ -326,7 +327,8 @@ def dual_stage_hdd(
     Returns
     -------
     batch : FRFBatch
-        Outputs ``("y",)``, inputs ``("vcm", "pzt")``.
+        Outputs ``("y",)``, inputs ``("vcm", "pzt")``; with ``sampled=True`` its
+        ``measurement`` holds the sample time and the delay.
     truth : BatchTruth
         Every mode of every plant, the feedthrough, and the measurement settings;
         ``truth.frequency_response(batch.omega)`` is the noise-free data.
@@ -392,5 +394,13 @@ def dual_stage_hdd(
         data = clean * (1.0 + noise * e)
     else:
         data = clean
-    batch = FRFBatch(omega, data, inputs=inputs, outputs=outputs, plants=[p.name for p in plants])
+    measurement = Measurement(sample_time=sample_time, delay=delay) if sampled else None
+    batch = FRFBatch(
+        omega,
+        data,
+        inputs=inputs,
+        outputs=outputs,
+        plants=[p.name for p in plants],
+        measurement=measurement,
+    )
     return batch, truth

@@ -15,6 +15,7 @@ import control
 import numpy as np
 
 from ._validation import check_frequencies
+from .measurement import Measurement
 
 __all__ = ["FRFBatch"]
 
@@ -54,13 +55,18 @@ class FRFBatch:
         Output names. Default ``y0, y1, ...``.
     plants : sequence of str, optional
         Plant names. Default ``plant00, plant01, ...``.
+    measurement : Measurement, optional
+        How the data were measured (sample time, hold, delay; see
+        :mod:`ctrl_uncertain.measurement`). None (default): unknown / continuous.
+        Kept by the selection helpers and by every file format except UFF.
 
     Raises
     ------
     ValueError
         If ``omega`` is not a valid grid, ``frf`` has the wrong shape, cannot be
         converted to complex numbers or holds NaN/inf (the message names the plant,
-        channel and frequency index), or names are missing or repeated.
+        channel and frequency index), names are missing or repeated, or
+        ``measurement`` is not a :class:`~ctrl_uncertain.measurement.Measurement`.
 
     Examples
     --------
@@ -80,7 +86,13 @@ class FRFBatch:
         inputs: Sequence[str] | None = None,
         outputs: Sequence[str] | None = None,
         plants: Sequence[str] | None = None,
+        *,
+        measurement: Measurement | None = None,
     ) -> None:
+        if measurement is not None and not isinstance(measurement, Measurement):
+            raise ValueError(
+                f"measurement: expected a Measurement or None, got {type(measurement).__name__}"
+            )
         omega = check_frequencies(omega, "omega")
         try:
             data = np.array(frf, dtype=complex)
@@ -113,6 +125,7 @@ class FRFBatch:
         data.setflags(write=False)
         self._omega = omega
         self._frf = data
+        self._measurement = measurement
 
     # ------------------------------------------------------------------ properties
     @property
@@ -129,6 +142,11 @@ class FRFBatch:
     def frf(self) -> np.ndarray:
         """Complex responses, shape (P, ny, nu, L), read-only."""
         return self._frf
+
+    @property
+    def measurement(self) -> Measurement | None:
+        """How the data were measured (sample time, hold, delay), or None if unknown."""
+        return self._measurement
 
     @property
     def inputs(self) -> tuple[str, ...]:
@@ -182,6 +200,7 @@ class FRFBatch:
             inputs=self._inputs if inputs is None else inputs,
             outputs=self._outputs if outputs is None else outputs,
             plants=self._plants if plants is None else plants,
+            measurement=self._measurement,
         )
 
     # ------------------------------------------------------------------ selection
@@ -398,8 +417,8 @@ class FRFBatch:
         Parameters
         ----------
         batches : iterable of FRFBatch
-            Batches with identical frequencies and channel names; plant names must
-            stay unique.
+            Batches with identical frequencies, channel names and measurement
+            settings; plant names must stay unique.
 
         Returns
         -------
@@ -420,12 +439,18 @@ class FRFBatch:
                 raise ValueError(f"batches[{k}]: frequency grid differs from batches[0]")
             if (b.inputs, b.outputs) != (first.inputs, first.outputs):
                 raise ValueError(f"batches[{k}]: channels differ from batches[0]")
+            if b.measurement != first.measurement:
+                raise ValueError(
+                    f"batches[{k}]: measurement {b.measurement} differs from batches[0]'s "
+                    f"{first.measurement}"
+                )
         return cls(
             first.omega,
             np.concatenate([b.frf for b in batches]),
             inputs=first.inputs,
             outputs=first.outputs,
             plants=[name for b in batches for name in b.plants],
+            measurement=first.measurement,
         )
 
     # ------------------------------------------------------------------ I/O
@@ -484,7 +509,8 @@ class FRFBatch:
         Returns
         -------
         bool
-            True when every number and name is identical.
+            True when every number and name, and the measurement settings, are
+            identical.
         """
         return (
             isinstance(other, FRFBatch)
@@ -493,6 +519,7 @@ class FRFBatch:
             and self._inputs == other._inputs
             and self._outputs == other._outputs
             and self._plants == other._plants
+            and self._measurement == other._measurement
         )
 
 

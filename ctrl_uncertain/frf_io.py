@@ -8,11 +8,15 @@ Layouts
 ``.npz`` (NumPy)
     Keys ``omega`` (L,) rad/s, ``frf`` (P, ny, nu, L) complex, ``inputs``,
     ``outputs``, ``plants`` (string arrays) and ``format`` =
-    ``"ctrl_uncertain.FRFBatch/1"``. Read without pickle.
+    ``"ctrl_uncertain.FRFBatch/1"``. Read without pickle. Optional key
+    ``measurement``: the batch's :class:`~ctrl_uncertain.measurement.Measurement`
+    as a JSON string (absent when the batch has none; older files load as before).
 ``.mat`` (MATLAB, via :mod:`scipy.io`)
-    The same names; strings are cell arrays of char.
+    The same names; strings are cell arrays of char, ``measurement`` a char
+    array of JSON.
 ``.csv``
-    One header line, then one row per frequency. The first column is the
+    An optional first line ``# measurement: {JSON}`` (written only when the
+    batch has a measurement), one header line, then one row per frequency. The first column is the
     frequency with its unit in the header, ``omega [rad/s]`` or ``frequency [Hz]``;
     then two columns per plant/output/input, named ``PLANT|OUTPUT|INPUT|re`` and
     ``PLANT|OUTPUT|INPUT|im``. Numbers are written with 17 significant digits
@@ -22,7 +26,9 @@ Layouts
     ``id1`` = ``ctrl_uncertain FRFBatch``, ``id2``..``id4`` = plant, output and
     input names, ``load_case_id`` = plant number, ``rsp_node`` / ``ref_node`` =
     output / input number (1-based). Frequencies come back as ``2*pi*f``, which
-    can differ from the saved rad/s values in the last bit.
+    can differ from the saved rad/s values in the last bit. Type 58 has no
+    natural field for the measurement settings: :func:`save` drops them with a
+    warning, and a UFF file always loads with ``measurement=None``.
 """
 
 from __future__ import annotations
@@ -32,6 +38,7 @@ import csv
 import io
 import os
 import tempfile
+import warnings
 import zipfile
 from os import PathLike
 from pathlib import Path
@@ -39,12 +46,14 @@ from pathlib import Path
 import numpy as np
 
 from .frf import FRFBatch
+from .measurement import Measurement
 
 __all__ = ["load", "save", "atomic_write"]
 
 FORMAT_TAG = "ctrl_uncertain.FRFBatch/1"
 _SUFFIXES = {".npz": "npz", ".mat": "mat", ".csv": "csv", ".uff": "uff", ".unv": "uff"}
 _REQUIRED = ("omega", "frf", "inputs", "outputs", "plants")
+_CSV_MEASUREMENT = "# measurement:"
 
 
 def _format_of(path: Path, format: str | None) -> str:  # noqa: A002
@@ -146,13 +155,29 @@ def load(path: str | PathLike, *, format: str | None = None) -> FRFBatch:  # noq
 
 # ---------------------------------------------------------------------------- npz
 def _payload(batch: FRFBatch) -> dict:
-    return {
+    payload = {
         "omega": np.asarray(batch.omega),
         "frf": np.asarray(batch.frf),
         "inputs": np.array(batch.inputs, dtype=str),
         "outputs": np.array(batch.outputs, dtype=str),
         "plants": np.array(batch.plants, dtype=str),
     }
+    if batch.measurement is not None:
+        payload["measurement"] = np.array(batch.measurement.to_json())
+    return payload
+
+
+def _measurement_of(text) -> Measurement | None:
+    """Parse a stored measurement JSON string (None / empty: no measurement)."""
+    if text is None:
+        return None
+    text = str(text).strip()
+    if not text:
+        return None
+    try:
+        return Measurement.from_json(text)
+    except ValueError as exc:
+        raise ValueError(f"invalid measurement field ({exc})") from exc
 
 
 def _save_npz(batch: FRFBatch, path: Path) -> None:
@@ -170,6 +195,7 @@ def _from_fields(fields: dict, source: str) -> FRFBatch:
         inputs=list(fields["inputs"]),
         outputs=list(fields["outputs"]),
         plants=list(fields["plants"]),
+        measurement=_measurement_of(fields.get("measurement")),
     )
 
 
@@ -220,6 +246,8 @@ def _load_mat(path: Path) -> FRFBatch:
     for key in ("inputs", "outputs", "plants"):
         if key in fields:
             fields[key] = _cell_strings(fields[key])
+    if "measurement" in fields:
+        fields["measurement"] = _cell_strings(fields["measurement"])[0]
     if "frf" in fields:
         frf = np.asarray(fields["frf"])
         n = len(fields.get("plants", [])), len(fields.get("outputs", []))
@@ -249,6 +277,8 @@ def _save_csv(batch: FRFBatch, path: Path) -> None:
                 columns += [batch.frf[p, i, j].real, batch.frf[p, i, j].imag]
     table = np.column_stack(columns)
     with atomic_write(path, "w") as (handle, _):
+        if batch.measurement is not None:
+            handle.write(f"{_CSV_MEASUREMENT} {batch.measurement.to_json()}\n")
         writer = csv.writer(handle)
         writer.writerow(header)
         buffer = io.StringIO()
@@ -258,7 +288,12 @@ def _save_csv(batch: FRFBatch, path: Path) -> None:
 
 def _load_csv(path: Path) -> FRFBatch:
     with open(path, newline="") as handle:
-        rows = list(csv.reader(handle))
+        text = handle.read()
+    measurement = None
+    if text.startswith(_CSV_MEASUREMENT):
+        first, _, text = text.partition("\n")
+        measurement = _measurement_of(first[len(_CSV_MEASUREMENT) :].rstrip("\r"))
+    rows = list(csv.reader(io.StringIO(text, newline="")))
     if len(rows) < 2:
         raise ValueError("CSV file needs a header line and at least one data row")
     header = [h.strip() for h in rows[0]]
@@ -298,7 +333,14 @@ def _load_csv(path: Path) -> FRFBatch:
     if not (filled["re"].all() and filled["im"].all()):
         raise ValueError("CSV file lacks some re/im columns (every plant/output/input needs both)")
     frf = parts["re"] + 1j * parts["im"]
-    return FRFBatch(table[:, 0] * scale, frf, inputs=inputs, outputs=outputs, plants=plants)
+    return FRFBatch(
+        table[:, 0] * scale,
+        frf,
+        inputs=inputs,
+        outputs=outputs,
+        plants=plants,
+        measurement=measurement,
+    )
 
 
 # ---------------------------------------------------------------------------- uff
@@ -317,6 +359,12 @@ def _pyuff():
 
 def _save_uff(batch: FRFBatch, path: Path) -> None:
     pyuff = _pyuff()
+    if batch.measurement is not None:
+        warnings.warn(
+            f"batch: UFF type 58 has no field for the measurement settings; "
+            f"{batch.measurement} is not written (save as .npz, .mat or .csv to keep it)",
+            stacklevel=3,
+        )
     records = []
     for p, plant in enumerate(batch.plants):
         for i, out in enumerate(batch.outputs):

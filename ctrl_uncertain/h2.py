@@ -15,6 +15,18 @@ The module also splits a realization into its marginal/unstable part (for
 example the rigid-body double pole at 0 of an HDD VCM response, ``b0/s²``) and
 its stable part, which model reduction (paper §IV) and the H2 refinement
 (eqs. 22-31) need.
+
+Discrete time (``sys.dt`` > 0 or True, the paper's future work): the gramians
+solve the Stein (discrete Lyapunov) equations ``Aᵀ Q A − Q + Cᵀ C = 0`` and
+``A P Aᵀ − P + B Bᵀ = 0``, and the H2 norm is
+
+    ‖G‖₂² = Σ_{k≥0} ‖h_k‖_F² = (1/2π) ∫_{−π}^{π} ‖G(e^{jθ})‖_F² dθ
+          = tr(Bᵀ Q B + Dᵀ D),                                             (H2d)
+
+with ``h_0 = D``, ``h_k = C A^{k−1} B`` (no factor ``dt``, as MATLAB's
+``norm``). Time scaling does not apply; states are still balanced. "Marginal"
+then means ``|z| >= 1 − 1e-6`` (e.g. the ZOH image of a rigid body, a double
+pole at z = 1).
 """
 
 from __future__ import annotations
@@ -30,6 +42,7 @@ from ._validation import check_statespace
 __all__ = [
     "MarginalSplit",
     "balance_states",
+    "check_same_timebase",
     "controllability_gramian",
     "h2_norm",
     "marginal_split",
@@ -37,8 +50,52 @@ __all__ = [
     "time_scale",
 ]
 
-#: eigenvalues with ``Re λ >= -MARGINAL_RTOL * ω0`` count as marginal/unstable
+#: eigenvalues with ``Re λ >= -MARGINAL_RTOL * ω0`` (discrete: ``|z| >= 1 - MARGINAL_RTOL``)
+#: count as marginal/unstable
 MARGINAL_RTOL = 1e-6
+
+
+def _is_discrete(sys) -> bool:
+    """True for a discrete-time python-control system (``dt`` > 0 or True)."""
+    return bool(sys.isdtime(strict=True))
+
+
+def check_same_timebase(name: str, sys, ref, ref_name: str) -> None:
+    """Raise if two systems are not both continuous or discrete with the same ``dt``.
+
+    Parameters
+    ----------
+    name : str
+        Argument name of ``sys`` for the message.
+    sys : control.LTI
+        System to check.
+    ref : control.LTI
+        Reference system.
+    ref_name : str
+        Argument name of ``ref``.
+
+    Raises
+    ------
+    ValueError
+        If one is continuous and the other discrete, or their sample times differ.
+
+    Examples
+    --------
+    >>> import control
+    >>> g = control.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]])
+    >>> check_same_timebase("reduced", g, g, "full")
+    """
+
+    def kind(s):
+        return "continuous" if not _is_discrete(s) else f"discrete (dt = {s.dt})"
+
+    if _is_discrete(sys) != _is_discrete(ref) or (
+        _is_discrete(sys) and sys.dt is not True and ref.dt is not True and sys.dt != ref.dt
+    ):
+        raise ValueError(
+            f"{name}: is {kind(sys)} but {ref_name} is {kind(ref)}; mixing continuous and "
+            "discrete models (or different sample times) is not supported"
+        )
 
 
 def time_scale(a) -> float:
@@ -97,14 +154,22 @@ def balance_states(a) -> np.ndarray:
     return np.asarray(scale, dtype=float)
 
 
-def _scaled_lyapunov_q(a: np.ndarray, c: np.ndarray) -> np.ndarray:
+def _scaled_lyapunov_q(a: np.ndarray, c: np.ndarray, discrete: bool = False) -> np.ndarray:
     """Observability gramian ``Aᵀ Q + Q A + Cᵀ C = 0`` via scaling + balancing.
 
     Returns ``Q`` in the original coordinates and time units. With
     ``Ã = T⁻¹ (A/ω0) T`` and ``C̃ = C T`` the scaled gramian solves
     ``Ãᵀ Q̃ + Q̃ Ã + C̃ᵀ C̃ = 0``; then ``Q = T⁻ᵀ Q̃ T⁻¹ / ω0`` (element-wise,
-    exact in floating point up to rounding of each entry).
+    exact in floating point up to rounding of each entry). With
+    ``discrete=True`` the Stein equation ``Aᵀ Q A − Q + Cᵀ C = 0`` (balancing only).
     """
+    if discrete:
+        d = balance_states(a)
+        at = a / d[:, None] * d[None, :]
+        ct = c * d[None, :]
+        qt = sla.solve_discrete_lyapunov(at.T, ct.T @ ct)
+        qt = 0.5 * (qt + qt.T)
+        return qt / np.outer(d, d)
     w0 = time_scale(a)
     d = balance_states(a / w0)
     at = (a / w0) / d[:, None] * d[None, :]
@@ -116,6 +181,15 @@ def _scaled_lyapunov_q(a: np.ndarray, c: np.ndarray) -> np.ndarray:
 
 def _check_stable(sys: control.StateSpace, name: str) -> None:
     if sys.nstates == 0:
+        return
+    if _is_discrete(sys):
+        eig = np.linalg.eigvals(sla.matrix_balance(np.asarray(sys.A, float), permute=False)[0])
+        if np.max(np.abs(eig)) >= 1.0 - MARGINAL_RTOL:
+            worst = eig[np.argmax(np.abs(eig))]
+            raise ValueError(
+                f"{name}: discrete-time system is not asymptotically stable (pole {worst:.6g}, "
+                f"|z| = {abs(worst):.6g}); its H2 norm is infinite"
+            )
         return
     w0 = time_scale(sys.A)
     d = balance_states(sys.A / w0)
@@ -132,12 +206,13 @@ def observability_gramian(sys: control.StateSpace) -> np.ndarray:
     """Observability gramian ``Q`` of a stable system, robust at HDD scale.
 
     Solves ``Aᵀ Q + Q A + Cᵀ C = 0`` (paper eq. 28 for the error system) on
-    the time-scaled, state-balanced realization and maps the result back.
+    the time-scaled, state-balanced realization and maps the result back; for a
+    discrete-time system the Stein equation ``Aᵀ Q A − Q + Cᵀ C = 0``.
 
     Parameters
     ----------
     sys : control.StateSpace
-        Asymptotically stable continuous-time system.
+        Asymptotically stable continuous- or discrete-time system.
 
     Returns
     -------
@@ -158,19 +233,22 @@ def observability_gramian(sys: control.StateSpace) -> np.ndarray:
     """
     check_statespace(sys, "sys")
     _check_stable(sys, "sys")
-    return _scaled_lyapunov_q(np.asarray(sys.A, float), np.asarray(sys.C, float))
+    return _scaled_lyapunov_q(
+        np.asarray(sys.A, float), np.asarray(sys.C, float), _is_discrete(sys)
+    )
 
 
 def controllability_gramian(sys: control.StateSpace) -> np.ndarray:
     """Controllability gramian ``P`` of a stable system, robust at HDD scale.
 
-    Solves ``A P + P Aᵀ + B Bᵀ = 0`` as the observability gramian of the dual
-    (transposed) system, with the same scaling and balancing.
+    Solves ``A P + P Aᵀ + B Bᵀ = 0`` (discrete: ``A P Aᵀ − P + B Bᵀ = 0``) as
+    the observability gramian of the dual (transposed) system, with the same
+    scaling and balancing.
 
     Parameters
     ----------
     sys : control.StateSpace
-        Asymptotically stable continuous-time system.
+        Asymptotically stable continuous- or discrete-time system.
 
     Returns
     -------
@@ -191,19 +269,24 @@ def controllability_gramian(sys: control.StateSpace) -> np.ndarray:
     """
     check_statespace(sys, "sys")
     _check_stable(sys, "sys")
-    return _scaled_lyapunov_q(np.asarray(sys.A, float).T, np.asarray(sys.B, float).T)
+    return _scaled_lyapunov_q(
+        np.asarray(sys.A, float).T, np.asarray(sys.B, float).T, _is_discrete(sys)
+    )
 
 
 def h2_norm(sys: control.StateSpace) -> float:
-    """H2 norm of a stable, strictly proper continuous-time system.
+    """H2 norm of a stable system (continuous: strictly proper; or discrete time).
 
     ``‖G‖₂² = (1/2π) ∫ ‖G(jω)‖_F² dω = tr(Bᵀ Q B)`` (paper eq. 29), computed on
     the time-scaled system: ``‖G‖₂² = ω0 ‖G̃‖₂²`` with ``G̃(s) = G(ω0 s)``.
+    Discrete time: ``‖G‖₂² = tr(Bᵀ Q B + Dᵀ D)`` with the Stein gramian (eq. H2d
+    of this module), the root sum of squares of the impulse response; D is
+    allowed.
 
     Parameters
     ----------
     sys : control.StateSpace
-        Asymptotically stable, strictly proper (``D = 0``) system.
+        Asymptotically stable system; strictly proper (``D = 0``) if continuous.
 
     Returns
     -------
@@ -223,6 +306,14 @@ def h2_norm(sys: control.StateSpace) -> float:
     0.5
     """
     check_statespace(sys, "sys")
+    if _is_discrete(sys):
+        dd = float(np.sum(np.asarray(sys.D, float) ** 2))
+        if sys.nstates == 0:
+            return float(np.sqrt(dd))
+        _check_stable(sys, "sys")
+        q = _scaled_lyapunov_q(np.asarray(sys.A, float), np.asarray(sys.C, float), True)
+        b = np.asarray(sys.B, float)
+        return float(np.sqrt(max(float(np.trace(b.T @ q @ b)) + dd, 0.0)))
     if np.any(np.asarray(sys.D) != 0):
         raise ValueError("sys: nonzero feedthrough D, the H2 norm is infinite")
     if sys.nstates == 0:
@@ -248,7 +339,8 @@ class MarginalSplit:
     """Block-diagonalising similarity separating marginal and stable states.
 
     ``tinv @ A @ t = blockdiag(A_m, A_s)`` with the first ``n_marginal``
-    coordinates marginal/unstable (``Re λ >= -1e-6 ω0``) and the rest stable.
+    coordinates marginal/unstable (``Re λ >= -1e-6 ω0``; discrete time
+    ``|z| >= 1 − 1e-6``) and the rest stable.
 
     Parameters
     ----------
@@ -298,8 +390,8 @@ class MarginalSplit:
         c = sys.C @ self.t
         m = self.n_marginal
         zero_d = np.zeros_like(np.asarray(sys.D, dtype=float))
-        marg = control.ss(a[:m, :m], b[:m], c[:, :m], zero_d)
-        stab = control.ss(a[m:, m:], b[m:], c[:, m:], sys.D)
+        marg = control.ss(a[:m, :m], b[:m], c[:, :m], zero_d, sys.dt)
+        stab = control.ss(a[m:, m:], b[m:], c[:, m:], sys.D, sys.dt)
         return marg, stab
 
 
@@ -323,7 +415,7 @@ def _components(a: np.ndarray) -> list[np.ndarray]:
     return [np.flatnonzero(roots == r) for r in dict.fromkeys(roots.tolist())]
 
 
-def marginal_split(a) -> MarginalSplit:
+def marginal_split(a, *, discrete: bool = False) -> MarginalSplit:
     """Separate the marginal/unstable states of a state matrix from the stable ones.
 
     If ``a`` is already block diagonal up to a permutation (e.g. a modal form
@@ -337,6 +429,9 @@ def marginal_split(a) -> MarginalSplit:
     ----------
     a : array_like, shape (n, n)
         State matrix.
+    discrete : bool, optional
+        Discrete-time state matrix: marginal/unstable means ``|z| >= 1 − 1e-6``
+        (no time scaling).
 
     Returns
     -------
@@ -353,14 +448,18 @@ def marginal_split(a) -> MarginalSplit:
     n = a.shape[0]
     if n == 0:
         return MarginalSplit(np.eye(0), np.eye(0), 0, True)
-    w0 = time_scale(a)
-    thr = -MARGINAL_RTOL
+    w0 = 1.0 if discrete else time_scale(a)
+    thr = 1.0 - MARGINAL_RTOL if discrete else -MARGINAL_RTOL
+
+    def measure(ev):
+        return np.abs(ev) if discrete else ev.real
+
     comps = _components(a)
     marg_idx, stab_idx, mixed = [], [], False
     for comp in comps:
         sub = a[np.ix_(comp, comp)] / w0
         sub = sla.matrix_balance(sub, permute=False)[0]
-        re = np.linalg.eigvals(sub).real
+        re = measure(np.linalg.eigvals(sub))
         if np.all(re >= thr):
             marg_idx.extend(comp.tolist())
         elif np.all(re < thr):
@@ -375,7 +474,10 @@ def marginal_split(a) -> MarginalSplit:
 
     d = balance_states(a / w0)
     ab = (a / w0) / d[:, None] * d[None, :]
-    s, z, sdim = sla.schur(ab, output="real", sort=lambda re, im: re >= thr)
+    if discrete:
+        s, z, sdim = sla.schur(ab, output="real", sort=lambda re, im: np.hypot(re, im) >= thr)
+    else:
+        s, z, sdim = sla.schur(ab, output="real", sort=lambda re, im: re >= thr)
     m = int(sdim)
     a11, a12, a22 = s[:m, :m], s[:m, m:], s[m:, m:]
     # block diagonalise: [[I, -X], [0, I]] S [[I, X], [0, I]] = diag(A11, A22)

@@ -6,6 +6,11 @@ double pole at 0 of a VCM response ``b0/s²``) is split off first and put back
 unchanged, so the reduced model keeps it exactly. :func:`modal_form` brings
 any realization to the canonical modal realization of DESIGN.md, in which the
 entries of (A, B, C, D) are comparable across plants.
+
+Discrete-time models (``dt`` set, e.g. the ZOH image of an identified model)
+are handled the same way: ``AB09AD`` with ``DICO='D'``, the marginal part being
+the poles on (or outside) the unit circle — the rigid body's double pole at
+z = 1 — and the discrete canonical modal form described in :func:`modal_form`.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ import scipy.linalg as sla
 import slycot
 
 from ._validation import check_positive_int, check_statespace
-from .h2 import balance_states, marginal_split, time_scale
+from .h2 import _is_discrete, balance_states, marginal_split, time_scale
 
 __all__ = ["balanced_truncation", "hankel_singular_values", "modal_form"]
 
@@ -27,11 +32,12 @@ _REPEAT_RTOL = 1e-7
 
 
 def _scaled_stable_part(sys: control.StateSpace):
-    """Stable part, time-scaled and balanced: (Ã, B̃, C̃, ω0, d, split)."""
-    split = marginal_split(sys.A)
+    """Stable part, time-scaled (continuous only) and balanced: (Ã, B̃, C̃, ω0, split)."""
+    discrete = _is_discrete(sys)
+    split = marginal_split(sys.A, discrete=discrete)
     _, stab = split.parts(sys)
     a, b, c = (np.asarray(m, dtype=float) for m in (stab.A, stab.B, stab.C))
-    w0 = time_scale(a)
+    w0 = 1.0 if discrete else time_scale(a)
     d = balance_states(a / w0)
     # G̃(s) = G(ω0 s): Ã = A/ω0, B̃ = B/ω0, C̃ = C, then a diagonal similarity
     at = (a / w0) / d[:, None] * d[None, :]
@@ -40,11 +46,15 @@ def _scaled_stable_part(sys: control.StateSpace):
     return at, bt, ct, w0, split
 
 
-def _ab09ad(at, bt, ct, nr):
+def _ab09ad(at, bt, ct, nr, dico="C"):
     n, m, p = at.shape[0], bt.shape[1], ct.shape[0]
-    # square-root balance & truncate, continuous time, no extra equilibration
-    # (the input is already time-scaled and balanced)
-    return slycot.ab09ad("C", "B", "N", n, m, p, at, bt, ct, nr=nr)
+    # square-root balance & truncate, continuous ("C") or discrete ("D") time, no
+    # extra equilibration (the input is already time-scaled and balanced)
+    return slycot.ab09ad(dico, "B", "N", n, m, p, at, bt, ct, nr=nr)
+
+
+def _dico(sys) -> str:
+    return "D" if _is_discrete(sys) else "C"
 
 
 def hankel_singular_values(sys: control.StateSpace) -> np.ndarray:
@@ -57,7 +67,7 @@ def hankel_singular_values(sys: control.StateSpace) -> np.ndarray:
     Parameters
     ----------
     sys : control.StateSpace
-        Continuous-time system.
+        Continuous- or discrete-time system.
 
     Returns
     -------
@@ -67,7 +77,7 @@ def hankel_singular_values(sys: control.StateSpace) -> np.ndarray:
     Raises
     ------
     ValueError
-        If ``sys`` has non-finite entries or is not continuous-time.
+        If ``sys`` has non-finite entries.
 
     Examples
     --------
@@ -77,12 +87,10 @@ def hankel_singular_values(sys: control.StateSpace) -> np.ndarray:
     0.5
     """
     check_statespace(sys, "sys")
-    if not sys.isctime():
-        raise ValueError("sys: continuous-time model required")
     at, bt, ct, _, _ = _scaled_stable_part(sys)
     if at.shape[0] == 0:
         return np.zeros(0)
-    return np.asarray(_ab09ad(at, bt, ct, at.shape[0])[4], dtype=float)
+    return np.asarray(_ab09ad(at, bt, ct, at.shape[0], _dico(sys))[4], dtype=float)
 
 
 def balanced_truncation(
@@ -93,8 +101,9 @@ def balanced_truncation(
     Parameters
     ----------
     sys : control.StateSpace
-        Continuous-time model, e.g. the unfused modal model with redundant
-        pairs of modes.
+        Continuous- or discrete-time model, e.g. the unfused modal model with
+        redundant pairs of modes (discrete: ``AB09AD`` with ``DICO='D'``; the
+        marginal part is the poles with ``|z| >= 1 − 1e-6``).
     order : int
         Total order of the reduced model, marginal states included.
     modal : bool, optional
@@ -106,8 +115,8 @@ def balanced_truncation(
     Returns
     -------
     control.StateSpace
-        Reduced model; D is that of ``sys``. With ``return_hsv=True`` a tuple
-        ``(reduced, hsv)``.
+        Reduced model, same ``dt``; D is that of ``sys``. With ``return_hsv=True``
+        a tuple ``(reduced, hsv)``.
 
     Raises
     ------
@@ -130,8 +139,6 @@ def balanced_truncation(
     1
     """
     check_statespace(sys, "sys")
-    if not sys.isctime():
-        raise ValueError("sys: continuous-time model required")
     n = sys.nstates
     order = check_positive_int(order, "order")
     if order > n:
@@ -145,7 +152,7 @@ def balanced_truncation(
     marg, _ = split.parts(sys)
     nr_req = order - m
     if nr_req > 0:
-        nr, ar, br, cr, hsv = _ab09ad(at, bt, ct, nr_req)
+        nr, ar, br, cr, hsv = _ab09ad(at, bt, ct, nr_req, _dico(sys))
         if nr < nr_req:
             warnings.warn(
                 f"balanced_truncation: stable part has numerical order {nr} < {nr_req}; "
@@ -160,7 +167,7 @@ def balanced_truncation(
     a_red = sla.block_diag(marg.A, ar * w0)
     b_red = np.vstack([marg.B, br * w0])
     c_red = np.hstack([marg.C, cr])
-    red = control.ss(a_red, b_red, c_red, sys.D)
+    red = control.ss(a_red, b_red, c_red, sys.D, sys.dt)
     if modal:
         red = modal_form(red)
     if return_hsv:
@@ -201,16 +208,26 @@ def modal_form(sys: control.StateSpace) -> control.StateSpace:
     the modal constants (B's first row is nonzero only for a mode with a
     numerator zero). The realization is unique; D is unchanged.
 
+    Discrete time (``sys.dt`` set): one 2x2 block per complex pole pair
+    ``p, p̄`` of A (z-domain), ``[[0, 1], [-|p|², 2 Re p]]`` (states (x_k,
+    x_{k+1}) of the mode's position), a rigid-body block ``[[0, 1], [-1, 2]]``
+    for a double pole at z = 1, and 1x1 blocks ``[p]`` for real poles. Blocks
+    are sorted by the mapped continuous frequency ``ωn = |ln p| / T`` (then
+    ``ζ = −Re(ln p)/|ln p|``), and normalised exactly as in continuous time
+    (the first nonzero row of the block's C is ``[1, 0]``). For a ZOH image
+    (:func:`control.c2d` ``'zoh'``) of a continuous model in canonical form the
+    blocks come in the same order as the continuous ones.
+
     Parameters
     ----------
     sys : control.StateSpace
-        Continuous-time system with distinct poles (apart from a rigid-body
-        double pole at 0).
+        Continuous- or discrete-time system with distinct poles (apart from a
+        rigid-body double pole at 0, or at z = 1 in discrete time).
 
     Returns
     -------
     control.StateSpace
-        The same transfer function in canonical modal form.
+        The same transfer function in canonical modal form, same ``dt``.
 
     Raises
     ------
@@ -231,8 +248,10 @@ def modal_form(sys: control.StateSpace) -> control.StateSpace:
     [1.0, 0.0]
     """
     check_statespace(sys, "sys")
-    if not sys.isctime():
-        raise ValueError("sys: continuous-time model required")
+    if _is_discrete(sys):
+        from ._discrete import modal_form_discrete
+
+        return modal_form_discrete(sys)
     a, b, c = (np.asarray(x, dtype=float) for x in (sys.A, sys.B, sys.C))
     n = a.shape[0]
     if n == 0:

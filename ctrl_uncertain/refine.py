@@ -5,6 +5,13 @@ alternate between the input matrix and the output matrix, each half-step being
 an exact minimisation of a quadratic cost, so the cost history is
 non-increasing. Entries of B and C that are structural zeros can be held at
 zero so that the number of uncertain parameters does not grow (paper §III.B).
+
+Discrete-time models (``dt`` set; the paper's future work, Fig. 5 discussion)
+are accepted too: the pointwise cost evaluates the model on the unit circle,
+``G(e^{jωT})`` (data measured through a sampled loop are then matched without
+the spurious zeros a continuous model needs near Nyquist), and the H2 steps use
+the Stein gramians and the discrete H2 norm (:mod:`ctrl_uncertain.h2`, eq. H2d).
+Mixing continuous and discrete models, or different sample times, is an error.
 """
 
 from __future__ import annotations
@@ -16,11 +23,14 @@ import control
 import numpy as np
 import scipy.linalg as sla
 
+from ._discrete import check_sampled_data
 from ._validation import as_finite_array, check_frequencies, check_positive_int, check_statespace
 from .h2 import (
     MARGINAL_RTOL,
+    _is_discrete,
     _scaled_lyapunov_q,
     balance_states,
+    check_same_timebase,
     h2_norm,
     marginal_split,
     time_scale,
@@ -175,10 +185,15 @@ def refine_pointwise(
     Parameters
     ----------
     sys : control.StateSpace
-        Starting model (continuous time); its A and D are kept.
+        Starting model; its A and D are kept. Continuous time (``G(jω)``) or
+        discrete time (``G(e^{jω dt})``, frequencies below the Nyquist
+        frequency π/dt).
     data : control.FrequencyResponseData or FRF-like
         FRF of one plant: an FRD (``frdata`` (ny, nu, L), ``omega`` rad/s) or
         any object with ``.omega`` (L,) and ``.frf`` (ny, nu, L) or (1, ny, nu, L).
+        If it carries a ``.measurement`` with a sample time (an
+        :class:`~ctrl_uncertain.frf.FRFBatch`), a discrete ``sys`` must have
+        that ``dt``.
     weight : {"inverse"}, None, array_like or callable, optional
         ``W`` of eq. 11. ``"inverse"``: ``1/|F|`` (the paper's choice, Fig. 5);
         None: unweighted; an array of shape (L,) or (ny, nu, L); or a callable
@@ -200,7 +215,9 @@ def refine_pointwise(
     ------
     ValueError
         On shape mismatch between ``sys`` and ``data``, non-finite input, a bad
-        ``weight`` or ``fixed``, or out-of-range ``max_iter``/``tol``.
+        ``weight`` or ``fixed``, out-of-range ``max_iter``/``tol``, or (discrete
+        ``sys``) data at or above the Nyquist frequency or measured with another
+        sample time.
     TypeError
         If ``sys`` or ``data`` has the wrong type.
 
@@ -216,9 +233,9 @@ def refine_pointwise(
     True
     """
     check_statespace(sys, "sys")
-    if not sys.isctime():
-        raise ValueError("sys: refine_pointwise needs a continuous-time model")
     omega, frf = _as_frf(data)
+    discrete = _is_discrete(sys)
+    dt = check_sampled_data(sys, data, omega) if discrete else 0.0
     ny, nu = sys.noutputs, sys.ninputs
     if frf.shape[:2] != (ny, nu):
         raise ValueError(
@@ -244,8 +261,10 @@ def refine_pointwise(
     alpha = np.sqrt(dw / 2.0)
     wa = w * alpha[None, None, :]  # (ny, nu, L): α_i W_lk(jω_i)
     target = wa * (frf - dmat[:, :, None])  # ψ of eq. 18 with the fixed D removed
-    # resolvent for every frequency at once: R_i = (jω_i I - A)^-1, (L, n, n)
-    res = np.linalg.inv(1j * omega[:, None, None] * np.eye(n)[None] - ab[None])
+    # resolvent for every frequency at once: R_i = (x_i I - A)^-1, (L, n, n),
+    # x_i = jω_i (continuous) or e^{jω_i dt} (discrete)
+    x_pts = np.exp(1j * omega * dt) if discrete else 1j * omega
+    res = np.linalg.inv(x_pts[:, None, None] * np.eye(n)[None] - ab[None])
 
     def cost_of(bb_, cb_):
         g = np.einsum("lx,ixy,yk->lki", cb_, res, bb_)
@@ -280,12 +299,20 @@ def refine_pointwise(
             converged = True
             break
 
-    out = control.ss(a, bb * dsc[:, None], cb / dsc[None, :], dmat)
+    out = control.ss(
+        a,
+        bb * dsc[:, None],
+        cb / dsc[None, :],
+        dmat,
+        sys.dt,
+        inputs=list(sys.input_labels),
+        outputs=list(sys.output_labels),
+    )
     return RefinementResult(out, np.array(history), it, converged, omega, frf, w)
 
 
 # ------------------------------------------------------------------- H2
-def _as_weight(w, name: str) -> control.StateSpace:
+def _as_weight(w, name: str, ref=None) -> control.StateSpace:
     if isinstance(w, control.TransferFunction):
         if w.ninputs != 1 or w.noutputs != 1:
             raise ValueError(f"{name}: weights must be SISO, got {w.noutputs}x{w.ninputs}")
@@ -296,22 +323,27 @@ def _as_weight(w, name: str) -> control.StateSpace:
         w = control.ss(w)
     if not isinstance(w, control.StateSpace):
         raise ValueError(f"{name}: expected a control LTI system, got {type(w).__name__}")
-    if not w.isctime() or w.ninputs != 1 or w.noutputs != 1:
-        raise ValueError(f"{name}: weights must be continuous-time SISO systems")
+    if w.ninputs != 1 or w.noutputs != 1:
+        raise ValueError(f"{name}: weights must be SISO systems")
+    if ref is not None:
+        check_same_timebase(name, w, ref, "full")
     if not np.all(np.isfinite(w.A)) or not (
         np.all(np.isfinite(w.B)) and np.all(np.isfinite(w.C)) and np.all(np.isfinite(w.D))
     ):
         raise ValueError(f"{name}: weight has non-finite entries")
-    if w.nstates and np.max(np.linalg.eigvals(w.A / time_scale(w.A)).real) >= -MARGINAL_RTOL:
+    if w.nstates and _is_discrete(w):
+        if np.max(np.abs(np.linalg.eigvals(w.A))) >= 1.0 - MARGINAL_RTOL:
+            raise ValueError(f"{name}: weight is not stable (eq. 23 needs a stable W)")
+    elif w.nstates and np.max(np.linalg.eigvals(w.A / time_scale(w.A)).real) >= -MARGINAL_RTOL:
         raise ValueError(f"{name}: weight is not stable (eq. 23 needs a stable W)")
     return w
 
 
-def _parse_weights(weights, ny: int, nu: int):
+def _parse_weights(weights, ny: int, nu: int, ref=None):
     if weights is None:
         return None
     if isinstance(weights, (control.TransferFunction, control.StateSpace)):
-        w = _as_weight(weights, "weights")
+        w = _as_weight(weights, "weights", ref)
         return [[w] * nu for _ in range(ny)]
     try:
         rows = list(weights)
@@ -321,7 +353,8 @@ def _parse_weights(weights, ny: int, nu: int):
     if not ok:
         raise ValueError(f"weights: expected None, one SISO LTI or a ({ny}, {nu}) nested list")
     return [
-        [_as_weight(w, f"weights[{i}][{j}]") for j, w in enumerate(r)] for i, r in enumerate(rows)
+        [_as_weight(w, f"weights[{i}][{j}]", ref) for j, w in enumerate(r)]
+        for i, r in enumerate(rows)
     ]
 
 
@@ -341,16 +374,19 @@ def _prepare(full, reduced, weights):
             f"reduced: has {reduced.noutputs}x{reduced.ninputs} channels, "
             f"full has {full.noutputs}x{full.ninputs}"
         )
-    if not (full.isctime() and reduced.isctime()):
-        raise ValueError("full, reduced: continuous-time models required")
+    check_same_timebase("reduced", reduced, full, "full")
+    discrete = _is_discrete(full)
     ny, nu = full.noutputs, full.ninputs
-    wts = _parse_weights(weights, ny, nu)
-    sf, sr = marginal_split(full.A), marginal_split(reduced.A)
+    wts = _parse_weights(weights, ny, nu, full)
+    sf = marginal_split(full.A, discrete=discrete)
+    sr = marginal_split(reduced.A, discrete=discrete)
     fm, fs = sf.parts(full)
     rm, _ = sr.parts(reduced)
     # marginal (rigid-body / unstable) parts must agree, else J_mr is infinite
-    scale = time_scale(full.A)
-    s = 1j * scale * np.array([0.01, 0.1, 1.0])
+    if discrete:
+        s = np.exp(1j * np.array([0.01, 0.1, 1.0]))
+    else:
+        s = 1j * time_scale(full.A) * np.array([0.01, 0.1, 1.0])
     gm = _eval((fm.A, fm.B, fm.C), s)
     hm = _eval((rm.A, rm.B, rm.C), s)
     ref = max(np.max(np.abs(gm)), np.max(np.abs(_eval((fs.A, fs.B, fs.C), s))), 1e-300)
@@ -364,11 +400,17 @@ def _prepare(full, reduced, weights):
     dref = max(np.max(np.abs(full.D)), 1e-300) if full.D.size else 1.0
     for i in range(ny):
         for j in range(nu):
-            dw = 1.0 if wts is None else float(np.asarray(wts[i][j].D).ravel()[0])
+            # discrete: a D difference is finite but outside the (B, C) problem; require equality
+            dw = 1.0 if wts is None or discrete else float(np.asarray(wts[i][j].D).ravel()[0])
             if abs(dw * dd[i, j]) > 1e-12 * dref:
                 raise ValueError(
-                    f"reduced: feedthrough D[{i}, {j}] differs from full's and the weight "
-                    "is not strictly proper there; J_mr (eq. 24) would be infinite"
+                    f"reduced: feedthrough D[{i}, {j}] differs from full's"
+                    + (
+                        "; discrete-time J_mr here needs equal D"
+                        if discrete
+                        else " and the weight is not strictly proper there; "
+                        "J_mr (eq. 24) would be infinite"
+                    )
                 )
     return wts, fs, sr
 
@@ -380,7 +422,7 @@ def _error_channel(fs, a_r, b_r, c_r, w, i, j) -> control.StateSpace:
     if w is None:
         ah = sla.block_diag(fs.A, a_r)
         ch = np.hstack([ci, -chi])
-        return control.ss(ah, np.vstack([fs.B[:, j : j + 1], b_r[:, j : j + 1]]), ch, 0)
+        return control.ss(ah, np.vstack([fs.B[:, j : j + 1], b_r[:, j : j + 1]]), ch, 0, fs.dt)
     nw = w.nstates
     ah = np.zeros((nw + ns + nr,) * 2)
     ah[:nw, :nw] = w.A
@@ -390,14 +432,14 @@ def _error_channel(fs, a_r, b_r, c_r, w, i, j) -> control.StateSpace:
     ah[nw + ns :, nw + ns :] = a_r
     bh = np.vstack([np.zeros((nw, 1)), fs.B[:, j : j + 1], b_r[:, j : j + 1]])
     ch = np.hstack([w.C, w.D @ ci, -w.D @ chi])
-    return control.ss(ah, bh, ch, 0)
+    return control.ss(ah, bh, ch, 0, fs.dt)
 
 
 def _stable_cost(fs, a_r, b_r, c_r, wts) -> float:
     ny, nu = c_r.shape[0], b_r.shape[1]
     if wts is None:
         err = control.ss(
-            sla.block_diag(fs.A, a_r), np.vstack([fs.B, b_r]), np.hstack([fs.C, -c_r]), 0
+            sla.block_diag(fs.A, a_r), np.vstack([fs.B, b_r]), np.hstack([fs.C, -c_r]), 0, fs.dt
         )
         return h2_norm(err) ** 2 if err.nstates else 0.0
     return float(
@@ -419,9 +461,10 @@ def _b_step(fs, a_hat, b_hat, c_hat, split, wts, free_b) -> np.ndarray:
     ny, nu = c_hat.shape[0], b_hat.shape[1]
     b_new = b_hat.copy()
     q_all = None
+    discrete = _is_discrete(fs)
     if wts is None:
         # Σ_i Q_ij (eq. 31) without weights is the gramian for all outputs at once
-        q_all = _scaled_lyapunov_q(sla.block_diag(fs.A, a_s), np.hstack([fs.C, -c_s]))
+        q_all = _scaled_lyapunov_q(sla.block_diag(fs.A, a_s), np.hstack([fs.C, -c_s]), discrete)
     for j in range(nu):
         if q_all is not None:
             q23, q33 = q_all[:ns, ns:], q_all[ns:, ns:]
@@ -429,7 +472,7 @@ def _b_step(fs, a_hat, b_hat, c_hat, split, wts, free_b) -> np.ndarray:
             q23, q33 = np.zeros((ns, nr)), np.zeros((nr, nr))
             for i in range(ny):
                 h = _error_channel(fs, a_s, np.zeros((nr, nu)), c_s, wts[i][j], i, j)
-                q = _scaled_lyapunov_q(h.A, h.C)  # eq. 28
+                q = _scaled_lyapunov_q(h.A, h.C, discrete)  # eq. 28 (Stein if discrete)
                 nw = h.nstates - ns - nr
                 q23 += q[nw : nw + ns, nw + ns :]
                 q33 += q[nw + ns :, nw + ns :]
@@ -463,7 +506,7 @@ def _b_step(fs, a_hat, b_hat, c_hat, split, wts, free_b) -> np.ndarray:
 
 
 def _transpose_parts(fs, split, wts):
-    fst = control.ss(fs.A.T, fs.C.T, fs.B.T, fs.D.T)
+    fst = control.ss(fs.A.T, fs.C.T, fs.B.T, fs.D.T, fs.dt)
     spt = type(split)(split.tinv.T, split.t.T, split.n_marginal, split.permutation)
     wt = None if wts is None else [list(r) for r in zip(*wts, strict=True)]
     return fst, spt, wt
@@ -475,11 +518,13 @@ def h2_cost(full: control.StateSpace, reduced: control.StateSpace, weights=None)
     The marginal/unstable parts (e.g. a rigid-body ``b0/s²`` block) of both
     models must be identical; they cancel and the cost is that of the stable
     parts, computed with time scaling and state balancing (see :mod:`.h2`).
+    Discrete-time models (same ``dt``) use the discrete H2 norm (eq. H2d of
+    :mod:`.h2`); their marginal part is ``|z| >= 1 − 1e-6`` (rigid body: z = 1).
 
     Parameters
     ----------
     full : control.StateSpace
-        Full-order model ``G``.
+        Full-order model ``G``, continuous or discrete time.
     reduced : control.StateSpace
         Reduced model ``Ĝ``, same inputs and outputs.
     weights : None, control LTI or nested list, optional
@@ -495,8 +540,9 @@ def h2_cost(full: control.StateSpace, reduced: control.StateSpace, weights=None)
     ------
     ValueError
         If the marginal parts or (where the weight is not strictly proper) the
-        feedthroughs differ (infinite cost), on mismatched shapes, or for an
-        unstable, improper or non-SISO weight.
+        feedthroughs differ (infinite cost), on mismatched shapes, for an
+        unstable, improper or non-SISO weight, or when the models (or weights)
+        mix continuous and discrete time or different sample times.
 
     Examples
     --------
@@ -526,11 +572,13 @@ def refine_h2(
     for Ĉ, until the relative change of ``J_mr`` (eq. 24) is below ``tol``.
     The marginal part of the reduced model (rigid-body block) must equal the
     full model's and is kept exactly; only the stable part is optimised.
+    Discrete-time models work the same way with the Stein gramians (eq. 28
+    with ``Aᵀ Q A − Q + Cᵀ C = 0``; eq. 30 is unchanged).
 
     Parameters
     ----------
     full : control.StateSpace
-        Full-order model ``G``.
+        Full-order model ``G``, continuous or discrete time.
     reduced : control.StateSpace
         Starting reduced model ``Ĝ`` (e.g. from balanced truncation); its Â and
         D are kept.
@@ -578,7 +626,7 @@ def refine_h2(
 
     history = [cost(b_hat, c_hat)]
     # an exact match (rounding level of ‖G_s‖²) counts as converged
-    floor = 1e-24 * (h2_norm(control.ss(fs.A, fs.B, fs.C, 0)) ** 2 if fs.nstates else 0.0)
+    floor = 1e-24 * (h2_norm(control.ss(fs.A, fs.B, fs.C, 0, fs.dt)) ** 2 if fs.nstates else 0.0)
     converged, it = False, 0
     for it in range(1, max_iter + 1):  # noqa: B007 - ``it`` is reported
         b_hat = _b_step(fs, a_hat, b_hat, c_hat, sr, wts, free_b)
@@ -588,5 +636,5 @@ def refine_h2(
         if abs(history[-2] - history[-1]) <= tol * history[-2] or history[-1] <= floor:
             converged = True
             break
-    out = control.ss(a_hat, b_hat, c_hat, reduced.D)
+    out = control.ss(a_hat, b_hat, c_hat, reduced.D, reduced.dt)
     return RefinementResult(out, np.array(history), it, converged)

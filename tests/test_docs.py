@@ -23,9 +23,9 @@ def _listed(rst):
 
 
 def test_api_reference_lists_every_public_name():
-    listed = _listed("api.rst")
+    listed = _listed("api.rst") | _listed("api_robust.rst")
     missing = sorted(
-        {n for n in ctrl_uncertain.__all__ if n != "datasets"}
+        {n for n in ctrl_uncertain.__all__ if n not in ("datasets", "robust")}
         | set(ctrl_uncertain.plotting.__all__)
         | set(ctrl_uncertain.datasets.__all__)
     )

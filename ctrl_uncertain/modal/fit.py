@@ -4,6 +4,14 @@ Per plant: nominal curve of every used channel (§II.B) → circle fit of every
 mode on dense nominal points (eqs. 2–5) → data fusion of modes listed on
 several channels (eqs. 7–10) → feedthrough by least squares → optional joint
 polish of all modes (:mod:`ctrl_uncertain.modal.polish`).
+
+Sampled data (``batch.measurement`` with a ``sample_time``, see
+:mod:`ctrl_uncertain.measurement`): the nominal and circle fits run on the data
+with the hold and delay divided out approximately (the ZOH's own response
+``e^{−jωT/2} sin(ωT/2)/(ωT/2)``; aliasing is left in), which is accurate well
+below the Nyquist frequency; the joint polish then fits the exact ZOH image of
+the continuous modal sum (eqs. Z1–Z4 of :mod:`~ctrl_uncertain.modal.polish`),
+so the identified ωn, ζ and modal constants are those of the continuous plant.
 """
 
 from __future__ import annotations
@@ -22,7 +30,7 @@ from ..store import FRFStore
 from .circle import CircleFit, circle_fit_mode, rigid_body_constant
 from .fusion import FusedMode, fuse_circle_fits, tangential_variance
 from .model import ModalModel, Mode, NuisanceTerm
-from .polish import ModeGroup, polish_plant
+from .polish import ModeGroup, polish_plant, zoh_basis
 from .spec import ModeSpec, check_modes
 
 __all__ = ["ModalFit", "fit_modal", "fit_plant"]
@@ -248,14 +256,58 @@ def _nuisance_groups(omega, checked, nominal: dict[tuple, NominalFit]) -> list[M
     return groups
 
 
-def _polish(batch, p, checked, modes, nominal, delay=False):
+def _aliased_nuisance_groups(
+    omega, checked, nominal: dict[tuple, NominalFit], sample_time: float
+) -> list[ModeGroup]:
+    """Nuisance starts for sampled data: the unmatched nominal poles below Nyquist.
+
+    In the z-domain every continuous mode, also one above the band or above the
+    Nyquist frequency π/T, is one pole pair ``e^{λT}``, the same as that of a
+    continuous pole inside (0, π/T) (an aliased mode: same σ, ``ωd' = 2π/T − ωd``,
+    usually broad), which the nominal fit finds there. So, unlike
+    :func:`_nuisance_groups`, unmatched poles inside a listed mode's band are kept
+    (the band's own mode is the pole closest to its centre), poles above Nyquist
+    are dropped (artefacts of a continuous fit), and no default pairs above the
+    band are added: surplus free poles only fit noise (notes/findings.md).
+    """
+    nyquist = np.pi / sample_time
+    groups = []
+    for c, fit in nominal.items():
+        bands = [spec.band for spec, chans in checked if c in chans and spec.kind == "resonant"]
+        wn, zeta = fit.pole_pairs()
+        matched = set()
+        for lo, hi in bands:
+            inside = np.flatnonzero((wn >= lo) & (wn <= hi))
+            if inside.size:
+                centre = 0.5 * (lo + hi)
+                matched.add(int(inside[np.argmin(np.abs(wn[inside] - centre))]))
+        lowest = min((b[0] for b in bands), default=omega[0])
+        keep = [
+            k
+            for k in range(wn.size)
+            if k not in matched and lowest < wn[k] < nyquist and zeta[k] < 1.0
+        ]
+        for k in sorted(keep, key=lambda k: wn[k])[:_MAX_NUISANCE]:
+            groups.append(ModeGroup((c,), float(wn[k]), float(max(zeta[k], 1e-4)), "nuisance"))
+    return groups
+
+
+def _polish(batch, p, checked, modes, nominal, delay=False, sample_time=None):
     groups = [
         ModeGroup(tuple(map(tuple, np.argwhere(m.residues != 0))), m.wn, m.zeta, m.kind)
         for m in modes
     ]
-    nuisance = _nuisance_groups(batch.omega, checked, nominal)
+    if sample_time is None:
+        nuisance = _nuisance_groups(batch.omega, checked, nominal)
+    else:
+        nuisance = _aliased_nuisance_groups(batch.omega, checked, nominal, sample_time)
     result = polish_plant(
-        batch.omega, batch.frf[p], groups + nuisance, channels=list(nominal), delay=delay
+        batch.omega,
+        batch.frf[p],
+        groups + nuisance,
+        channels=list(nominal),
+        delay=delay,
+        sample_time=sample_time,
     )
     polished = []
     for k, m in enumerate(modes):
@@ -272,6 +324,50 @@ def _polish(batch, p, checked, modes, nominal, delay=False):
         for c, (a, b) in result.coefficients[k].items():
             terms.append(NuisanceTerm(c, float(result.wn[k]), float(result.zeta[k]), (a, b)))
     return polished, tuple(terms), result
+
+
+def _hold_response(omega, sample_time: float) -> np.ndarray:
+    """ZOH's own response ``e^{−jωT/2} sin(ωT/2)/(ωT/2)`` (the alias-free part of eq. M1)."""
+    x = omega * sample_time
+    return np.exp(-0.5j * x) * np.sinc(x / (2.0 * np.pi))
+
+
+def _zoh_modal_response(model: ModalModel, omega, sample_time: float, nuisance: bool):
+    """Exact ZOH image of the continuous modal model (eqs. Z1–Z4), no delay."""
+    z = np.exp(1j * omega * sample_time)
+    ny, nu = len(model.outputs), len(model.inputs)
+    feed = model.feedthrough
+    if nuisance and model.nuisance_feedthrough is not None:
+        feed = model.nuisance_feedthrough
+    out = np.broadcast_to(np.asarray(feed, float)[..., None], (ny, nu, z.size)).astype(complex)
+    res = [m for m in model.modes if m.kind == "resonant"]
+    if res:
+        h_b, _ = zoh_basis(z, [m.wn for m in res], [m.zeta for m in res], sample_time)
+        out += np.einsum("kij,kl->ijl", np.array([m.residues for m in res]), h_b)
+    rigid = [m for m in model.modes if m.kind == "rigid"]
+    if rigid:
+        col = sample_time**2 * (z + 1.0) / (2.0 * (z - 1.0) ** 2)
+        out += sum(m.residues for m in rigid)[..., None] * col
+    if nuisance and model.nuisance:
+        h_b, h_a = zoh_basis(
+            z, [t.wn for t in model.nuisance], [t.zeta for t in model.nuisance], sample_time
+        )
+        for k, term in enumerate(model.nuisance):
+            a, b = term.numerator
+            out[term.channel] += a * h_a[k] + b * h_b[k]
+    return out
+
+
+def _zoh_feedthrough(omega, frf, modes, channels, sample_time) -> np.ndarray:
+    """D per channel against the ZOH image of the modes (D is unchanged by the ZOH)."""
+    ny, nu = frf.shape[:2]
+    tmp = ModalModel(tuple(modes), np.zeros((ny, nu)), ("",) * nu, ("",) * ny)
+    rest = frf - _zoh_modal_response(tmp, omega, sample_time, nuisance=False)
+    d = np.zeros((ny, nu))
+    for c in channels:
+        w2 = 1.0 / np.maximum(np.abs(frf[c]), np.finfo(float).tiny) ** 2
+        d[c] = np.sum(w2 * rest[c].real) / np.sum(w2)
+    return d
 
 
 def fit_plant(
@@ -299,14 +395,19 @@ def fit_plant(
         Joint least-squares polish.
     delay : bool or float, optional
         ``False``: no delay in the model form (a delay in the data is then reported
-        as a misfit with a delay estimate); ``True``: the polish fits a pure delay τ
-        common to all channels (``G(s) e^{-sτ}``); a number: a known delay in s,
-        removed from the data (``F e^{+jωτ}``) before any fit.
+        as a misfit with a delay estimate) — except that the delay of
+        ``batch.measurement``, when set, is removed as a known delay; ``True``: the
+        polish fits a pure delay τ common to all channels (``G(s) e^{-sτ}``); a
+        number: a known delay in s, removed from the data (``F e^{+jωτ}``) before
+        any fit.
 
     Returns
     -------
     model : ModalModel
-        The plant's model.
+        The plant's model: the CONTINUOUS modes, also for sampled data
+        (``batch.measurement.sample_time`` set: the polish fits their exact ZOH
+        image, see :mod:`~ctrl_uncertain.modal.polish`). ``model.delay`` is the
+        known plus fitted delay.
     nominal : dict
         Channel → nominal fit.
 
@@ -315,22 +416,45 @@ def fit_plant(
     ValueError
         If the mode table does not fit the data or ``delay`` is invalid.
     """
+    measurement = batch.measurement
+    ts = None if measurement is None else measurement.sample_time
     known_delay = 0.0
     if not isinstance(delay, bool):
         known_delay = float(delay)
         if not np.isfinite(known_delay):
             raise ValueError(f"delay: expected True, False or a finite delay in s, got {delay!r}")
+    elif delay is False and measurement is not None:
+        known_delay = measurement.delay
+    if known_delay or not isinstance(delay, bool):
         compensated = batch.frf[p] * np.exp(1j * batch.omega * known_delay)
-        batch = FRFBatch(batch.omega, compensated, batch.inputs, batch.outputs, [batch.plants[p]])
-        p, delay = 0, False
+        batch = FRFBatch(
+            batch.omega,
+            compensated,
+            batch.inputs,
+            batch.outputs,
+            [batch.plants[p]],
+            measurement=measurement,
+        )
+        p = 0
+        if not isinstance(delay, bool):
+            delay = False
     checked = check_modes(modes, batch)
-    nominal = _nominal_fits(batch, p, checked)
-    found = _circle_modes(batch, p, checked, nominal, fuse)
+    start = batch
+    if ts is not None:
+        # nominal and circle fits on the data with the hold divided out (approximate)
+        held = batch.frf[p] / _hold_response(batch.omega, ts)
+        start = FRFBatch(batch.omega, held, batch.inputs, batch.outputs, [batch.plants[p]])
+    ps = 0 if start is not batch else p
+    nominal = _nominal_fits(start, ps, checked)
+    found = _circle_modes(start, ps, checked, nominal, fuse)
     terms, fitted_delay, fit_feed = (), 0.0, None
     if polish:
-        found, terms, result = _polish(batch, p, checked, found, nominal, delay)
+        found, terms, result = _polish(batch, p, checked, found, nominal, delay, ts)
         fitted_delay, fit_feed = result.delay, result.feedthrough
-    feed = _feedthrough(batch.omega, batch.frf[p], found, list(nominal))
+    if ts is None:
+        feed = _feedthrough(batch.omega, batch.frf[p], found, list(nominal))
+    else:
+        feed = _zoh_feedthrough(batch.omega, batch.frf[p], found, list(nominal), ts)
     model = ModalModel(
         tuple(found),
         feed,
@@ -341,11 +465,11 @@ def fit_plant(
         delay=fitted_delay + known_delay,
         nuisance_feedthrough=fit_feed,
     )
-    _check_quality(batch, p, model, nominal, polish, fitted=delay)
+    _check_quality(batch, p, model, nominal, polish, fitted=delay, sample_time=ts)
     return model, nominal
 
 
-def _check_quality(batch, p, model, nominal, polished, fitted=False) -> None:
+def _check_quality(batch, p, model, nominal, polished, fitted=False, sample_time=None) -> None:
     """Warn about a fitted pure delay, and when the model misses the data.
 
     With a fitted delay (``fit_plant(..., delay=True)``) a delay whose phase at the
@@ -353,7 +477,8 @@ def _check_quality(batch, p, model, nominal, polished, fitted=False) -> None:
     out. The nominal fit's relative RMS error estimates the noise; a model several
     times worse than that is missing dynamics. When the phase of the misfit is
     close to linear in ω the likely cause is a pure delay, and the warning gives
-    its estimate (slope of the phase).
+    its estimate (slope of the phase). With ``sample_time`` the model's exact ZOH
+    image is compared with the (delay-compensated) data.
     """
     if not polished:
         return
@@ -367,7 +492,12 @@ def _check_quality(batch, p, model, nominal, polished, fitted=False) -> None:
             "(ModalModel.delay)",
             stacklevel=3,
         )
-    response = model.frequency_response(batch.omega, nuisance=True, delay=fitted)
+    if sample_time is None:
+        response = model.frequency_response(batch.omega, nuisance=True, delay=fitted)
+    else:
+        response = _zoh_modal_response(model, batch.omega, sample_time, nuisance=True)
+        if fitted and model.delay:
+            response = response * np.exp(-1j * batch.omega * model.delay)
     for c, nom in nominal.items():
         ratio = batch.frf[p][c] / response[c]
         rel = np.sqrt(np.mean(np.abs(ratio - 1) ** 2))

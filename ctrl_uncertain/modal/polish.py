@@ -14,6 +14,25 @@ fit's extra poles, and pairs above the band); the modal constants, the nuisance
 numerators and D enter linearly and are eliminated by variable projection
 (Golub & Pereyra): for given poles they are the weighted linear least-squares
 solution, so the optimiser only sees the pole parameters.
+
+Sampled data (``sample_time=T``): the data are the zero-order-hold (ZOH)
+discretisation of the continuous plant, ``F(e^{jωT})``, and every basis term is
+replaced by its exact ZOH image, so the fitted parameters are still those of the
+CONTINUOUS modes. With ``σ = ζωn``, ``ωd = ωn √(1 − ζ²)`` (imaginary for ζ > 1,
+where cos/sin become cosh/sinh), ``a = e^{−σT}``, the poles ``z = e^{λT}`` give
+
+    den_T(z) = z² − 2a cos(ωd T) z + a²,                                   (Z1)
+    ZOH[1/den(s)]  = (n1 z + n0) / den_T(z),                               (Z2)
+        n1 = [1 − a (cos ωdT + (σ/ωd) sin ωdT)] / ωn²,
+        n0 = [a² − a (cos ωdT − (σ/ωd) sin ωdT)] / ωn²,
+    ZOH[s/den(s)]  = a (sin ωdT / ωd) (z − 1) / den_T(z),                  (Z3)
+    ZOH[1/s²]      = T² (z + 1) / (2 (z − 1)²),                            (Z4)
+
+from ``G_d(z) = (1 − z⁻¹) Z{L⁻¹[G(s)/s](kT)}`` by partial fractions (a constant
+D is unchanged). All are linear in the modal constant, so the variable
+projection keeps its structure; a nuisance pair ``(a s + b)/den(s)`` becomes the
+general strictly proper ``(α z + β)/den_T(z)`` (Z2, Z3 span it), which also
+stands in for modes above the Nyquist frequency (aliased).
 """
 
 from __future__ import annotations
@@ -24,7 +43,70 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.optimize
 
-__all__ = ["ModeGroup", "PolishResult", "polish_plant"]
+__all__ = ["ModeGroup", "PolishResult", "polish_plant", "zoh_mode_coefficients", "zoh_basis"]
+
+
+def zoh_mode_coefficients(wn, zeta, sample_time: float):
+    """Coefficients of the ZOH images of ``1/den(s)`` and ``s/den(s)`` (eqs. Z1–Z3).
+
+    ``den(s) = s² + 2ζωn s + ωn²``; valid for every ζ > 0 (underdamped, critically
+    damped and overdamped), vectorised over modes.
+
+    Parameters
+    ----------
+    wn : array_like, shape (N,)
+        Natural frequencies, rad/s (positive).
+    zeta : array_like, shape (N,)
+        Damping ratios (positive).
+    sample_time : float
+        Sample time T in s (same time unit as ``1/wn``).
+
+    Returns
+    -------
+    d1, d0 : ndarray, shape (N,)
+        ``den_T(z) = z² + d1 z + d0`` (eq. Z1): ``d1 = −2a cos ωdT``, ``d0 = a²``.
+    n1, n0 : ndarray, shape (N,)
+        ``ZOH[1/den] = (n1 z + n0)/den_T`` (eq. Z2).
+    m : ndarray, shape (N,)
+        ``ZOH[s/den] = m (z − 1)/den_T`` (eq. Z3), ``m = a sin(ωdT)/ωd``.
+    """
+    wn = np.asarray(wn, dtype=float)
+    zeta = np.asarray(zeta, dtype=float)
+    t = float(sample_time)
+    sigma = zeta * wn
+    wd = wn * np.sqrt((1.0 - zeta**2).astype(complex))  # imaginary when overdamped
+    a = np.exp(-sigma * t)
+    cos = np.cos(wd * t).real
+    sin_over = (t * np.sinc(wd * t / np.pi)).real  # sin(ωd T)/ωd, → T at ζ = 1
+    d1 = -2.0 * a * cos
+    d0 = a * a
+    n1 = (1.0 - a * (cos + sigma * sin_over)) / wn**2
+    n0 = (d0 - a * (cos - sigma * sin_over)) / wn**2
+    m = a * sin_over
+    return d1, d0, n1, n0, m
+
+
+def zoh_basis(z, wn, zeta, sample_time: float):
+    """ZOH images of ``1/den(s)`` and ``s/den(s)`` on the unit circle (eqs. Z1–Z3).
+
+    Parameters
+    ----------
+    z : ndarray, shape (L,)
+        Points ``e^{jωT}``.
+    wn, zeta : array_like, shape (N,)
+        Continuous natural frequencies (rad/s) and damping ratios.
+    sample_time : float
+        Sample time T, s.
+
+    Returns
+    -------
+    h_b, h_a : ndarray, shape (N, L)
+        ``ZOH[1/den](z)`` and ``ZOH[s/den](z)``.
+    """
+    d1, d0, n1, n0, m = zoh_mode_coefficients(wn, zeta, sample_time)
+    z = np.asarray(z)[None]
+    den = z**2 + d1[:, None] * z + d0[:, None]
+    return (n1[:, None] * z + n0[:, None]) / den, m[:, None] * (z - 1.0) / den
 
 
 @dataclass(frozen=True)
@@ -85,9 +167,12 @@ class PolishResult:
 class _Problem:
     """Variable-projection residual of the joint fit (all frequencies at once)."""
 
-    def __init__(self, omega, frf, groups, channels, delay=False):
+    def __init__(self, omega, frf, groups, channels, delay=False, sample_time=None):
         self.scale = float(omega[-1])  # s/ω_max keeps every column O(1)
         self.s = 1j * omega / self.scale
+        # sampled data: T̃ = T ω_s in the same scaled time unit, z = e^{jωT} = e^{s̃ T̃}
+        self.ts = None if sample_time is None else float(sample_time) * self.scale
+        self.z = None if sample_time is None else np.exp(self.s * self.ts)
         self.groups = list(groups)
         self.channels = list(channels)
         self.data = {c: frf[c] for c in self.channels}
@@ -115,13 +200,7 @@ class _Problem:
             return self.last
         wn, zeta = self.unpack(x)
         s = self.s
-        den = s[None] ** 2 + 2 * (zeta * wn)[:, None] * s[None] + (wn**2)[:, None]
-        inv_den = 1.0 / den
-        # with u = log ωn, v = log ζ: ∂den/∂u = 2ζωn s + 2ωn², ∂den/∂v = 2ζωn s
-        d_den = {
-            "u": 2 * (zeta * wn)[:, None] * s[None] + 2 * (wn**2)[:, None],
-            "v": 2 * (zeta * wn)[:, None] * s[None],
-        }
+        basis_b, basis_a, d_basis = self._basis(wn, zeta)
         n_free = len(self.free)
         position = {k: i for i, k in enumerate(self.free)}
         # a delay e^{-sτ} on the model is e^{+sτ} on the data; t = τ ω_s in s̃ units
@@ -134,13 +213,13 @@ class _Problem:
                 if c not in g.channels:
                     continue
                 if g.kind == "rigid":
-                    cols.append(1.0 / s**2)
+                    cols.append(self._rigid())
                     parts.append((k, "b"))
                     continue
-                cols.append(inv_den[k])
+                cols.append(basis_b[k])
                 parts.append((k, "b"))
                 if g.kind == "nuisance":
-                    cols.append(s * inv_den[k])
+                    cols.append(basis_a[k])
                     parts.append((k, "a"))
             w = self.weight[c]
             basis = np.column_stack(cols + [np.ones_like(s)]) * w[:, None]
@@ -157,9 +236,8 @@ class _Problem:
             for (k, part), value in zip(parts, coef[:-1], strict=True):
                 if k not in position:
                     continue
-                num = 1.0 if part == "b" else s
                 for offset, key in ((0, "u"), (n_free, "v")):
-                    dcol = -value * num * d_den[key][k] * inv_den[k] ** 2 * w
+                    dcol = value * d_basis[part, key][k] * w
                     jac[:, offset + position[k]] += np.concatenate([dcol.real, dcol.imag])
             if self.delay:
                 # r = −P⊥ y(t) with y = F w e^{s̃ t}: ∂r/∂t = −P⊥ s̃ y (exact, not Kaufman)
@@ -178,6 +256,46 @@ class _Problem:
             solutions,
         )
         return self.last
+
+    def _rigid(self):
+        """Rigid-body column: 1/s̃², or its ZOH image T̃²(z + 1)/(2(z − 1)²) (eq. Z4)."""
+        if self.z is None:
+            return 1.0 / self.s**2
+        return self.ts**2 * (self.z + 1.0) / (2.0 * (self.z - 1.0) ** 2)
+
+    def _basis(self, wn, zeta):
+        """Columns 1/den, s/den (or their ZOH images) and their log-ωn / log-ζ derivatives."""
+        s = self.s
+        if self.z is None:
+            den = s[None] ** 2 + 2 * (zeta * wn)[:, None] * s[None] + (wn**2)[:, None]
+            inv_den = 1.0 / den
+            # with u = log ωn, v = log ζ: ∂den/∂u = 2ζωn s + 2ωn², ∂den/∂v = 2ζωn s
+            dd = {
+                "u": 2 * (zeta * wn)[:, None] * s[None] + 2 * (wn**2)[:, None],
+                "v": 2 * (zeta * wn)[:, None] * s[None],
+            }
+            d_basis = {}
+            for key, d in dd.items():
+                d_basis["b", key] = -d * inv_den**2
+                d_basis["a", key] = -s[None] * d * inv_den**2
+            return inv_den, s[None] * inv_den, d_basis
+        # sampled: exact ZOH images (eqs. Z1-Z3); rigid groups (wn = 0) get a dummy pole
+        live = wn > 0
+        w_ = np.where(live, wn, 1.0)
+        z_ = np.where(live, zeta, 0.5)
+        h_b, h_a = zoh_basis(self.z, w_, z_, self.ts)
+        # derivatives of the (scalar) coefficients by central differences in log space;
+        # they only steer the optimiser (the solution is that of the exact residual)
+        step = 1e-6
+        d_basis = {}
+        for key in ("u", "v"):
+            fu = np.exp(step) if key == "u" else 1.0
+            fv = np.exp(step) if key == "v" else 1.0
+            hp_b, hp_a = zoh_basis(self.z, w_ * fu, z_ * fv, self.ts)
+            hm_b, hm_a = zoh_basis(self.z, w_ / fu, z_ / fv, self.ts)
+            d_basis["b", key] = (hp_b - hm_b) / (2 * step)
+            d_basis["a", key] = (hp_a - hm_a) / (2 * step)
+        return h_b, h_a, d_basis
 
     def residual(self, x):
         return self._evaluate(x)[1]
@@ -217,6 +335,7 @@ def polish_plant(
     *,
     channels=None,
     delay: bool = False,
+    sample_time: float | None = None,
     max_nfev: int | None = 200,
     xtol: float = 1e-12,
 ) -> PolishResult:
@@ -235,6 +354,12 @@ def polish_plant(
     delay : bool, optional
         Also fit a pure delay τ common to every channel (model ``G(s) e^{-sτ}``):
         a measurement delay then does not bias the modes, and τ is reported.
+    sample_time : float, optional
+        Sample time T (s) of sampled data: the data are modelled as the exact ZOH
+        discretisation of the continuous modal sum (eqs. Z1–Z4 of this module),
+        and the returned poles and coefficients are still the CONTINUOUS ones
+        (ωn, ζ, modal constants, nuisance ``(a s + b)/den``). Frequencies must
+        lie below the Nyquist frequency π/T. Default None: continuous data.
     max_nfev : int, optional
         Limit on residual evaluations. A fit that converges needs 10–40 on HDD-like
         data; one whose model form misses the data (see the misfit warning of
@@ -250,9 +375,20 @@ def polish_plant(
     Raises
     ------
     ValueError
-        If a group has no channel or a starting pole is not positive.
+        If a group has no channel or a starting pole is not positive, or
+        ``sample_time`` is not positive or the data reach the Nyquist frequency.
     """
     groups = list(groups)
+    omega = np.asarray(omega, float)
+    if sample_time is not None:
+        sample_time = float(sample_time)
+        if not (np.isfinite(sample_time) and sample_time > 0):
+            raise ValueError(f"sample_time: must be positive and finite, got {sample_time}")
+        if omega[-1] >= np.pi / sample_time:
+            raise ValueError(
+                f"sample_time: data reach {omega[-1]:g} rad/s, not below the Nyquist "
+                f"frequency {np.pi / sample_time:g} rad/s"
+            )
     for k, g in enumerate(groups):
         if not g.channels:
             raise ValueError(f"groups[{k}]: a group needs at least one channel")
@@ -260,7 +396,7 @@ def polish_plant(
             raise ValueError(f"groups[{k}]: starting wn and zeta must be positive")
     if channels is None:
         channels = sorted({c for g in groups for c in g.channels})
-    problem = _Problem(np.asarray(omega, float), np.asarray(frf), groups, channels, delay)
+    problem = _Problem(omega, np.asarray(frf), groups, channels, delay, sample_time)
     x0 = problem.pack()
     r0 = problem.residual(x0)
     initial_cost = float(r0 @ r0)

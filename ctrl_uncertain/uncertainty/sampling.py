@@ -6,8 +6,10 @@ Batched frequency response
 sampled realisations at once.  In the canonical modal form each 1×1 or 2×2 block
 of ``A`` has a closed-form resolvent, evaluated in real arithmetic with two
 ``matmul`` per chunk of 16 samples so that the work arrays stay in cache
-(``notes/findings.md``, "Sampling Bodes fast"); other structures and discrete
-time use batched :func:`numpy.linalg.solve` in bounded chunks.
+(``notes/findings.md``, "Sampling Bodes fast"); in discrete time the same
+blocks are evaluated on the unit circle ``z = e^{jω dt}`` in complex arithmetic
+(``1/det(zI − A_k)`` and one ``matmul`` per numerator part); other structures use
+batched :func:`numpy.linalg.solve` in bounded chunks.
 
 Methods of ``UncertainStateSpace``
 ----------------------------------
@@ -117,6 +119,26 @@ def _frf_modal(S, n, omega, blocks, out) -> None:
         blk.imag = (a_r[:m, p:] + a_i[:m, p:]) * omega
 
 
+def _frf_modal_discrete(S, n, omega, dt, blocks, out) -> None:
+    """Modal blocks on the unit circle: Σ_k (Q_k + z P_k) / (−γ_k z² − β_k z + α_k) + D."""
+    alpha, beta, gamma, coef_r, _, D = _modal_coefficients(S, n, blocks)
+    N, K = alpha.shape
+    p = out.shape[1] * out.shape[2]
+    z = np.exp(1j * omega * (1.0 if dt is True else float(dt)))
+    z2 = -gamma[:, None] * z**2  # (K, L): z² for 2x2 blocks, 0 for 1x1
+    c = min(_CHUNK, N)
+    for s0 in range(0, N, c):
+        sl = slice(s0, min(s0 + c, N))
+        den = z2 - beta[sl, :, None] * z + alpha[sl, :, None]  # det(zI − A_k), (m, K, L)
+        with np.errstate(divide="raise", invalid="raise"):
+            try:
+                inv = 1.0 / den
+            except FloatingPointError as exc:
+                raise ValueError("omega: a frequency hits a pole of a sample") from exc
+        g = coef_r[sl, :p] @ inv + (coef_r[sl, p:] @ inv) * z + D[sl].reshape(-1, p, 1)
+        out[sl] = g.reshape(out[sl].shape)
+
+
 def _frf_general(S, n, omega, dt, out) -> None:
     N, ny, nu, L = S.shape[0], S.shape[1] - n, S.shape[2] - n, omega.size
     if dt == 0:
@@ -151,8 +173,9 @@ def batch_frequency_response(S, n: int, omega, dt=0, pattern=None) -> np.ndarray
     ``P_k = C_k B_k``, ``Q_k = C_k (A_k − tr(A_k) I) B_k`` (eq. 6 per mode).  It
     is evaluated in real arithmetic, ``1/(x − jy) = (x + jy)/(x² + y²)``, with two
     ``matmul`` per chunk of 16 samples so that the work arrays stay in cache
-    (``notes/findings.md``, "Sampling Bodes fast").  Other structures and
-    discrete time use batched :func:`numpy.linalg.solve` in bounded chunks.
+    (``notes/findings.md``, "Sampling Bodes fast").  Discrete time uses the same
+    blocks at ``z = e^{jω dt}`` (complex arithmetic).  Other structures use
+    batched :func:`numpy.linalg.solve` in bounded chunks.
 
     Parameters
     ----------
@@ -196,9 +219,11 @@ def batch_frequency_response(S, n: int, omega, dt=0, pattern=None) -> np.ndarray
     if pattern.shape != (n, n):
         raise ValueError(f"pattern: expected shape ({n}, {n}), got {pattern.shape}")
     out = np.empty((S.shape[0], S.shape[1] - n, S.shape[2] - n, omega.size), dtype=complex)
-    blocks = _modal_blocks(pattern) if dt == 0 else None
-    if blocks is not None:
+    blocks = _modal_blocks(pattern)
+    if blocks is not None and dt == 0:
         _frf_modal(S, n, omega, blocks, out)
+    elif blocks is not None:
+        _frf_modal_discrete(S, n, omega, dt, blocks, out)
     else:
         _frf_general(S, n, omega, dt, out)
     return out

@@ -1,0 +1,258 @@
+"""Identification from sampled data: ZOH-aware fit vs ignoring the hold (issue 9 items 2, 5).
+
+Run::
+
+    python benchmarks/sampled.py [--plants 2] [--noise 0.005] [--seed 5]
+
+On ``cu.datasets.dual_stage_hdd(sampled=True)`` (exact ZOH discretisation of the full
+continuous plant at Ts = π/1.26e5 s, times a computation delay Ts/2; data up to
+20 kHz, Nyquist 20.05 kHz) and on the same batch measured without sampling, in one
+run, prints per method the max relative errors over plants of ωn, ζ and b0 per mode
+and channel:
+
+- ``unsampled``: ``fit_plant`` on the continuous measurement (the reference);
+- ``zoh-aware``: ``fit_plant`` on the sampled batch carrying its
+  :class:`~ctrl_uncertain.measurement.Measurement` (polish in the z-domain, eqs. Z1-Z4
+  of :mod:`ctrl_uncertain.modal.polish`);
+- ``ignore-hold``: ``fit_plant(..., delay=τ)`` on the same sampled data without the
+  measurement: the current continuous fit, given the known delay (``--fit-delay``:
+  ``delay=True``, the fitted delay then absorbs part of the hold; much slower);
+- ``ignore-hold circle``: the same with ``polish=False`` (the paper's circle fit + fusion).
+
+Then the paper's Fig. 5 experiment: the identified model refined pointwise
+(``refine_pointwise``, weight 1/|F|) against the data (known delay removed), ``J^p_mr``
+(eq. 13) and the RMS relative fit error above 0.7 x Nyquist, and the change the
+refinement makes to the model there (large = the refinement bends the model to follow the
+hold's distortion: spurious dynamics), on sampled data of the listed modes only (+ noise;
+the models then hold every mode of the data, so only the hold differs) and on the full
+sampled data (where the unlisted, aliased modes also count):
+
+- before: the continuous circle-fit model fitted ignoring the hold (the paper's Fig. 5);
+- after: the ZOH-aware continuous model, discretised with ZOH (``control.c2d``);
+- after+nuis: the same with the polish's nuisance terms (which stand in for the unlisted
+  and aliased modes) kept as extra states.
+
+Times are printed, never gated on.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import warnings
+
+import control
+import numpy as np
+import scipy.linalg
+
+import ctrl_uncertain as cu
+from ctrl_uncertain.measurement import Measurement, zoh_response
+from ctrl_uncertain.modal.fit import fit_plant
+from ctrl_uncertain.refine import refine_pointwise
+
+WEAK = ("torsion2", 1)
+
+
+def mode_errors(models, truth) -> dict:
+    """Max relative errors per mode: {name: {"wn", "zeta", "b0": {input: err}}}."""
+    out: dict = {}
+    for p, model in enumerate(models):
+        for mode in model.modes:
+            true = truth.plants[p].mode(mode.name)
+            e = out.setdefault(mode.name, {"wn": 0.0, "zeta": 0.0, "b0": {}})
+            if mode.kind == "resonant":
+                e["wn"] = max(e["wn"], abs(mode.wn / true.wn - 1))
+                e["zeta"] = max(e["zeta"], abs(mode.zeta / true.zeta - 1))
+            for i, j in zip(*np.nonzero(true.residues), strict=True):
+                rel = abs(mode.residues[i, j] / true.residues[i, j] - 1)
+                e["b0"][j] = max(e["b0"].get(j, 0.0), rel)
+    return out
+
+
+def summary(err: dict) -> dict:
+    """Worst ωn, ζ, b0 over the resonant modes, b0 without / with the weak PZT torsion2."""
+    res = [v for k, v in err.items() if k != "rigid"]
+    strong_b0 = [b for k, v in err.items() for j, b in v["b0"].items() if (k, j) != WEAK]
+    return {
+        "wn": max(v["wn"] for v in res),
+        "zeta": max(v["zeta"] for v in res),
+        "b0": max(strong_b0),
+        "b0_weak": err[WEAK[0]]["b0"].get(WEAK[1], np.nan),
+    }
+
+
+def fit_all(batch, modes, **kwargs):
+    """``fit_plant`` for every plant; returns (models, seconds, warnings)."""
+    t0 = time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        models = [fit_plant(batch, p, modes, **kwargs)[0] for p in range(batch.n_plants)]
+    return models, time.perf_counter() - t0, caught
+
+
+def refine_metrics(sys, omega, frf, nyquist) -> dict:
+    """Pointwise refinement (weight 1/|F|) and the fit above 0.7 x Nyquist.
+
+    ``sys`` continuous (evaluated at jω) or discrete (at e^{jω dt}); ``frf`` (ny, nu, L).
+    """
+    res = refine_pointwise(sys, control.frd(frf, omega), weight="inverse")
+    hi = omega > 0.7 * nyquist
+    x = np.exp(1j * omega * sys.dt) if sys.isdtime(strict=True) else 1j * omega
+
+    def resp(s):
+        return s(x)
+
+    before, after = resp(sys), resp(res.sys)
+    fit_before = np.sqrt(np.mean(np.abs(before[..., hi] / frf[..., hi] - 1) ** 2))
+    fit_after = np.sqrt(np.mean(np.abs(after[..., hi] / frf[..., hi] - 1) ** 2))
+    change = np.sqrt(np.mean(np.abs(after[..., hi] / before[..., hi] - 1) ** 2))
+    return {
+        "J0": float(res.cost[0]),
+        "J": float(res.cost[-1]),
+        "fit_hi_start": float(fit_before),
+        "fit_hi": float(fit_after),
+        "change_hi": float(change),
+    }
+
+
+def _fits(batch, truth, modes, labels, fit_delay):
+    """The identification variants on one sampled batch (and its measurement)."""
+    meas = Measurement(truth.sample_time, delay=truth.delay)
+    with_meas = cu.FRFBatch(
+        batch.omega,
+        batch.frf,
+        batch.inputs,
+        batch.outputs,
+        batch.plants,
+        measurement=meas,
+    )
+    variants = {
+        "zoh-aware": (with_meas, {}),
+        "ignore-hold": (batch, {"delay": True if fit_delay else truth.delay}),
+        "ignore-hold circle": (batch, {"delay": truth.delay, "polish": False}),
+    }
+    out = {}
+    for label in labels:
+        data, kw = variants[label]
+        models, secs, caught = fit_all(data, modes, **kw)
+        out[label] = {
+            "models": models,
+            "errors": mode_errors(models, truth),
+            "seconds": secs,
+            "n_warnings": len(caught),
+        }
+        print_row(label, out[label])
+    return out
+
+
+def print_row(label, res):
+    s = summary(res["errors"])
+    print(
+        f"{label:19s} {s['wn']:9.2e} {s['zeta']:9.2e} {s['b0']:9.2e} {s['b0_weak']:9.2e} "
+        f"{res['seconds']:7.1f}s {res['n_warnings']}",
+        flush=True,
+    )
+
+
+def with_nuisance(model) -> control.StateSpace:
+    """The model's modes plus its fitting-only nuisance terms ``(a s + b)/den`` and their
+    constant: everything the polish fitted (for sampled data, the terms standing in for
+    the out-of-band and aliased modes)."""
+    sys = model.to_statespace()
+    a, b, c = [sys.A], [sys.B], [sys.C]
+    ny, nu = sys.noutputs, sys.ninputs
+    for term in model.nuisance:
+        w, z = term.wn, term.zeta
+        na, nb = term.numerator
+        bk, ck = np.zeros((2, nu)), np.zeros((ny, 2))
+        bk[:, term.channel[1]] = [na, nb - 2 * z * w * na]  # (a s + b)/den with C = [1, 0]
+        ck[term.channel[0], 0] = 1.0
+        a.append(np.array([[0.0, 1.0], [-(w**2), -2 * z * w]]))
+        b.append(bk)
+        c.append(ck)
+    d = model.nuisance_feedthrough if model.nuisance_feedthrough is not None else sys.D
+    return control.ss(scipy.linalg.block_diag(*a), np.vstack(b), np.hstack(c), d)
+
+
+def print_refine(title, fits, batch, truth):
+    print(f"\npointwise refinement (weight 1/|F|) on {title}; above 0.7 x Nyquist, RMS relative:")
+    print(f"{'':13s} {'J0':>10s} {'J':>10s} {'fit0':>9s} {'fit':>9s} {'change':>9s}")
+    nyq = np.pi / truth.sample_time
+    for p in range(batch.n_plants):
+        frf = batch.frf[p] * np.exp(1j * batch.omega * truth.delay)
+        before = fits["ignore-hold circle"]["models"][p].to_statespace()
+        mz = fits["zoh-aware"]["models"][p]
+        after = control.c2d(mz.to_statespace(), truth.sample_time)
+        rows = [("before", before), ("after", after)]
+        if mz.nuisance:
+            rows.append(("after+nuis", control.c2d(with_nuisance(mz), truth.sample_time)))
+        for label, sys in rows:
+            m = refine_metrics(sys, batch.omega, frf, nyq)
+            print(
+                f"{label:10s} {p:2d} {m['J0']:10.3e} {m['J']:10.3e} {m['fit_hi_start']:9.3e} "
+                f"{m['fit_hi']:9.3e} {m['change_hi']:9.3e}",
+                flush=True,
+            )
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--plants", type=int, default=2)
+    parser.add_argument("--noise", type=float, default=0.005)
+    parser.add_argument("--seed", type=int, default=5)
+    parser.add_argument("--fit-delay", action="store_true", help="ignore-hold fits the delay")
+    parser.add_argument("--skip-ignore-polish", action="store_true")
+    args = parser.parse_args(argv)
+    modes = cu.load_modes(cu.datasets.DUAL_STAGE_MODES_FILE)
+    n, noise, seed = args.plants, args.noise, args.seed
+    print(f"dual_stage_hdd: {n} plants, noise {noise}, seed {seed}")
+    hdr = f"{'method':19s} {'wn':>9s} {'zeta':>9s} {'b0':>9s} {'b0 weak':>9s} {'time':>8s} warn"
+    print(hdr)
+    plain, truth_c = cu.datasets.dual_stage_hdd(n, noise=noise, seed=seed)
+    models, secs, caught = fit_all(plain, modes)
+    ref = {
+        "models": models,
+        "errors": mode_errors(models, truth_c),
+        "seconds": secs,
+        "n_warnings": len(caught),
+    }
+    print_row("unsampled", ref)
+    sampled, truth = cu.datasets.dual_stage_hdd(n, noise=noise, seed=seed, sampled=True)
+    labels = ["zoh-aware", "ignore-hold circle"]
+    if not args.skip_ignore_polish:
+        labels.insert(1, "ignore-hold")
+    fits = _fits(sampled, truth, modes, labels, args.fit_delay)
+    ref_s = summary(ref["errors"])
+    for label in labels:
+        s = summary(fits[label]["errors"])
+        ratio = "  ".join(f"{k} {s[k] / ref_s[k]:.3g}" for k in s)
+        print(f"ratio {label} / unsampled: {ratio}")
+    print(
+        "\nper mode (max over plants): wn zeta b0[vcm]/b0[pzt]; unsampled | " + " | ".join(labels)
+    )
+    for name in ref["errors"]:
+        row = []
+        for res in [ref] + [fits[k] for k in labels]:
+            e = res["errors"][name]
+            b0 = "/".join(f"{v:.1e}" for v in e["b0"].values())
+            row.append(f"{e['wn']:.1e} {e['zeta']:.1e} {b0}")
+        print(f"  {name:9s} " + " | ".join(row))
+    print_refine("the full sampled data", fits, sampled, truth)
+    # sampled data of the listed modes only: the models hold every mode, only the hold differs
+    meas = Measurement(truth.sample_time, delay=truth.delay)
+    rng = np.random.default_rng(seed + 1000)
+    clean = np.stack(
+        [zoh_response(p.statespace(listed_only=True), sampled.omega, meas) for p in truth.plants]
+    )
+    e = (rng.standard_normal(clean.shape) + 1j * rng.standard_normal(clean.shape)) / np.sqrt(2)
+    listed = cu.FRFBatch(
+        sampled.omega, clean * (1 + noise * e), sampled.inputs, sampled.outputs, sampled.plants
+    )
+    print("\nlisted-modes-only sampled data:")
+    print(hdr)
+    fits_l = _fits(listed, truth, modes, ["zoh-aware", "ignore-hold circle"], False)
+    print_refine("listed-modes-only sampled data", fits_l, listed, truth)
+
+
+if __name__ == "__main__":
+    main()

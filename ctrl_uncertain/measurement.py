@@ -1,0 +1,232 @@
+"""How an FRF was measured: sample time, hold and delay (paper §III.B, Fig. 5).
+
+The paper fits continuous-time models to data measured through a sampled-data
+loop and observes that the pointwise refinement then adds spurious zeros near
+the Nyquist frequency (Fig. 5 discussion, conclusion). A :class:`Measurement`
+records the loop so that the identification can model it exactly: with sample
+time T, a zero-order hold and a pure delay τ, the measured response of a
+continuous plant ``G(s) = C (sI − A)⁻¹ B + D`` is
+
+    F(jω) = G_d(e^{jωT}) e^{−jωτ},   G_d(z) = C (zI − A_d)⁻¹ B_d + D,       (M1)
+
+with ``A_d = e^{AT}``, ``B_d = ∫₀ᵀ e^{At} dt B`` (the exact ZOH discretisation;
+D is unchanged). A continuous measurement (no sampling) is
+``Measurement()``, for which ``F(jω) = G(jω) e^{−jωτ}``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+__all__ = ["Measurement", "zoh_response"]
+
+_HOLDS = ("zoh",)
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """Sampled-data measurement settings of an FRF (eq. M1 of this module).
+
+    Parameters
+    ----------
+    sample_time : float or None, optional
+        Sample time T in s of the loop that measured the FRF; None (default) for
+        a continuous-time measurement.
+    hold : {"zoh"}, optional
+        Digital-to-analogue hold. ``"zoh"`` (zero-order hold) is the only one
+        supported yet; a multirate hold (the DAC updating ``hold_divisions``
+        times per sample) is not implemented.
+    hold_divisions : int, optional
+        Number of DAC updates per sample; must be 1 (plain ZOH) for now.
+    delay : float, optional
+        Pure (computation / transport) delay τ in s applied on top of the hold:
+        the data are ``F = G_d(e^{jωT}) e^{−jωτ}``. Default 0.
+
+    Raises
+    ------
+    ValueError
+        If ``sample_time`` is not positive and finite, ``hold`` is not ``"zoh"``,
+        ``hold_divisions`` is not 1, or ``delay`` is not finite and
+        non-negative (the message names the argument).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> m = Measurement(sample_time=np.pi / 1.26e5, delay=np.pi / 2.52e5)
+    >>> m.sampled, round(m.nyquist, 3)
+    (True, 126000.0)
+    >>> Measurement.from_json(m.to_json()) == m
+    True
+    """
+
+    sample_time: float | None = None
+    hold: str = "zoh"
+    hold_divisions: int = 1
+    delay: float = 0.0
+
+    def __post_init__(self) -> None:
+        ts = self.sample_time
+        if ts is not None:
+            if isinstance(ts, bool) or not isinstance(ts, (int, float, np.integer, np.floating)):
+                raise ValueError(f"sample_time: expected a number in s or None, got {ts!r}")
+            if not (math.isfinite(float(ts)) and float(ts) > 0):
+                raise ValueError(f"sample_time: must be positive and finite, got {ts!r}")
+            object.__setattr__(self, "sample_time", float(ts))
+        if self.hold not in _HOLDS:
+            raise ValueError(
+                f"hold: only 'zoh' is supported yet (a multirate hold is not implemented), "
+                f"got {self.hold!r}"
+            )
+        n = self.hold_divisions
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n != 1:
+            raise ValueError(
+                f"hold_divisions: only 1 (a plain zero-order hold) is supported yet; got {n!r}"
+            )
+        object.__setattr__(self, "hold_divisions", int(n))
+        d = self.delay
+        if isinstance(d, bool) or not isinstance(d, (int, float, np.integer, np.floating)):
+            raise ValueError(f"delay: expected a number in s, got {d!r}")
+        if not (math.isfinite(float(d)) and float(d) >= 0):
+            raise ValueError(f"delay: must be finite and non-negative, got {d!r}")
+        object.__setattr__(self, "delay", float(d))
+
+    @property
+    def sampled(self) -> bool:
+        """True for a sampled-data measurement (``sample_time`` set)."""
+        return self.sample_time is not None
+
+    @property
+    def nyquist(self) -> float:
+        """Nyquist frequency π/T in rad/s (``inf`` for a continuous measurement)."""
+        return math.inf if self.sample_time is None else math.pi / self.sample_time
+
+    def to_dict(self) -> dict:
+        """Plain-dict form (JSON-serialisable).
+
+        Returns
+        -------
+        dict
+            ``{"sample_time", "hold", "hold_divisions", "delay"}``.
+        """
+        return asdict(self)
+
+    def to_json(self) -> str:
+        """Compact JSON form; floats are written with 17 digits (exact round trip).
+
+        Returns
+        -------
+        str
+            One line of JSON.
+        """
+        return json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+
+    @classmethod
+    def from_dict(cls, doc: dict) -> Measurement:
+        """Build from :meth:`to_dict` output.
+
+        Parameters
+        ----------
+        doc : dict
+            Fields; unknown keys are an error, missing ones take the defaults.
+
+        Returns
+        -------
+        Measurement
+            The settings.
+
+        Raises
+        ------
+        ValueError
+            If ``doc`` is not a dict, has unknown keys or invalid values.
+        """
+        if not isinstance(doc, dict):
+            raise ValueError(f"doc: expected a dict, got {type(doc).__name__}")
+        unknown = set(doc) - {"sample_time", "hold", "hold_divisions", "delay"}
+        if unknown:
+            raise ValueError(f"doc: unknown measurement field(s) {sorted(unknown)}")
+        return cls(**doc)
+
+    @classmethod
+    def from_json(cls, text: str) -> Measurement:
+        """Parse :meth:`to_json` output.
+
+        Parameters
+        ----------
+        text : str
+            JSON text.
+
+        Returns
+        -------
+        Measurement
+            The settings.
+
+        Raises
+        ------
+        ValueError
+            If the text is not valid JSON or holds invalid settings.
+        """
+        try:
+            doc = json.loads(text)
+        except (TypeError, json.JSONDecodeError) as exc:
+            raise ValueError(f"text: not valid measurement JSON ({exc})") from exc
+        return cls.from_dict(doc)
+
+
+def zoh_response(sys, omega, measurement: Measurement) -> np.ndarray:
+    """Response of a continuous model as measured (eq. M1 of this module).
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Continuous-time model ``G``.
+    omega : array_like, shape (L,)
+        Frequencies in rad/s.
+    measurement : Measurement
+        How the data were measured; without ``sample_time`` this is
+        ``G(jω) e^{−jωτ}``.
+
+    Returns
+    -------
+    ndarray, shape (ny, nu, L)
+        ``G_d(e^{jωT}) e^{−jωτ}`` with the exact ZOH discretisation ``G_d``.
+
+    Raises
+    ------
+    ValueError
+        If ``sys`` is not a continuous-time state-space model or ``measurement``
+        is not a :class:`Measurement`.
+    """
+    import scipy.linalg
+
+    from ._validation import check_statespace
+
+    check_statespace(sys, "sys")
+    if not sys.isctime():
+        raise ValueError("sys: zoh_response needs a continuous-time model")
+    if not isinstance(measurement, Measurement):
+        raise ValueError(f"measurement: expected a Measurement, got {type(measurement).__name__}")
+    omega = np.asarray(omega, dtype=float)
+    a, b, c, d = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
+    n, nu = a.shape[0], b.shape[1]
+    if measurement.sample_time is None:
+        x = 1j * omega
+        ad, bd = a, b
+    else:
+        ts = measurement.sample_time
+        block = np.zeros((n + nu, n + nu))
+        block[:n, :n], block[:n, n:] = a, b
+        phi = scipy.linalg.expm(block * ts)
+        ad, bd = phi[:n, :n], phi[:n, n:]
+        x = np.exp(1j * omega * ts)
+    if n:
+        res = np.linalg.solve(
+            x[:, None, None] * np.eye(n) - ad, np.broadcast_to(bd, (x.size, n, nu))
+        )
+        g = np.einsum("ik,lkj->ijl", c, res) + d[..., None]
+    else:
+        g = np.broadcast_to(d[..., None], d.shape + (x.size,)).astype(complex)
+    return g * np.exp(-1j * omega * measurement.delay)

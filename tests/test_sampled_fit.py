@@ -1,0 +1,242 @@
+"""Identification from sampled data: exact ZOH basis of the polish (issue 9 item 2)."""
+
+import warnings
+
+import control
+import numpy as np
+import pytest
+import scipy.signal
+
+import ctrl_uncertain as cu
+from ctrl_uncertain.measurement import Measurement, zoh_response
+from ctrl_uncertain.modal.fit import fit_plant
+from ctrl_uncertain.modal.polish import ModeGroup, polish_plant, zoh_basis, zoh_mode_coefficients
+from ctrl_uncertain.refine import refine_pointwise
+
+TS = np.pi / 1.26e5
+HZ = 2 * np.pi
+
+
+@pytest.mark.parametrize(
+    "wnt, zeta",
+    [(0.1, 0.01), (0.96, 0.015), (2.2, 0.03), (2.9, 0.2), (4.5, 0.02), (1.5, 1.0), (1.0, 1.7)],
+)
+def test_zoh_basis_matches_cont2discrete_and_c2d(wnt, zeta):
+    """Eqs. Z1-Z3 against scipy and python-control, in units of the sample time."""
+    t = 1.0
+    z = np.exp(1j * np.linspace(0.01, 3.1, 25))
+    h_b, h_a = zoh_basis(z, [wnt], [zeta], t)
+    a = np.array([[0.0, 1.0], [-(wnt**2), -2 * zeta * wnt]])
+    b = np.array([[0.0], [1.0]])
+    for c, h in ((np.array([[1.0, 0.0]]), h_b[0]), (np.array([[0.0, 1.0]]), h_a[0])):
+        ad, bd, cd, dd, _ = scipy.signal.cont2discrete((a, b, c, np.zeros((1, 1))), t, "zoh")
+        ref = np.array([(cd @ np.linalg.solve(x * np.eye(2) - ad, bd))[0, 0] for x in z])
+        np.testing.assert_allclose(h, ref, rtol=1e-12)
+        ref2 = control.c2d(control.ss(a, b, c, 0), t, "zoh")(z).ravel()
+        np.testing.assert_allclose(h, ref2, rtol=1e-12)
+    d1, d0, *_ = zoh_mode_coefficients([wnt], [zeta], t)
+    poles = np.roots([1.0, d1[0], d0[0]])
+    lam = np.roots([1.0, 2 * zeta * wnt, wnt**2])
+    np.testing.assert_allclose(
+        np.sort_complex(poles), np.sort_complex(np.exp(lam * t)), rtol=1e-12
+    )
+
+
+def test_zoh_rigid_body_and_scale_invariance():
+    """Eq. Z4, and ZOH[1/den] at (ωn, T) = ZOH at (ωn c, T/c) / c² (time units)."""
+    z = np.exp(1j * np.linspace(0.05, 3.0, 20))
+    ref = control.c2d(control.tf([1.0], [1.0, 0.0, 0.0]), 1.0, "zoh")(z).ravel()
+    np.testing.assert_allclose((z + 1) / (2 * (z - 1) ** 2), ref, rtol=1e-12)
+    h1, a1 = zoh_basis(z, [HZ * 6.1e3], [0.015], TS)
+    h2, a2 = zoh_basis(z, [HZ * 6.1e3 * TS], [0.015], 1.0)
+    np.testing.assert_allclose(h1, h2 * TS**2, rtol=1e-12)
+    np.testing.assert_allclose(a1, a2 * TS, rtol=1e-12)
+
+
+def _small_sampled(noise=0.0, seed=0):
+    """Rigid body + 2 modes + D, measured exactly through ZOH, L = 300 up to 0.97 Nyquist."""
+    wn, zeta, res = np.array([HZ * 5e3, HZ * 14e3]), np.array([0.02, 0.01]), [3e8, 2e9]
+    omega = np.linspace(HZ * 200, 0.97 * np.pi / TS, 300)
+    modes = [(0.0, 0.0, 1e9)] + list(zip(wn, zeta, res, strict=True))
+    sys = sum(
+        (control.tf([r], [1.0, 2 * z * w, w**2]) for w, z, r in modes),
+        control.tf([0.05], [1.0]),
+    )
+    frf = zoh_response(control.ss(sys), omega, Measurement(TS))
+    rng = np.random.default_rng(seed)
+    frf = frf * (
+        1 + noise * (rng.standard_normal(frf.shape) + 1j * rng.standard_normal(frf.shape))
+    )
+    return omega, frf, modes
+
+
+def _groups(modes, off=1.0):
+    return [ModeGroup(((0, 0),), 0.0, 0.0, "rigid")] + [
+        ModeGroup(((0, 0),), w * (1 + 2e-3 * off), z * (1 + 0.2 * off))
+        for _, (w, z, _) in enumerate(modes[1:])
+    ]
+
+
+def test_polish_with_sample_time_recovers_continuous_modes_exactly():
+    omega, frf, modes = _small_sampled()
+    res = polish_plant(omega, frf, _groups(modes), sample_time=TS)
+    for k, (w, z, r) in enumerate(modes):
+        if w:
+            assert abs(res.wn[k] / w - 1) < 1e-10 and abs(res.zeta[k] / z - 1) < 1e-8
+        assert abs(res.coefficients[k][(0, 0)] / r - 1) < 1e-8
+    assert abs(res.feedthrough[0, 0] - 0.05) < 1e-8
+    # ignoring the hold (continuous basis) on the same data is clearly biased
+    cont = polish_plant(omega, frf, _groups(modes))
+    assert abs(cont.zeta[2] / modes[2][1] - 1) > 1e-3
+    assert cont.cost > 1e6 * max(res.cost, 1e-30)
+
+
+def test_polish_sample_time_validation():
+    omega, frf, modes = _small_sampled()
+    with pytest.raises(ValueError, match="sample_time"):
+        polish_plant(omega, frf, _groups(modes), sample_time=-1.0)
+    with pytest.raises(ValueError, match="sample_time.*Nyquist"):
+        polish_plant(omega, frf, _groups(modes), sample_time=1.2 * TS)
+
+
+# ----------------------------------------------------------------- full pipeline (slow)
+@pytest.fixture(scope="module")
+def modes():
+    return cu.load_modes(cu.datasets.DUAL_STAGE_MODES_FILE)
+
+
+def _errors(models, truth):
+    out = {}
+    for p, model in enumerate(models):
+        for mode in model.modes:
+            true = truth.plants[p].mode(mode.name)
+            e = out.setdefault(mode.name, [0.0, 0.0, {}])
+            if mode.kind == "resonant":
+                e[0] = max(e[0], abs(mode.wn / true.wn - 1))
+                e[1] = max(e[1], abs(mode.zeta / true.zeta - 1))
+            for i, j in zip(*np.nonzero(true.residues), strict=True):
+                e[2][j] = max(e[2].get(j, 0.0), abs(mode.residues[i, j] / true.residues[i, j] - 1))
+    return out
+
+
+def _with_measurement(batch, truth, frf=None):
+    m = Measurement(truth.sample_time, delay=truth.delay)
+    return cu.FRFBatch(
+        batch.omega,
+        batch.frf if frf is None else frf,
+        batch.inputs,
+        batch.outputs,
+        batch.plants,
+        measurement=m,
+    )
+
+
+@pytest.mark.slow
+def test_fit_plant_exact_on_zoh_data_of_listed_modes(modes):
+    batch, truth = cu.datasets.dual_stage_hdd(n_plants=1, noise=0.0, seed=5, sampled=True)
+    m = Measurement(truth.sample_time, delay=truth.delay)
+    clean = zoh_response(truth.plants[0].statespace(listed_only=True), batch.omega, m)[None]
+    model, _ = fit_plant(_with_measurement(batch, truth, clean), 0, modes)
+    for name, (ew, ez, eb) in _errors([model], truth).items():
+        assert ew < 1e-8 and ez < 1e-8 and max(eb.values()) < 1e-8, (name, ew, ez, eb)
+    np.testing.assert_allclose(model.feedthrough, truth.plants[0].feedthrough, atol=1e-9)
+    assert model.delay == truth.delay
+
+
+def _summary(err):
+    res = {k: v for k, v in err.items() if k != "rigid"}
+    strong = [b for k, v in err.items() for j, b in v[2].items() if (k, j) != ("torsion2", 1)]
+    return {
+        "wn": max(v[0] for v in res.values()),
+        "zeta": max(v[1] for v in res.values()),
+        "b0": max(strong),
+        "b0_weak": err["torsion2"][2][1],
+    }
+
+
+@pytest.fixture(scope="module")
+def noisy_fits(modes):
+    """One plant at 0.5 % noise: unsampled, sampled ZOH-aware, and sampled ignoring the
+    hold (the current continuous fit, given the known delay)."""
+    plain, truth_c = cu.datasets.dual_stage_hdd(n_plants=1, noise=0.005, seed=5)
+    sampled, truth = cu.datasets.dual_stage_hdd(n_plants=1, noise=0.005, seed=5, sampled=True)
+    meas = _with_measurement(sampled, truth)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref, _ = fit_plant(plain, 0, modes)
+        zoh, _ = fit_plant(meas, 0, modes)
+        ignore, _ = fit_plant(sampled, 0, modes, delay=truth.delay)
+    return {
+        "sampled": sampled,
+        "truth": truth,
+        "unsampled": _summary(_errors([ref], truth_c)),
+        "zoh": _summary(_errors([zoh], truth)),
+        "ignore": _summary(_errors([ignore], truth)),
+    }
+
+
+@pytest.mark.slow
+def test_sampled_accuracy_matches_unsampled(noisy_fits):
+    """ZOH-aware fit on sampled data: within 2x of the unsampled accuracy (same noise)."""
+    ref, zoh = noisy_fits["unsampled"], noisy_fits["zoh"]
+    print(noisy_fits)
+    for key in ("wn", "zeta", "b0_weak"):
+        assert zoh[key] <= 2.0 * max(ref[key], 1e-5), (key, zoh[key], ref[key])
+    # strong b0: the sway PZT constant is limited by the aliased 55 kHz PZT mode, a broad
+    # z-domain pole right over sway (a fit started at the true poles with exactly the true
+    # nuisance set gives the same 6.9e-4 on this plant): an information limit of the
+    # sampled data, not a bias (the noise-free test recovers it to 1e-8); over 2 plants the
+    # ratio is 1.6 (benchmarks/sampled.py)
+    assert zoh["b0"] <= 4.0 * ref["b0"] and zoh["b0"] < 1e-3, (zoh["b0"], ref["b0"])
+    # ignoring the hold (continuous basis on sampled data) is clearly worse
+    ignore = noisy_fits["ignore"]
+    for key in ("wn", "zeta", "b0"):
+        assert ignore[key] > 10 * zoh[key], (key, ignore[key], zoh[key])
+
+
+@pytest.fixture(scope="module")
+def listed_fits(modes):
+    """Sampled data of the listed modes only (+ 0.5 % noise), so that the models hold
+    every mode of the data and only the hold differs: the paper's circle-fit model
+    ignoring the hold, and the ZOH-aware fit."""
+    sampled, truth = cu.datasets.dual_stage_hdd(n_plants=1, noise=0.0, seed=5, sampled=True)
+    m = Measurement(truth.sample_time, delay=truth.delay)
+    clean = zoh_response(truth.plants[0].statespace(listed_only=True), sampled.omega, m)
+    rng = np.random.default_rng(11)
+    e = (rng.standard_normal(clean.shape) + 1j * rng.standard_normal(clean.shape)) / np.sqrt(2)
+    frf = (clean * (1 + 0.005 * e))[None]
+    raw = cu.FRFBatch(sampled.omega, frf, sampled.inputs, sampled.outputs, sampled.plants)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        paper, _ = fit_plant(raw, 0, modes, polish=False, delay=truth.delay)
+        zoh, _ = fit_plant(_with_measurement(raw, truth, frf), 0, modes)
+    return raw, truth, paper, zoh
+
+
+def _refine_hi(sys, omega, frf, x, hi):
+    res = refine_pointwise(sys, control.frd(frf, omega))
+    g0, g1 = sys(x), res.sys(x)
+    return {
+        "J": res.cost[-1],
+        "fit_hi": np.sqrt(np.mean(np.abs(g1[..., hi] / frf[..., hi] - 1) ** 2)),
+        "change_hi": np.sqrt(np.mean(np.abs(g1[..., hi] / g0[..., hi] - 1) ** 2)),
+    }
+
+
+@pytest.mark.slow
+def test_refinement_no_spurious_dynamics_near_nyquist(listed_fits):
+    """Fig. 5: a continuous model refined against sampled data (hold ignored) must bend
+    near Nyquist to follow the hold's distortion; the ZOH-aware model, discretised with
+    ZOH, already fits there (noise level) and the refinement barely moves it."""
+    batch, truth, paper, zoh = listed_fits
+    omega = batch.omega
+    hi = omega > 0.7 * np.pi / truth.sample_time
+    frf = batch.frf[0] * np.exp(1j * omega * truth.delay)  # known delay removed for both
+    before = _refine_hi(paper.to_statespace(), omega, frf, 1j * omega, hi)
+    sysd = control.c2d(zoh.to_statespace(), truth.sample_time, "zoh")
+    after = _refine_hi(sysd, omega, frf, np.exp(1j * omega * truth.sample_time), hi)
+    print({"before": before, "after": after})
+    assert after["J"] < 0.05 * before["J"]
+    assert after["fit_hi"] < 0.02  # noise level 0.5 %
+    assert after["fit_hi"] < 0.2 * before["fit_hi"]
+    assert after["change_hi"] < 0.1 * before["change_hi"]
