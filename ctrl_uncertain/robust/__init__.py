@@ -4,8 +4,9 @@
   :class:`~ctrl_uncertain.uncertainty.UncertainStateSpace` with certain systems,
   affine in δ where the algebra allows (exact test of every product);
 * :mod:`.problem` — the dual-stage track-following generalised plant;
-* :mod:`.analysis` — closed-loop H2 at the nominal, vertices and samples, and a
-  guaranteed bound over the box from a common-Lyapunov SDP;
+* :mod:`.closedloop` — the closed loop and its H2 norm at points of the box;
+* :mod:`.bound` — a guaranteed H2 bound over the box from a common-Lyapunov SDP;
+* :mod:`.analysis` — nominal, vertices, samples and bound together;
 * :mod:`.synthesis` — nominal ``h2syn`` on the scaled plant and a worst-case
   gradient design over the box.
 """
