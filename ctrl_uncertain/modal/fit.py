@@ -24,19 +24,20 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..frf import FRFBatch
-from ..nominal import NominalFit, fit_nominal
+from ..nominal import fit_nominal
 from ..parallel import map_plants
 from ..store import FRFStore
+from ._nuisance import aliased_nuisance_groups, nuisance_groups
+from ._sampled import _hold_response, _zoh_modal_response
 from .circle import CircleFit, circle_fit_mode, rigid_body_constant
 from .fusion import FusedMode, fuse_circle_fits, tangential_variance
 from .model import ModalModel, Mode, NuisanceTerm
-from .polish import ModeGroup, polish_plant, zoh_basis
+from .polish import ModeGroup, polish_plant
 from .spec import ModeSpec, check_modes
 
 __all__ = ["ModalFit", "fit_modal", "fit_plant"]
 
 _N_DENSE = 2000  # dense nominal points per band (§II.B: "arbitrary density")
-_MAX_NUISANCE = 3  # per channel; more free poles degrade the fit (notes/findings.md)
 
 
 @dataclass(frozen=True)
@@ -209,87 +210,23 @@ def _circle_modes(batch, p, checked, nominal, fuse) -> list[Mode]:
     return modes
 
 
-def _feedthrough(omega, frf, modes, channels) -> np.ndarray:
-    """D per channel: weighted least-squares constant of F − Σ modes (1/|F| weights)."""
+def _feedthrough(omega, frf, modes, channels, sample_time=None) -> np.ndarray:
+    """D per channel: weighted least-squares constant of F − Σ modes (1/|F| weights).
+
+    For sampled data the modes enter through their exact ZOH image; D itself is
+    unchanged by the hold.
+    """
     ny, nu = frf.shape[:2]
     tmp = ModalModel(tuple(modes), np.zeros((ny, nu)), ("",) * nu, ("",) * ny)
-    rest = frf - tmp.frequency_response(omega)
+    if sample_time is None:
+        rest = frf - tmp.frequency_response(omega)
+    else:
+        rest = frf - _zoh_modal_response(tmp, omega, sample_time, nuisance=False)
     d = np.zeros((ny, nu))
     for c in channels:
         w2 = 1.0 / np.maximum(np.abs(frf[c]), np.finfo(float).tiny) ** 2
         d[c] = np.sum(w2 * rest[c].real) / np.sum(w2)  # argmin Σ w²|r − d|² over real d
     return d
-
-
-def _nuisance_groups(omega, checked, nominal: dict[tuple, NominalFit]) -> list[ModeGroup]:
-    """Nominal-fit poles not matched to a listed mode, plus pairs above the band."""
-    groups = []
-    for c, fit in nominal.items():
-        bands = [spec.band for spec, chans in checked if c in chans and spec.kind == "resonant"]
-        wn, zeta = fit.pole_pairs()
-        matched = set()
-        for lo, hi in bands:
-            inside = np.flatnonzero((wn >= lo) & (wn <= hi))
-            if inside.size:
-                centre = 0.5 * (lo + hi)
-                matched.add(int(inside[np.argmin(np.abs(wn[inside] - centre))]))
-        lowest = min((b[0] for b in bands), default=omega[0])
-        top = max((b[1] for b in bands), default=omega[-1])
-        keep = [
-            k
-            for k in range(wn.size)
-            if k not in matched
-            and wn[k] > lowest
-            and not any(lo <= wn[k] <= hi for lo, hi in bands)
-            and zeta[k] < 1.0
-        ]
-        above = [k for k in keep if wn[k] > top]
-        others = [k for k in keep if wn[k] <= top]
-        chosen = [(wn[k], zeta[k]) for k in sorted(above, key=lambda k: wn[k])]
-        for factor in (1.3, 2.0):
-            if len(chosen) >= 2:
-                break
-            chosen.append((factor * omega[-1], 0.05))
-        chosen += [(wn[k], zeta[k]) for k in others]
-        for w, z in chosen[:_MAX_NUISANCE]:
-            groups.append(ModeGroup((c,), float(w), float(max(z, 1e-4)), "nuisance"))
-    return groups
-
-
-def _aliased_nuisance_groups(
-    omega, checked, nominal: dict[tuple, NominalFit], sample_time: float
-) -> list[ModeGroup]:
-    """Nuisance starts for sampled data: the unmatched nominal poles below Nyquist.
-
-    In the z-domain every continuous mode, also one above the band or above the
-    Nyquist frequency π/T, is one pole pair ``e^{λT}``, the same as that of a
-    continuous pole inside (0, π/T) (an aliased mode: same σ, ``ωd' = 2π/T − ωd``,
-    usually broad), which the nominal fit finds there. So, unlike
-    :func:`_nuisance_groups`, unmatched poles inside a listed mode's band are kept
-    (the band's own mode is the pole closest to its centre), poles above Nyquist
-    are dropped (artefacts of a continuous fit), and no default pairs above the
-    band are added: surplus free poles only fit noise (notes/findings.md).
-    """
-    nyquist = np.pi / sample_time
-    groups = []
-    for c, fit in nominal.items():
-        bands = [spec.band for spec, chans in checked if c in chans and spec.kind == "resonant"]
-        wn, zeta = fit.pole_pairs()
-        matched = set()
-        for lo, hi in bands:
-            inside = np.flatnonzero((wn >= lo) & (wn <= hi))
-            if inside.size:
-                centre = 0.5 * (lo + hi)
-                matched.add(int(inside[np.argmin(np.abs(wn[inside] - centre))]))
-        lowest = min((b[0] for b in bands), default=omega[0])
-        keep = [
-            k
-            for k in range(wn.size)
-            if k not in matched and lowest < wn[k] < nyquist and zeta[k] < 1.0
-        ]
-        for k in sorted(keep, key=lambda k: wn[k])[:_MAX_NUISANCE]:
-            groups.append(ModeGroup((c,), float(wn[k]), float(max(zeta[k], 1e-4)), "nuisance"))
-    return groups
 
 
 def _polish(batch, p, checked, modes, nominal, delay=False, sample_time=None):
@@ -298,9 +235,9 @@ def _polish(batch, p, checked, modes, nominal, delay=False, sample_time=None):
         for m in modes
     ]
     if sample_time is None:
-        nuisance = _nuisance_groups(batch.omega, checked, nominal)
+        nuisance = nuisance_groups(batch.omega, checked, nominal)
     else:
-        nuisance = _aliased_nuisance_groups(batch.omega, checked, nominal, sample_time)
+        nuisance = aliased_nuisance_groups(batch.omega, checked, nominal, sample_time)
     result = polish_plant(
         batch.omega,
         batch.frf[p],
@@ -324,50 +261,6 @@ def _polish(batch, p, checked, modes, nominal, delay=False, sample_time=None):
         for c, (a, b) in result.coefficients[k].items():
             terms.append(NuisanceTerm(c, float(result.wn[k]), float(result.zeta[k]), (a, b)))
     return polished, tuple(terms), result
-
-
-def _hold_response(omega, sample_time: float) -> np.ndarray:
-    """ZOH's own response ``e^{−jωT/2} sin(ωT/2)/(ωT/2)`` (the alias-free part of eq. M1)."""
-    x = omega * sample_time
-    return np.exp(-0.5j * x) * np.sinc(x / (2.0 * np.pi))
-
-
-def _zoh_modal_response(model: ModalModel, omega, sample_time: float, nuisance: bool):
-    """Exact ZOH image of the continuous modal model (eqs. Z1–Z4), no delay."""
-    z = np.exp(1j * omega * sample_time)
-    ny, nu = len(model.outputs), len(model.inputs)
-    feed = model.feedthrough
-    if nuisance and model.nuisance_feedthrough is not None:
-        feed = model.nuisance_feedthrough
-    out = np.broadcast_to(np.asarray(feed, float)[..., None], (ny, nu, z.size)).astype(complex)
-    res = [m for m in model.modes if m.kind == "resonant"]
-    if res:
-        h_b, _ = zoh_basis(z, [m.wn for m in res], [m.zeta for m in res], sample_time)
-        out += np.einsum("kij,kl->ijl", np.array([m.residues for m in res]), h_b)
-    rigid = [m for m in model.modes if m.kind == "rigid"]
-    if rigid:
-        col = sample_time**2 * (z + 1.0) / (2.0 * (z - 1.0) ** 2)
-        out += sum(m.residues for m in rigid)[..., None] * col
-    if nuisance and model.nuisance:
-        h_b, h_a = zoh_basis(
-            z, [t.wn for t in model.nuisance], [t.zeta for t in model.nuisance], sample_time
-        )
-        for k, term in enumerate(model.nuisance):
-            a, b = term.numerator
-            out[term.channel] += a * h_a[k] + b * h_b[k]
-    return out
-
-
-def _zoh_feedthrough(omega, frf, modes, channels, sample_time) -> np.ndarray:
-    """D per channel against the ZOH image of the modes (D is unchanged by the ZOH)."""
-    ny, nu = frf.shape[:2]
-    tmp = ModalModel(tuple(modes), np.zeros((ny, nu)), ("",) * nu, ("",) * ny)
-    rest = frf - _zoh_modal_response(tmp, omega, sample_time, nuisance=False)
-    d = np.zeros((ny, nu))
-    for c in channels:
-        w2 = 1.0 / np.maximum(np.abs(frf[c]), np.finfo(float).tiny) ** 2
-        d[c] = np.sum(w2 * rest[c].real) / np.sum(w2)
-    return d
 
 
 def fit_plant(
@@ -451,10 +344,7 @@ def fit_plant(
     if polish:
         found, terms, result = _polish(batch, p, checked, found, nominal, delay, ts)
         fitted_delay, fit_feed = result.delay, result.feedthrough
-    if ts is None:
-        feed = _feedthrough(batch.omega, batch.frf[p], found, list(nominal))
-    else:
-        feed = _zoh_feedthrough(batch.omega, batch.frf[p], found, list(nominal), ts)
+    feed = _feedthrough(batch.omega, batch.frf[p], found, list(nominal), ts)
     model = ModalModel(
         tuple(found),
         feed,
