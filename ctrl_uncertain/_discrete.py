@@ -18,7 +18,7 @@ import control
 import numpy as np
 
 from .h2 import balance_states, marginal_split
-from .reduce import _REPEAT_RTOL, _block_normalise
+from .reduce import _REPEAT_RTOL, _block_normalise, _to_block_coordinates
 
 __all__ = ["check_sampled_data", "modal_form_discrete", "mapped_frequency"]
 
@@ -112,10 +112,7 @@ def modal_form_discrete(sys: control.StateSpace) -> control.StateSpace:
             else:
                 blocks.append((wn[k], zeta[k], "real", ev[k], lift @ v.real))
     blocks.sort(key=lambda blk: (blk[0], blk[1]))
-    basis = np.hstack([blk[4] for blk in blocks])
-    tt = split.t @ basis
-    tinv = np.linalg.solve(basis, split.tinv)
-    a_new, b_new, c_new = tinv @ a @ tt, tinv @ b, c @ tt
+    a_new, b_new, c_new = _to_block_coordinates(a, b, c, split, [blk[4] for blk in blocks])
     ao = np.zeros((n, n))
     bo, co = np.zeros_like(b), np.zeros_like(c)
     pos = 0

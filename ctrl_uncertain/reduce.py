@@ -196,6 +196,17 @@ def _block_normalise(mk, bk, ck, label):
     return o @ bk, np.linalg.solve(o.T, ck.T).T
 
 
+def _to_block_coordinates(a, b, c, split, bases):
+    """(A, B, C) in the coordinates of the sorted block bases (shared by both time bases).
+
+    T = split.t @ [bases]; its inverse goes through the well-conditioned factors.
+    """
+    basis = np.hstack(bases)
+    tt = split.t @ basis
+    tinv = np.linalg.solve(basis, split.tinv)
+    return tinv @ a @ tt, tinv @ b, c @ tt
+
+
 def modal_form(sys: control.StateSpace) -> control.StateSpace:
     """Canonical modal realization of any realization (DESIGN.md, paper eqs. 1, 6).
 
@@ -295,11 +306,7 @@ def modal_form(sys: control.StateSpace) -> control.StateSpace:
             else:
                 blocks.append((abs(lam.real), 1.0, "real", lift @ v.real))
     blocks.sort(key=lambda blk: (blk[0], blk[1]))
-    # T = split.t @ [bases]; its inverse through the well-conditioned factors
-    basis = np.hstack([blk[3] for blk in blocks])
-    tt = split.t @ basis
-    tinv = np.linalg.solve(basis, split.tinv)
-    a_new, b_new, c_new = tinv @ a @ tt, tinv @ b, c @ tt
+    a_new, b_new, c_new = _to_block_coordinates(a, b, c, split, [blk[3] for blk in blocks])
     ao = np.zeros((n, n))
     bo, co = np.zeros_like(b), np.zeros_like(c)
     pos = 0
