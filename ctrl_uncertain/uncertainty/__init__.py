@@ -3,8 +3,9 @@
 Re-exports the public names of :mod:`.characterize` (scalar and vectorial
 characterisation, the §V.C methodology: eqs. 32–38, 44–46), :mod:`.reduction`
 (SVD dimensionality reduction, eqs. 39–43), :mod:`.uss` (``UncertainStateSpace``),
-:mod:`.lft` (exact LFT) and :mod:`.sampling` (batched frequency responses of
-sampled realisations); :mod:`.io` is used through ``UncertainStateSpace.save``,
+:mod:`.lft` (exact LFT), :mod:`.sampling` (batched frequency responses of
+sampled realisations) and :mod:`.discretize` (exact and affine ZOH discretisation
+with a computation delay, issue 9); :mod:`.io` is used through ``UncertainStateSpace.save``,
 ``load`` and ``to_mat``.
 
 Note: the functions ``characterize`` and ``lft`` share their names with the
@@ -23,6 +24,13 @@ from .characterize import (
     scalar_characterization,
     vectorial_characterization,
 )
+from .discretize import (
+    DiscretizationError,
+    c2d_delay,
+    c2d_exact,
+    c2d_uncertain,
+    discretization_error,
+)
 from .lft import factor_basis, lft, uss_to_lft
 from .reduction import DimensionReduction, reduce_dimension
 from .sampling import batch_frequency_response
@@ -31,11 +39,16 @@ from .uss import UncertainStateSpace
 __all__ = [
     "Characterization",
     "DimensionReduction",
+    "DiscretizationError",
     "ScalarCharacterization",
     "UncertainStateSpace",
     "VectorialCharacterization",
     "batch_frequency_response",
+    "c2d_delay",
+    "c2d_exact",
+    "c2d_uncertain",
     "characterize",
+    "discretization_error",
     "factor_basis",
     "lft",
     "reduce_dimension",
