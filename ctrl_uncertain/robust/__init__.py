@@ -8,7 +8,11 @@
 * :mod:`.bound` — a guaranteed H2 bound over the box from a common-Lyapunov SDP;
 * :mod:`.analysis` — nominal, vertices, samples and bound together;
 * :mod:`.synthesis` — nominal ``h2syn`` on the scaled plant and a worst-case
-  gradient design over the box.
+  gradient design over the box;
+* :mod:`.discrete` — discrete time (issue 9): the nominal H2 controller from two
+  discrete Riccati equations, Stein-equation scenario costs and gradients;
+* :mod:`.sampled` — the track-following problem at the sample rate (affine and exactly
+  sampled) and the evaluation of a discrete controller on exactly sampled plants.
 """
 
 from .analysis import (
@@ -20,8 +24,10 @@ from .analysis import (
     guaranteed_h2_bound,
     robust_h2_analysis,
 )
+from .closedloop import closed_loop_points, points_h2
 from .interconnect import append, feedback, lft, parallel, select, series
 from .problem import TrackFollowingWeights, track_following_problem
+from .sampled import SampledH2Analysis, SampledProblem, sampled_h2_analysis, sampled_problem
 from .synthesis import RobustH2Result, nominal_h2syn, robust_h2syn
 
 __all__ = [
@@ -29,17 +35,23 @@ __all__ = [
     "GuaranteedBound",
     "RobustH2Analysis",
     "RobustH2Result",
+    "SampledH2Analysis",
+    "SampledProblem",
     "TrackFollowingWeights",
     "append",
     "closed_loop",
     "closed_loop_h2",
+    "closed_loop_points",
     "feedback",
     "guaranteed_h2_bound",
     "lft",
     "nominal_h2syn",
     "parallel",
+    "points_h2",
     "robust_h2_analysis",
     "robust_h2syn",
+    "sampled_h2_analysis",
+    "sampled_problem",
     "select",
     "series",
     "track_following_problem",

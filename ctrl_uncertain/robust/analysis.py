@@ -1,7 +1,11 @@
 """Robust H2 analysis of an affine uncertain closed loop: nominal, vertices, samples, bound.
 
 Point values come from :mod:`.closedloop`, the guaranteed bound over the box from
-:mod:`.bound`; :func:`robust_h2_analysis` puts them together.
+:mod:`.bound`; :func:`robust_h2_analysis` puts them together.  Discrete-time loops
+(``dt`` > 0) use the Stein equations and report ``ln ρ / dt`` as their abscissa (see
+:mod:`.closedloop`); a discrete controller with a feedthrough whose loop is not affine
+in δ is evaluated point by point (:func:`.closedloop.closed_loop_points`), without the
+affine closed loop and the bound.
 """
 
 from __future__ import annotations
@@ -9,12 +13,22 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import control
 import numpy as np
 
 from .._validation import check_positive_int
 from ..uncertainty.uss import UncertainStateSpace
 from .bound import GuaranteedBound, _corners, guaranteed_h2_bound
-from .closedloop import ClosedLoopScaling, closed_loop, closed_loop_h2
+from .closedloop import (
+    ClosedLoopScaling,
+    _check_timebases,
+    _dt_value,
+    _is_discrete,
+    closed_loop,
+    closed_loop_h2,
+    closed_loop_points,
+    points_h2,
+)
 
 __all__ = [
     "ClosedLoopScaling",
@@ -46,11 +60,12 @@ class RobustH2Analysis:
     bound : GuaranteedBound or None
         The guaranteed cost over the box.
     vertex_abscissa : numpy.ndarray
-        ``max Re λ(A_cl)`` at each vertex [rad/s].
+        ``max Re λ(A_cl)`` at each vertex [rad/s] (discrete time: ``ln ρ(A_cl) / dt``).
     sample_abscissa : numpy.ndarray
-        ``max Re λ(A_cl)`` at each sample [rad/s].
-    closed_loop : UncertainStateSpace
-        The affine closed loop.
+        ``max Re λ(A_cl)`` at each sample [rad/s] (discrete time: ``ln ρ(A_cl) / dt``).
+    closed_loop : UncertainStateSpace or None
+        The affine closed loop (None when it is not affine in δ and the points were
+        closed one by one).
     times : dict
         Seconds spent on points and on the SDP.
 
@@ -71,7 +86,7 @@ class RobustH2Analysis:
     bound: GuaranteedBound | None
     vertex_abscissa: np.ndarray
     sample_abscissa: np.ndarray
-    closed_loop: UncertainStateSpace
+    closed_loop: UncertainStateSpace | None
     times: dict = field(default_factory=dict)
 
     @property
@@ -152,7 +167,8 @@ def robust_h2_analysis(
     P : UncertainStateSpace or control.StateSpace
         Generalised plant, inputs ``[w; u]``, outputs ``[z; y]``.
     K : control.StateSpace
-        Strictly proper controller (``nmeas`` inputs, ``ncon`` outputs).
+        Strictly proper controller (``nmeas`` inputs, ``ncon`` outputs), in the
+        plant's time base; in discrete time it may have a feedthrough.
     n_samples : int, optional
         Number of random δ (0 for none).
     seed : int, numpy.random.Generator or None, optional
@@ -176,9 +192,10 @@ def robust_h2_analysis(
     Raises
     ------
     ValueError
-        If the closed loop is not affine or has a feedthrough, the nominal closed
-        loop is unstable, ``n_samples`` is negative, or there are too many
-        parameters for ``vertices=True``.
+        If the plant and controller mix time bases, the continuous closed loop is
+        not affine or has a feedthrough, the nominal closed loop is unstable,
+        ``n_samples`` is negative, or there are too many parameters for
+        ``vertices=True``.
 
     Examples
     --------
@@ -189,25 +206,47 @@ def robust_h2_analysis(
     True
     """
     n_samples = check_positive_int(n_samples, "n_samples", minimum=0)
-    cl = closed_loop(P, K, nmeas=nmeas, ncon=ncon)
-    k = cl.n_params
-    scaling = ClosedLoopScaling.from_matrix(cl.nominal.A)
+    if isinstance(K, (control.StateSpace, UncertainStateSpace)):
+        _check_timebases(P, K)
+    try:
+        cl = closed_loop(P, K, nmeas=nmeas, ncon=ncon)
+    except ValueError:
+        if not (_is_discrete(P.dt) and _has_feedthrough(K)):
+            raise
+        cl = None  # a discrete loop with D_K that is not affine in δ: close point by point
+    if cl is not None:
+        k, discrete = cl.n_params, _is_discrete(cl.dt)
+        scaling = ClosedLoopScaling.from_matrix(cl.nominal.A, discrete)
+
+        def evaluate(deltas):
+            return closed_loop_h2(cl, deltas, scaling)
+
+        sampler = cl.sample_delta
+    else:
+        evaluate, sampler, k = _pointwise(P, K, nmeas, ncon)
     t0 = time.perf_counter()
-    h0, a0 = closed_loop_h2(cl, np.zeros((1, k)), scaling)
+    h0, a0 = evaluate(np.zeros((1, k)))
     if not np.isfinite(h0[0]):
-        raise ValueError(f"K: does not stabilise the nominal plant (abscissa {a0[0]:.4g} rad/s)")
+        what = (
+            f"spectral radius {np.exp(a0[0] * _dt_value(P.dt)):.6g}"
+            if _is_discrete(P.dt)
+            else f"abscissa {a0[0]:.4g} rad/s"
+        )
+        raise ValueError(f"K: does not stabilise the nominal plant ({what})")
     if vertices and k > 16:
         raise ValueError(f"vertices: {k} parameters give 2**{k} vertices; pass vertices=False")
     vd = _corners(k) if vertices and k else np.zeros((0, k))
-    vh, va = closed_loop_h2(cl, vd, scaling) if vd.shape[0] else (np.zeros(0), np.zeros(0))
+    vh, va = evaluate(vd) if vd.shape[0] else (np.zeros(0), np.zeros(0))
     if n_samples and k:
-        sd = cl.sample_delta(n_samples, seed)
-        sh, sa = closed_loop_h2(cl, sd, scaling)
+        sd = sampler(n_samples, seed)
+        sh, sa = evaluate(sd)
     else:
         sd, sh, sa = np.zeros((0, k)), np.zeros(0), np.zeros(0)
     t_points = time.perf_counter() - t0
     if not bound:
         gb = None
+    elif cl is None:
+        gb = GuaranteedBound(np.inf, False, "skipped (not affine)", None, 0.0, "skipped")
     elif np.any(va >= 0) or np.any(sa >= 0):
         # an unstable point rules out any common Lyapunov certificate: skip the SDP
         gb = GuaranteedBound(np.inf, False, "skipped (unstable points)", None, 0.0, "skipped")
@@ -226,3 +265,30 @@ def robust_h2_analysis(
         closed_loop=cl,
         times={"points": t_points, "sdp": t_sdp},
     )
+
+
+def _has_feedthrough(K) -> bool:
+    return isinstance(K, control.StateSpace) and bool(np.any(np.asarray(K.D) != 0))
+
+
+def _pointwise(P, K, nmeas, ncon):
+    """Evaluator closing the loop at each δ from ``P.matrices`` (no affine closed loop)."""
+    if isinstance(P, control.StateSpace):
+        P = UncertainStateSpace(P, [])
+    if not isinstance(P, UncertainStateSpace):
+        raise ValueError(
+            f"P: expected an UncertainStateSpace or control.StateSpace, got {type(P).__name__}"
+        )
+    nmeas = K.ninputs if nmeas is None else int(nmeas)
+    ncon = K.noutputs if ncon is None else int(ncon)
+    n, k, dt = P.shape[0], P.n_params, P.dt
+    n_cl = n + K.nstates
+    S0 = closed_loop_points(P.matrices(np.zeros((1, k))), n, K, nmeas, ncon)
+    scaling = ClosedLoopScaling.from_matrix(S0[0, :n_cl, :n_cl], True)
+
+    def evaluate(deltas):
+        return points_h2(
+            closed_loop_points(P.matrices(deltas), n, K, nmeas, ncon), n_cl, dt, scaling
+        )
+
+    return evaluate, P.sample_delta, k

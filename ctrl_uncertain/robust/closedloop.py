@@ -14,6 +14,21 @@ Point values
 ``Ã = T⁻¹AT/ω₀``, ``B̃ = T⁻¹B/√ω₀``, ``C̃ = CT/√ω₀`` realise ``T(ω₀ s)``, whose
 squared norm is ``‖T‖₂²/ω₀``; one ``(ω₀, T)`` from the nominal closed loop serves
 every δ.
+
+Discrete time (``dt`` > 0, issue 9): ``‖T(δ)‖₂² = tr(C P Cᵀ + D Dᵀ)`` with the Stein
+equation ``A P Aᵀ − P + B Bᵀ = 0`` (the sum of squares of the impulse response; Chen &
+Francis, *Optimal Sampled-Data Control Systems*, 1995, §2.3), on the state-balanced
+realisation (no time scaling, ``ω₀ = 1``).  A feedthrough is allowed (finite norm).
+Stability is ``ρ(A) < 1``; to keep one sign convention the "abscissa" reported for a
+discrete loop is ``ln ρ(A) / dt``, the abscissa of the equivalent continuous poles
+``s = ln z / dt`` (negative iff stable, in rad/s).
+
+Point closed loops
+------------------
+:func:`closed_loop_points` closes the loop point by point on stacked plant matrices with
+the general formulas (controller feedthrough ``D_K`` and ``D₂₂`` included, module
+docstring of :mod:`ctrl_uncertain.robust.interconnect`); it needs no affinity and serves
+exactly sampled plants and loops that are not affine in δ.
 """
 
 from __future__ import annotations
@@ -28,7 +43,13 @@ from ..h2 import balance_states, time_scale
 from ..uncertainty.uss import UncertainStateSpace
 from .interconnect import lft as uss_lft
 
-__all__ = ["ClosedLoopScaling", "closed_loop", "closed_loop_h2"]
+__all__ = [
+    "ClosedLoopScaling",
+    "closed_loop",
+    "closed_loop_h2",
+    "closed_loop_points",
+    "points_h2",
+]
 
 
 def closed_loop(P, K, nmeas: int | None = None, ncon: int | None = None) -> UncertainStateSpace:
@@ -48,13 +69,15 @@ def closed_loop(P, K, nmeas: int | None = None, ncon: int | None = None) -> Unce
     Returns
     -------
     UncertainStateSpace
-        Affine closed loop from ``w`` to ``z`` with ``D = 0`` for every δ.
+        Affine closed loop from ``w`` to ``z``; ``D = 0`` for every δ in continuous
+        time (a discrete loop may have a feedthrough: its H2 norm is finite).
 
     Raises
     ------
     ValueError
         If the interconnection is not affine (see
-        :func:`ctrl_uncertain.robust.interconnect.lft`), or the closed loop has a
+        :func:`ctrl_uncertain.robust.interconnect.lft`), the plant and controller
+        mix continuous and discrete time, or a continuous closed loop has a
         feedthrough for some δ (infinite H2 norm; use ``D₁₁ = 0`` and a strictly
         proper controller).
 
@@ -69,15 +92,41 @@ def closed_loop(P, K, nmeas: int | None = None, ncon: int | None = None) -> Unce
         K, (control.StateSpace, control.TransferFunction)
     ):
         raise ValueError(f"K: expected a certain control.StateSpace, got {type(K).__name__}")
+    _check_timebases(P, K)
     cl = uss_lft(P, K, nmeas=nmeas, ncon=ncon)
     n = cl.shape[0]
     Dall = np.concatenate([cl.nominal.D[None], cl.basis[:, n:, n:]])
-    if np.any(Dall != 0):
+    if not _is_discrete(cl.dt) and np.any(Dall != 0):
         raise ValueError(
             "K: the closed loop has a nonzero feedthrough D (for some delta), so its H2 "
             "norm is infinite; use a plant with D11 = 0 and a strictly proper controller"
         )
     return cl
+
+
+def _is_discrete(dt) -> bool:
+    """True for a discrete time base (``dt`` > 0 or True)."""
+    return dt is True or (dt is not None and dt is not False and float(dt) > 0)
+
+
+def _dt_value(dt) -> float:
+    """Sample time for the ln ρ / dt "abscissa" (1 when unspecified, ``dt = True``)."""
+    return 1.0 if dt is True else float(dt)
+
+
+def _check_timebases(P, K) -> None:
+    """ValueError naming ``K`` when plant and controller mix time bases."""
+    dp, dk = P.dt, K.dt
+    if dk is None or dp is None:
+        return
+    if _is_discrete(dp) != _is_discrete(dk) or (
+        _is_discrete(dp) and dp is not True and dk is not True and float(dp) != float(dk)
+    ):
+        raise ValueError(
+            f"K: its time base (dt = {dk}) differs from the plant's (dt = {dp}); "
+            "mixing continuous and discrete systems is not supported (discretise the "
+            "controller, e.g. control.c2d(K, Ts, 'tustin'))"
+        )
 
 
 @dataclass(frozen=True)
@@ -108,13 +157,15 @@ class ClosedLoopScaling:
     n: int
 
     @classmethod
-    def from_matrix(cls, a) -> ClosedLoopScaling:
+    def from_matrix(cls, a, discrete: bool = False) -> ClosedLoopScaling:
         """Scaling for a (nominal) state matrix: ω₀ = spectral radius, balanced states.
 
         Parameters
         ----------
         a : array_like, shape (n, n)
             State matrix.
+        discrete : bool, optional
+            Discrete-time matrix: no time scaling (ω₀ = 1), balanced states only.
 
         Returns
         -------
@@ -127,6 +178,8 @@ class ClosedLoopScaling:
         10000.0
         """
         a = np.asarray(a, dtype=float)
+        if discrete:
+            return cls(1.0, balance_states(a), a.shape[0])
         w0 = time_scale(a)
         return cls(w0, balance_states(a / w0), a.shape[0])
 
@@ -157,16 +210,39 @@ class ClosedLoopScaling:
         return out
 
 
-def _h2_scaled(St: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Squared H2 norms (scaled units) and spectral abscissae of scaled realisations."""
+def _h2_scaled(St: np.ndarray, n: int, discrete: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Squared H2 norms (scaled units) and spectral abscissae of scaled realisations.
+
+    Continuous: ``D`` is ignored (the callers check it is zero).  Discrete: Stein
+    equation plus ``tr(D Dᵀ)``; the second output is ``ln ρ(A)`` (per sample).
+    """
     N = St.shape[0]
     A, B, C = St[:, :n, :n], St[:, :n, n:], St[:, n:, :n]
+    if discrete:
+        rho = np.max(np.abs(np.linalg.eigvals(A)), axis=1) if n else np.zeros(N)
+        absc = np.log(np.maximum(rho, 1e-300))
+        dd = np.einsum("kij,kij->k", St[:, n:, n:], St[:, n:, n:])
+        val = np.full(N, np.inf)
+        for s in np.flatnonzero(rho < 1.0):
+            q = sla.solve_discrete_lyapunov(A[s], B[s] @ B[s].T) if n else np.zeros((0, 0))
+            tr = float(np.einsum("ij,jk,ik->", C[s], 0.5 * (q + q.T), C[s])) if n else 0.0
+            val[s] = max(tr + float(dd[s]), 0.0)
+        return val, absc
     absc = np.max(np.linalg.eigvals(A).real, axis=1) if n else np.full(N, -np.inf)
     val = np.full(N, np.inf)
     for s in np.flatnonzero(absc < 0):
         q = sla.solve_continuous_lyapunov(A[s], -(B[s] @ B[s].T))
         val[s] = max(float(np.einsum("ij,jk,ik->", C[s], 0.5 * (q + q.T), C[s])), 0.0)
     return val, absc
+
+
+def _stack_h2(S: np.ndarray, n: int, dt, scaling: ClosedLoopScaling):
+    """H2 norms and abscissae (rad/s; discrete: ln ρ / dt) of packed closed loops."""
+    discrete = _is_discrete(dt)
+    val, absc = _h2_scaled(scaling.apply(S), n, discrete)
+    if discrete:
+        return np.sqrt(val), absc / _dt_value(dt)
+    return np.sqrt(val * scaling.w0), absc * scaling.w0
 
 
 def closed_loop_h2(cl: UncertainStateSpace, deltas, scaling: ClosedLoopScaling | None = None):
@@ -184,9 +260,11 @@ def closed_loop_h2(cl: UncertainStateSpace, deltas, scaling: ClosedLoopScaling |
     Returns
     -------
     h2 : numpy.ndarray, shape (N,)
-        ``‖T(δ)‖₂`` (``inf`` where unstable).
+        ``‖T(δ)‖₂`` (``inf`` where unstable; discrete time: Stein equation, see the
+        module docstring).
     abscissa : numpy.ndarray, shape (N,)
-        ``max Re λ(A(δ))`` in rad/s.
+        ``max Re λ(A(δ))`` in rad/s; for a discrete loop ``ln ρ(A(δ)) / dt``
+        (negative iff ``ρ < 1``).
 
     Raises
     ------
@@ -202,7 +280,112 @@ def closed_loop_h2(cl: UncertainStateSpace, deltas, scaling: ClosedLoopScaling |
     ([0.25, 0.5], [-2.0, -1.0])
     """
     if scaling is None:
-        scaling = ClosedLoopScaling.from_matrix(cl.nominal.A)
-    S = scaling.apply(cl.matrices(deltas))
-    val, absc = _h2_scaled(S, cl.shape[0])
-    return np.sqrt(val * scaling.w0), absc * scaling.w0
+        scaling = ClosedLoopScaling.from_matrix(cl.nominal.A, _is_discrete(cl.dt))
+    return _stack_h2(cl.matrices(deltas), cl.shape[0], cl.dt, scaling)
+
+
+def closed_loop_points(S, n: int, K, nmeas: int, ncon: int) -> np.ndarray:
+    """Closed loops ``F_l(P, K)`` of stacked plant matrices, point by point.
+
+    The general lower-LFT formulas (``R = (I − D₂₂ D_K)⁻¹``, ``R̃ = I + D_K R D₂₂``;
+    see :mod:`ctrl_uncertain.robust.interconnect`), vectorised over the stack, for any
+    certain controller, also one with a feedthrough; no affinity in δ is needed.
+
+    Parameters
+    ----------
+    S : array_like, shape (N, n + ny, n + nu)
+        Packed plant matrices ``[A B; C D]``, inputs ``[w; u]``, outputs ``[z; y]``
+        (e.g. ``P.matrices(deltas)`` or exactly sampled plants).
+    n : int
+        Number of plant states.
+    K : control.StateSpace
+        Controller with ``nmeas`` inputs and ``ncon`` outputs.
+    nmeas : int
+        Number of measurements (last outputs).
+    ncon : int
+        Number of controls (last inputs).
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, n + nk + nz, n + nk + nw)
+        Packed closed loops, states ``(x_P, x_K)``.
+
+    Raises
+    ------
+    ValueError
+        If the sizes do not match or ``I − D₂₂ D_K`` is singular at some point.
+
+    Examples
+    --------
+    >>> import control
+    >>> P = control.ss(0.0, [[1.0, 1.0]], [[1.0], [1.0]], 0.0)      # w, u -> z, y
+    >>> S = np.block([[P.A, P.B], [P.C, P.D]])[None]
+    >>> float(closed_loop_points(S, 1, control.ss([], [], [], [[-2.0]]), 1, 1)[0, 0, 0])
+    -2.0
+    """
+    S = np.asarray(S, dtype=float)
+    if S.ndim != 3 or S.shape[1] <= n or S.shape[2] <= n:
+        raise ValueError(f"S: expected a stack of shape (N, n + ny, n + nu), got {S.shape}")
+    ak, bk, ck, dk = (np.asarray(getattr(K, m), dtype=float) for m in "ABCD")
+    ny, nu = S.shape[1] - n, S.shape[2] - n
+    if dk.shape != (ncon, nmeas) or not (0 < nmeas < ny and 0 < ncon < nu):
+        raise ValueError(
+            f"K: has {dk.shape[1]} inputs and {dk.shape[0]} outputs; expected nmeas = "
+            f"{nmeas} and ncon = {ncon} for a plant with {ny} outputs and {nu} inputs"
+        )
+    nz, nw = ny - nmeas, nu - ncon
+    A, B1, B2 = S[:, :n, :n], S[:, :n, n : n + nw], S[:, :n, n + nw :]
+    C1, C2 = S[:, n : n + nz, :n], S[:, n + nz :, :n]
+    D11, D12 = S[:, n : n + nz, n : n + nw], S[:, n : n + nz, n + nw :]
+    D21, D22 = S[:, n + nz :, n : n + nw], S[:, n + nz :, n + nw :]
+    E = np.eye(nmeas) - D22 @ dk
+    if np.any(np.linalg.cond(E) > 1e12):
+        raise ValueError("K: the algebraic loop I - D22 D_K is singular (ill-posed feedback)")
+    R = np.linalg.inv(E)
+    Rt = np.eye(ncon) + dk @ R @ D22
+    RtDk, RtCk, BkR = Rt @ dk, Rt @ ck, bk @ R
+    top = np.concatenate([A + B2 @ RtDk @ C2, B2 @ RtCk], axis=2)
+    bot = np.concatenate([BkR @ C2, ak + BkR @ D22 @ ck], axis=2)
+    Acl = np.concatenate([top, bot], axis=1)
+    Bcl = np.concatenate([B1 + B2 @ RtDk @ D21, BkR @ D21], axis=1)
+    Ccl = np.concatenate([C1 + D12 @ RtDk @ C2, D12 @ RtCk], axis=2)
+    Dcl = D11 + D12 @ RtDk @ D21
+    return np.concatenate(
+        [np.concatenate([Acl, Bcl], axis=2), np.concatenate([Ccl, Dcl], axis=2)], axis=1
+    )
+
+
+def points_h2(Scl, n: int, dt, scaling: ClosedLoopScaling | None = None):
+    """H2 norms and abscissae of packed closed loops (e.g. from :func:`closed_loop_points`).
+
+    Parameters
+    ----------
+    Scl : array_like, shape (N, n + nz, n + nw)
+        Packed closed loops.
+    n : int
+        Number of closed-loop states.
+    dt : float or True or None
+        Time base (0 or None: continuous).
+    scaling : ClosedLoopScaling, optional
+        Default: from the first loop's ``A``.
+
+    Returns
+    -------
+    h2 : numpy.ndarray, shape (N,)
+        ``‖T‖₂``; ``inf`` where unstable or, in continuous time, where ``D ≠ 0``.
+    abscissa : numpy.ndarray, shape (N,)
+        ``max Re λ`` (rad/s), or ``ln ρ / dt`` in discrete time.
+
+    Examples
+    --------
+    >>> h, a = points_h2(np.array([[[0.5, 1.0], [1.0, 0.0]]]), 1, 1.0)
+    >>> round(float(h[0] ** 2), 12), round(float(a[0]), 6)      # Σ 0.25^k = 4/3
+    (1.333333333333, -0.693147)
+    """
+    Scl = np.asarray(Scl, dtype=float)
+    if scaling is None:
+        scaling = ClosedLoopScaling.from_matrix(Scl[0, :n, :n], _is_discrete(dt))
+    h, a = _stack_h2(Scl, n, dt, scaling)
+    if not _is_discrete(dt):
+        h = np.where(np.any(Scl[:, n:, n:] != 0, axis=(1, 2)), np.inf, h)
+    return h, a

@@ -39,6 +39,31 @@ double pole at s = 0 (assumptions of Zhou et al. §14.5 / SLICOT ``SB10HD``):
   unexcited and the test fails at ω = 0; the windage force entering at the VCM
   input excites it, which is why that channel is part of the problem.  (A
   physical input disturbance rather than a damping shift of the plant.)
+
+Discrete time (a plant with ``dt = T`` > 0, e.g. from
+:func:`~ctrl_uncertain.uncertainty.c2d_uncertain`; issue 9)
+---------------------------------------------------------------------------------
+The same signals at the samples, with *discrete equivalents* of the continuous
+weights: ``W_r`` and ``W_f`` are ZOH-discretised at ``T`` and every exogenous input is
+scaled by ``1/√T``::
+
+    d = W_r,zoh(z) w_r / √T,   f = W_f,zoh(z) w_f / √T,   y = e + (σ_n / √T) w_n,
+
+with ``w`` unit-variance discrete white noise.  Why: a unit-variance white sequence held
+over a sample has (low-frequency) intensity ``T``, so ``w/√T`` held is the sampled
+stand-in for the unit-intensity continuous white noise of the continuous problem, and
+``σ_n w_n/√T`` is unit-intensity sensor noise averaged over a sample by the converter.
+The discrete H2 norm (no factor ``T``, :mod:`ctrl_uncertain.robust.closedloop`) is then
+the RMS of ``z`` per sample for the same physical disturbances, so the discrete and the
+continuous problems weigh runout, windage, noise and effort alike and their norms are
+comparable (they agree as ``T → 0`` when the filters' corners are far below Nyquist,
+here 300 Hz and 1 kHz against 20 kHz).  The ZOH filters are used rather than the exact
+stochastic equivalent (Van Loan's covariance integral) because the windage enters
+through the uncertain plant: its exact equivalent would make ``B₁`` depend on δ
+non-affinely.  The windage enters the sampled plant at its input, i.e. through the hold
+and the plant's computation delay.  Every plant block is still multiplied only by
+certain matrices, so ``P(δ)`` stays affine in δ; ``D₁₁ = 0`` (ZOH images of strictly
+proper filters are strictly proper).
 """
 
 from __future__ import annotations
@@ -147,7 +172,9 @@ def track_following_problem(
     plant : UncertainStateSpace or control.StateSpace
         The dual-stage plant: one output (position) and two inputs, VCM and PZT.
         Inputs labelled ``"vcm"``/``"pzt"`` are found by label, otherwise the
-        order (vcm, pzt) is assumed.  Continuous time.
+        order (vcm, pzt) is assumed.  Continuous time, or discrete time with a
+        sample time ``dt > 0`` (discrete equivalents of the weights, module
+        docstring).
     weights : TrackFollowingWeights, optional
         Weights and filters; default ``TrackFollowingWeights()``.
 
@@ -155,7 +182,7 @@ def track_following_problem(
     -------
     P : UncertainStateSpace
         Inputs ``[w_r, w_f, w_n, u_vcm, u_pzt]``, outputs ``[z_pes, z_vcm,
-        z_pzt, (z_stroke,) pes]``; affine in the plant's δ.
+        z_pzt, (z_stroke,) pes]``; affine in the plant's δ; the plant's time base.
     nmeas : int
         Number of measurements (1, the PES, last output).
     ncon : int
@@ -164,8 +191,8 @@ def track_following_problem(
     Raises
     ------
     ValueError
-        If ``plant`` is not a 1-output, 2-input continuous-time system or
-        ``weights`` is not a :class:`TrackFollowingWeights`.
+        If ``plant`` is not a 1-output, 2-input system (continuous, or discrete with
+        a numeric sample time) or ``weights`` is not a :class:`TrackFollowingWeights`.
 
     Examples
     --------
@@ -175,6 +202,16 @@ def track_following_problem(
     >>> P, nmeas, ncon = track_following_problem(cu.UncertainStateSpace.from_models(g))
     >>> P.shape, nmeas, ncon
     ((19, 5, 5), 1, 2)
+    """
+    P, _ = _track_following(plant, weights)
+    return P, 1, 2
+
+
+def _track_following(plant, weights, stroke_states=None) -> tuple[UncertainStateSpace, list]:
+    """:func:`track_following_problem` and the plant states copied for the stroke.
+
+    ``stroke_states`` forces that copy (a superset of the states reachable from the PZT
+    input keeps it exact), so that plants with other sparsity give the same state order.
     """
     if weights is None:
         weights = TrackFollowingWeights()
@@ -193,8 +230,13 @@ def track_following_problem(
             f"plant: expected 1 output and 2 inputs (vcm, pzt), got {nom.noutputs} "
             f"outputs and {nom.ninputs} inputs"
         )
-    if nom.dt not in (0, None):
-        raise ValueError(f"plant: must be continuous time, got dt = {nom.dt}")
+    dt = nom.dt
+    if dt is True:
+        raise ValueError(
+            "plant: discrete time with an unspecified sample time (dt = True); the "
+            "weights need a numeric dt"
+        )
+    discrete = dt is not None and float(dt) > 0
     names = plant.names if isinstance(plant, UncertainStateSpace) else ()
     k = len(names)
     g = _lift(plant, names)
@@ -207,6 +249,12 @@ def track_following_problem(
     wr, wf = 2 * np.pi * w.runout_corner_hz, 2 * np.pi * w.windage_corner_hz
     Wr = control.ss(control.tf([w.runout_gain * wr**2], [1.0, np.sqrt(2.0) * wr, wr**2]))
     Wf = control.ss(control.tf([w.windage_gain * wf], [1.0, wf]))
+    noise = w.noise
+    if discrete:  # discrete equivalents (module docstring): ZOH filters, inputs / sqrt(T)
+        root = np.sqrt(float(dt))
+        Wr = control.c2d(Wr, float(dt), method="zoh") * (1.0 / root)
+        Wf = control.c2d(Wf, float(dt), method="zoh") * (1.0 / root)
+        noise = w.noise / root
     nr, nf = Wr.nstates, Wf.nstates
 
     def const(m) -> _Aff:
@@ -218,7 +266,9 @@ def track_following_problem(
     Dv, Dp = Dg[[0], [iv]], Dg[[0], [ip]]
     Bu = _block([[Bv, Bp]])  # columns reordered to (vcm, pzt)
     Du = _block([[Dv, Dp]])
-    if w.stroke > 0:
+    if w.stroke > 0 and stroke_states is not None:
+        sel = [int(i) for i in stroke_states]
+    elif w.stroke > 0:
         pattern = np.any(np.abs(Ag.c) > 0, axis=0)
         sel = _reachable(pattern, np.any(np.abs(Bp.c[:, :, 0]) > 0, axis=0)).tolist()
     else:
@@ -256,7 +306,7 @@ def track_following_problem(
     D = _block(
         [
             [_zeros(nz, 3, k), _block([[r] for r in rows_D12])],
-            [const([[0.0, 0.0, w.noise]]), Du],
+            [const([[0.0, 0.0, noise]]), Du],
         ]
     )
     B = _block([[B1, B2]])
@@ -267,7 +317,7 @@ def track_following_problem(
         D,
         ["w_runout", "w_windage", "w_noise", "u_vcm", "u_pzt"],
         [*outputs, "pes"],
-        0,
+        float(dt) if discrete else 0,
     )
     P = _finish(sysP, tuple(names))
-    return P, 1, 2
+    return P, sel

@@ -43,6 +43,17 @@ closed-loop poles away from the axis, so ``α`` grows stage by stage until the
 full box (``α = 1``) is reached; the design is accepted once a fresh sample
 of ``max(n_samples, analysis_samples)`` points of the full box is stable too
 (destabilised points join the scenario set otherwise).
+
+Discrete time
+-------------
+For a plant with ``dt`` > 0 (e.g. ``track_following_problem`` of
+:func:`~ctrl_uncertain.uncertainty.c2d_uncertain`) the nominal controller comes from
+two discrete Riccati equations and the scenario costs from Stein equations
+(:mod:`ctrl_uncertain.robust.discrete`); there is no time scaling (states are
+balanced), stability is ``ρ(A_cl) < 1`` (``ln ρ < −10⁻⁶``), and the controller may have
+a feedthrough ``D_K`` (``feedthrough=True``, for plants with ``D₂₂ = 0``).  The
+scenarios can be exactly sampled plants rather than the affine approximant
+(``scenarios=``, e.g. :meth:`~ctrl_uncertain.robust.SampledProblem.matrices`).
 """
 
 from __future__ import annotations
@@ -59,6 +70,8 @@ from .._validation import check_positive_int
 from ..h2 import balance_states, time_scale
 from ..uncertainty.uss import UncertainStateSpace
 from .analysis import RobustH2Analysis, _corners, robust_h2_analysis
+from .closedloop import _is_discrete
+from .discrete import _check_feedthrough, _DiscreteScenarios, nominal_dh2syn
 
 __all__ = ["RobustH2Result", "nominal_h2syn", "robust_h2syn"]
 
@@ -78,11 +91,9 @@ def _check_plant(P, nmeas, ncon) -> tuple[UncertainStateSpace, int, int]:
             f"nmeas, ncon: ({nmeas}, {ncon}) leave no performance channel in P with "
             f"{ny} outputs and {nu} inputs"
         )
-    if P.dt not in (0, None):
-        raise ValueError(f"P: must be continuous time, got dt = {P.dt}")
     nz, nw = ny - nmeas, nu - ncon
     D11 = np.concatenate([P.nominal.D[None, :nz, :nw], P.basis[:, n : n + nz, n : n + nw]])
-    if np.any(D11 != 0):
+    if not _is_discrete(P.dt) and np.any(D11 != 0):
         raise ValueError("P: D11 (from w to z) must be zero for every delta (finite H2 norm)")
     return P, nmeas, ncon
 
@@ -93,7 +104,9 @@ class _PlantScaling:
     d: np.ndarray
 
     @classmethod
-    def of(cls, A: np.ndarray) -> _PlantScaling:
+    def of(cls, A: np.ndarray, discrete: bool = False) -> _PlantScaling:
+        if discrete:  # no time scaling in discrete time: balanced states only
+            return cls(1.0, balance_states(A))
         w0 = time_scale(A)
         return cls(w0, balance_states(A / w0))
 
@@ -106,34 +119,50 @@ class _PlantScaling:
         out[..., n:, :n] = S[..., n:, :n] * d[None, :]
         return out
 
-    def controller_back(self, Ak, Bk, Ck) -> control.StateSpace:
+    def controller_back(self, Ak, Bk, Ck, Dk=None, dt=0) -> control.StateSpace:
         w0 = self.w0
-        return control.ss(Ak * w0, Bk * w0, Ck, np.zeros((Ck.shape[0], Bk.shape[1])))
+        if Dk is None:
+            Dk = np.zeros((Ck.shape[0], Bk.shape[1]))
+        if _is_discrete(dt):
+            return control.ss(Ak, Bk, Ck, Dk, dt)
+        return control.ss(Ak * w0, Bk * w0, Ck, Dk)
 
 
-def nominal_h2syn(P, nmeas: int, ncon: int) -> control.StateSpace:
+def nominal_h2syn(P, nmeas: int, ncon: int, feedthrough: bool = False) -> control.StateSpace:
     """H2-optimal controller of the nominal plant, computed on the scaled plant.
+
+    Continuous time: :func:`control.h2syn` on the time-scaled plant (module
+    docstring).  Discrete time (``P.dt`` > 0): the controller of two discrete Riccati
+    equations (:mod:`ctrl_uncertain.robust.discrete`, Zhou, Doyle & Glover 1996,
+    §21.7), optimal among strictly proper controllers, or among all controllers with
+    ``feedthrough=True``.
 
     Parameters
     ----------
     P : UncertainStateSpace or control.StateSpace
-        Generalised plant (its nominal is used), ``D₁₁ = 0``, ``D₁₂`` full column
-        rank, ``D₂₁`` full row rank.
+        Generalised plant (its nominal is used), ``D₁₂`` full column rank, ``D₂₁``
+        full row rank; ``D₁₁ = 0`` in continuous time.
     nmeas : int
         Number of measurements (last outputs).
     ncon : int
         Number of controls (last inputs).
+    feedthrough : bool, optional
+        Discrete time only: allow ``D_K ≠ 0`` (``u_k`` uses ``y_k``); needs
+        ``D₂₂ = 0`` for every δ.
 
     Returns
     -------
     control.StateSpace
-        Strictly proper controller of the plant's order, in the plant's units.
+        Controller of the plant's order, in the plant's units and time base;
+        strictly proper unless ``feedthrough``.
 
     Raises
     ------
     ValueError
-        If the sizes are wrong, ``D₁₁ ≠ 0``, the assumptions of ``SB10HD`` fail,
-        or the controller does not stabilise the nominal plant.
+        If the sizes are wrong, ``D₁₁ ≠ 0`` (continuous), the assumptions of
+        ``SB10HD`` or of the Riccati equations fail, ``feedthrough`` is asked for a
+        continuous plant or one with ``D₂₂ ≠ 0``, or the controller does not
+        stabilise the nominal plant.
 
     Examples
     --------
@@ -145,6 +174,9 @@ def nominal_h2syn(P, nmeas: int, ncon: int) -> control.StateSpace:
     True
     """
     P, nmeas, ncon = _check_plant(P, nmeas, ncon)
+    feedthrough = _check_feedthrough(P, nmeas, ncon, feedthrough)
+    if _is_discrete(P.dt):
+        return nominal_dh2syn(P, nmeas, ncon, feedthrough)
     nom = P.nominal
     n = nom.nstates
     sc = _PlantScaling.of(np.asarray(nom.A, float))
@@ -331,6 +363,8 @@ def robust_h2syn(
     max_stages: int = 12,
     analysis_samples: int = 1000,
     bound: bool = True,
+    feedthrough: bool = False,
+    scenarios=None,
 ) -> RobustH2Result:
     """Worst-case H2 design over the box, started from the nominal ``h2syn`` controller.
 
@@ -367,6 +401,15 @@ def robust_h2syn(
         Samples of the final :func:`robust_h2_analysis` of both controllers.
     bound : bool, optional
         Compute the guaranteed bounds in the final analyses.
+    feedthrough : bool, optional
+        Discrete time only: optimise a feedthrough ``D_K`` too (plants with
+        ``D₂₂ = 0``); the nominal start is then the optimal controller with feedthrough.
+    scenarios : callable, optional
+        ``scenarios(deltas) -> ndarray (N, n + ny, n + nu)``: the plant matrices the
+        design is optimised on, in the state order of ``P`` (default ``P.matrices``,
+        the affine model); e.g. exactly sampled plants,
+        :meth:`~ctrl_uncertain.robust.SampledProblem.matrices`.  The final analyses
+        stay on ``P``.
 
     Returns
     -------
@@ -377,8 +420,9 @@ def robust_h2syn(
     ------
     ValueError
         If the plant or sizes are invalid (see :func:`nominal_h2syn`), ``order``
-        is not in ``[1, n]``, or the reduced initial controller does not
-        stabilise the nominal plant.
+        is not in ``[1, n]``, the reduced initial controller does not
+        stabilise the nominal plant, ``feedthrough`` is invalid for the plant, or
+        ``scenarios`` is not callable or returns matrices of the wrong shape.
 
     Examples
     --------
@@ -393,6 +437,12 @@ def robust_h2syn(
     True
     """
     P, nmeas, ncon = _check_plant(P, nmeas, ncon)
+    feedthrough = _check_feedthrough(P, nmeas, ncon, feedthrough)
+    discrete = _is_discrete(P.dt)
+    if scenarios is None:
+        scenarios = P.matrices
+    elif not callable(scenarios):
+        raise ValueError(f"scenarios: expected a callable, got {type(scenarios).__name__}")
     max_iter = check_positive_int(max_iter, "max_iter", minimum=0)
     n_samples = check_positive_int(n_samples, "n_samples", minimum=0)
     max_vertices = check_positive_int(max_vertices, "max_vertices")
@@ -405,7 +455,7 @@ def robust_h2syn(
     k = P.n_params
     rng = np.random.default_rng(seed)
     t_start = time.perf_counter()
-    K0 = nominal_h2syn(P, nmeas, ncon)
+    K0 = nominal_h2syn(P, nmeas, ncon, feedthrough=feedthrough)
     if order is None:
         order = K0.nstates
     order = check_positive_int(order, "order")
@@ -419,17 +469,21 @@ def robust_h2syn(
             raise ValueError(
                 f"order: balanced truncation of the nominal controller failed ({exc})"
             ) from exc
-        if np.max(P.nominal.lft(Kinit).poles().real) >= 0:
+        Dkeep = np.asarray(Kinit.D) if feedthrough else np.zeros_like(Kinit.D)
+        Kinit = control.ss(Kinit.A, Kinit.B, Kinit.C, Dkeep, K0.dt)
+        poles = P.nominal.lft(Kinit).poles()
+        unstable = np.max(np.abs(poles)) >= 1 if discrete else np.max(poles.real) >= 0
+        if unstable:
             raise ValueError(
                 f"order: the order-{order} truncation of the nominal controller does not "
                 "stabilise the nominal plant"
             )
-        Kinit = control.ss(Kinit.A, Kinit.B, Kinit.C, np.zeros_like(Kinit.D))
-    sc = _PlantScaling.of(np.asarray(P.nominal.A, float))
+    sc = _PlantScaling.of(np.asarray(P.nominal.A, float), discrete)
     # controller in scaled time: K̃(s) = K(ω₀ s) -> (A/ω₀, B/ω₀, C)
     Ak = np.asarray(Kinit.A, float) / sc.w0
     Bk = np.asarray(Kinit.B, float) / sc.w0
     Ck = np.asarray(Kinit.C, float)
+    Dk = np.asarray(Kinit.D, float) if feedthrough else None
     # balance the controller states too
     dk = balance_states(Ak) if order else np.ones(0)
     Ak, Bk, Ck = Ak / dk[:, None] * dk[None, :], Bk / dk[:, None], Ck * dk[None, :]
@@ -440,17 +494,42 @@ def robust_h2syn(
         vert = rng.choice([-1.0, 1.0], size=(max_vertices, k))
     base = np.vstack([np.zeros((1, k)), vert])
 
+    shape = (n + ny, n + nu)
+
     def scen_for(deltas):
-        return _Scenarios(sc.plant(P.matrices(deltas), n), n, nz, nw)
+        S = np.asarray(scenarios(deltas), dtype=float)
+        if S.shape != (deltas.shape[0], *shape):
+            raise ValueError(
+                f"scenarios: returned shape {S.shape}, expected {(deltas.shape[0], *shape)}"
+            )
+        if discrete:
+            return _DiscreteScenarios(sc.plant(S, n), n, nz, nw)
+        return _Scenarios(sc.plant(S, n), n, nz, nw)
+
+    # the controller's parameters: (A_K, B_K, C_K) and, with feedthrough, D_K
+    def pack(a, b, c, d):
+        th = _pack_theta(a, b, c)
+        return np.concatenate([th, d.ravel()]) if feedthrough else th
+
+    def unpack(th, nk):
+        m = nk * nk + nk * nmeas + ncon * nk
+        a, b, c = _unpack_theta(th[:m], nk, nmeas, ncon)
+        return a, b, c, (th[m:].reshape(ncon, nmeas) if feedthrough else None)
+
+    def abscissa(scen, a, b, c, d):
+        return scen.abscissa(a, b, c, d) if discrete else scen.abscissa(a, b, c)
+
+    def cost(scen, a, b, c, d, grad):
+        return scen.cost(a, b, c, grad=grad, Dk=d) if discrete else scen.cost(a, b, c, grad)
 
     margin = 1e-6  # abscissa margin (scaled units, i.e. 1e-6 ω₀ rad/s)
 
-    def alpha_max(deltas, Ak, Bk, Ck) -> float:
-        if not np.all(scen_for(deltas).abscissa(Ak, Bk, Ck) < -margin):
+    def alpha_max(deltas, Ak, Bk, Ck, Dk) -> float:
+        if not np.all(abscissa(scen_for(deltas), Ak, Bk, Ck, Dk) < -margin):
             lo, hi = 0.0, 1.0
             for _ in range(12):
                 mid = 0.5 * (lo + hi)
-                ok = np.all(scen_for(mid * deltas).abscissa(Ak, Bk, Ck) < -margin)
+                ok = np.all(abscissa(scen_for(mid * deltas), Ak, Bk, Ck, Dk) < -margin)
                 lo, hi = (mid, hi) if ok else (lo, mid)
             return lo
         return 1.0
@@ -461,7 +540,7 @@ def robust_h2syn(
     for stage in range(max_stages):
         samp = rng.uniform(-1.0, 1.0, size=(n_samples, k)) if n_samples and k else extra[:0]
         deltas = np.vstack([base, extra, samp])
-        a_stab = alpha_max(deltas, Ak, Bk, Ck)
+        a_stab = alpha_max(deltas, Ak, Bk, Ck, Dk)
         # step the box up; stay slightly inside the stability limit
         alpha = 1.0 if a_stab >= 1.0 else 0.95 * a_stab
         if alpha <= 0:
@@ -471,41 +550,41 @@ def robust_h2syn(
             break
         if samp.shape[0]:
             sc_s = scen_for(alpha * samp)
-            Js, _ = sc_s.cost(Ak, Bk, Ck, grad=False)
+            Js, _ = cost(sc_s, Ak, Bk, Ck, Dk, False)
             worst = samp[np.argsort(Js)[::-1][:n_worst]]
             extra = np.vstack([extra, worst])[-4 * n_worst :]
         scen = scen_for(alpha * np.vstack([base, extra]))
-        J0, _ = scen.cost(Ak, Bk, Ck, grad=False)
+        J0, _ = cost(scen, Ak, Bk, Ck, Dk, False)
         Jref = float(np.max(J0))
         nk = Ak.shape[0]
 
         def fun(th, scen=scen, Jref=Jref, nk=nk):
-            a, b, c = _unpack_theta(th, nk, nmeas, ncon)
-            J, (gA, gB, gC) = scen.cost(a, b, c, grad=True)
+            a, b, c, d = unpack(th, nk)
+            J, grads = cost(scen, a, b, c, d, True)
             if not np.all(np.isfinite(J)):
                 return np.inf, None
             f, w = _softmax(J, Jref, beta)
-            g = _pack_theta(np.tensordot(w, gA, 1), np.tensordot(w, gB, 1), np.tensordot(w, gC, 1))
-            return f, g / Jref
+            gA, gB, gC = (np.tensordot(w, gi, 1) for gi in grads[:3])
+            gD = np.tensordot(w, grads[3], 1) if feedthrough else None
+            return f, pack(gA, gB, gC, gD) / Jref
 
         def stable(th, scen=scen, nk=nk):
-            a, b, c = _unpack_theta(th, nk, nmeas, ncon)
-            return bool(np.all(scen.abscissa(a, b, c) < -margin))
+            return bool(np.all(abscissa(scen, *unpack(th, nk)) < -margin))
 
-        th = _bfgs(fun, _pack_theta(Ak, Bk, Ck), max_iter, stable, history["cost"])
-        Ak, Bk, Ck = _unpack_theta(th, nk, nmeas, ncon)
-        Jend, _ = scen.cost(Ak, Bk, Ck, grad=False)
+        th = _bfgs(fun, pack(Ak, Bk, Ck, Dk), max_iter, stable, history["cost"])
+        Ak, Bk, Ck, Dk = unpack(th, nk)
+        Jend, _ = cost(scen, Ak, Bk, Ck, Dk, False)
         history["stage_alpha"].append(alpha)
         history["stage_worst"].append(float(np.sqrt(np.max(Jend) * sc.w0)))
         history["n_scenarios"].append(scen.size)
         if alpha >= 1.0 and stage > 0:
             # accept only if a fresh, larger sample of the box is stable too
             chk = rng.uniform(-1.0, 1.0, size=(max(n_samples, analysis_samples), k))
-            bad = chk[scen_for(chk).abscissa(Ak, Bk, Ck) >= -margin] if k else chk[:0]
+            bad = chk[abscissa(scen_for(chk), Ak, Bk, Ck, Dk) >= -margin] if k else chk[:0]
             if bad.shape[0] == 0:
                 break
             extra = np.vstack([extra[-3 * n_worst :], bad[: max(n_worst, 1)]])
-    K = sc.controller_back(Ak, Bk, Ck)
+    K = sc.controller_back(Ak, Bk, Ck, Dk, P.dt)
     t_opt = time.perf_counter() - t_start
     an = robust_h2_analysis(
         P, K, n_samples=analysis_samples, seed=seed, bound=bound, vertices=k <= 16

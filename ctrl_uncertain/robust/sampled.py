@@ -1,0 +1,397 @@
+"""Track following at the sample rate: the sampled problem and its exact evaluation.
+
+A continuous uncertain plant ``G(δ)``, a sample time ``T`` and a computation delay
+``τ`` give two discrete generalised plants with the same states, inputs and outputs:
+
+* the **affine** one, ``track_following_problem(c2d_uncertain(G, T, τ))``, first-order
+  accurate in δ (:mod:`ctrl_uncertain.uncertainty.discretize`), for the LFT, the
+  closed loop affine in δ and the guaranteed bound;
+* the **exact** one at any δ, ``track_following_problem`` of the exactly sampled plant
+  ``c2d_exact(G, δ, T, τ)``, for designing on (``robust_h2syn(..., scenarios=
+  problem.matrices)``) and for evaluating worst cases.
+
+``P`` is affine in the plant's matrices (every plant block is multiplied only by
+certain weights), so the exact problems of ``N`` points come out of one call of the
+problem builder on an uncertain plant whose basis holds the ``N`` deviations
+``S_d,exact(δ_j) − S_d(0)``, evaluated at the unit vectors.
+
+:func:`sampled_h2_analysis` closes the loop of any discrete controller (a feedthrough
+allowed, e.g. a Tustin-discretised continuous design) with the exact sampled plants
+at the vertices, at random samples and at given continuous plants (e.g. the identified
+ones, each discretised exactly), and reports discrete H2 norms and spectral radii.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass, field
+
+import control
+import numpy as np
+
+from .._validation import check_positive_int
+from ..uncertainty.discretize import _check_continuous, c2d_delay, c2d_exact, c2d_uncertain
+from ..uncertainty.uss import UncertainStateSpace
+from .closedloop import ClosedLoopScaling, _check_timebases, closed_loop_points, points_h2
+from .problem import TrackFollowingWeights, _track_following
+
+__all__ = ["SampledH2Analysis", "SampledProblem", "sampled_h2_analysis", "sampled_problem"]
+
+_CHUNK = 256  # exact problems built per call of the problem builder
+
+
+@dataclass(frozen=True, eq=False)
+class SampledProblem:
+    """The dual-stage track-following problem at the sample rate (module docstring).
+
+    Build it with :func:`sampled_problem`.
+
+    Parameters
+    ----------
+    plant : UncertainStateSpace
+        The continuous uncertain plant.
+    Ts : float
+        Sample time in s.
+    delay : float
+        Computation (input) delay in s.
+    weights : TrackFollowingWeights
+        The weights (discrete equivalents, see
+        :func:`~ctrl_uncertain.robust.track_following_problem`).
+    plant_d : UncertainStateSpace
+        The affine discrete plant, ``c2d_uncertain(plant, Ts, delay)``.
+    P : UncertainStateSpace
+        The affine discrete generalised plant (``dt = Ts``).
+    nmeas : int
+        Number of measurements (1).
+    ncon : int
+        Number of controls (2).
+    stroke_states : tuple of int
+        Plant states copied for the PZT stroke output (fixed for every point).
+
+    Examples
+    --------
+    >>> import ctrl_uncertain as cu
+    >>> _, truth = cu.datasets.dual_stage_hdd(n_plants=3, seed=0)
+    >>> uss = cu.UncertainStateSpace.from_models([p.statespace(listed_only=True)
+    ...                                           for p in truth.plants])
+    >>> sp = sampled_problem(uss, 2.5e-5, delay=1.25e-5)
+    >>> sp.P.shape, sp.matrices([[0.5] * uss.n_params]).shape
+    ((22, 5, 5), (1, 27, 27))
+    """
+
+    plant: UncertainStateSpace
+    Ts: float
+    delay: float
+    weights: TrackFollowingWeights
+    plant_d: UncertainStateSpace
+    P: UncertainStateSpace
+    nmeas: int
+    ncon: int
+    stroke_states: tuple = field(default=())
+
+    def _exact_problems(self, Sd: np.ndarray) -> np.ndarray:
+        nom = self.plant_d.nominal
+        S0 = np.block([[nom.A, nom.B], [nom.C, nom.D]])
+        out = []
+        for i in range(0, Sd.shape[0], _CHUNK):
+            dev = Sd[i : i + _CHUNK] - S0
+            g = UncertainStateSpace(nom, list(dev))
+            Pt, _ = _track_following(g, self.weights, self.stroke_states)
+            out.append(Pt.matrices(np.eye(dev.shape[0])))
+        return np.concatenate(out) if out else np.zeros((0, *self.P.basis.shape[1:]))
+
+    def matrices(self, deltas) -> np.ndarray:
+        """Exact sampled generalised plants ``[A B; C D]`` at many δ.
+
+        Parameters
+        ----------
+        deltas : array_like, shape (N, k)
+            Parameter values.
+
+        Returns
+        -------
+        numpy.ndarray, shape (N, n + ny, n + nu)
+            In the state order of :attr:`P` (so ``P.matrices(deltas)`` approximates it).
+
+        Raises
+        ------
+        ValueError
+            If ``deltas`` has the wrong shape.
+
+        Examples
+        --------
+        >>> import control
+        >>> g = control.ss([[0.0, 1.0], [-4e6, -400.0]], [[0.0, 0.0], [1e6, 2e6]],
+        ...                [[1.0, 0.0]], [[0.0, 0.0]], inputs=["vcm", "pzt"])
+        >>> u = UncertainStateSpace.from_ranges(g, {("A", 1, 0): (-4.4e6, -3.6e6)})
+        >>> sp = sampled_problem(u, 1e-4)
+        >>> bool(np.allclose(sp.matrices([[0.0]])[0], sp.P.matrices([[0.0]])[0]))
+        True
+        """
+        Sd = c2d_exact(self.plant, deltas, self.Ts, self.delay)
+        return self._exact_problems(Sd)
+
+    def plant_matrices(self, models) -> np.ndarray:
+        """Exact sampled generalised plants of certain continuous plants.
+
+        Parameters
+        ----------
+        models : sequence of control.StateSpace
+            Continuous plants in the realisation of :attr:`plant` (same number of
+            states, inputs and outputs, e.g. identified modal models).
+
+        Returns
+        -------
+        numpy.ndarray, shape (len(models), n + ny, n + nu)
+            Each plant discretised exactly (:func:`~ctrl_uncertain.uncertainty.c2d_delay`)
+            and embedded in the problem, in the state order of :attr:`P`.
+
+        Raises
+        ------
+        ValueError
+            If a model is not continuous time or has other dimensions.
+
+        Examples
+        --------
+        >>> import control
+        >>> g = control.ss([[0.0, 1.0], [-4e6, -400.0]], [[0.0, 0.0], [1e6, 2e6]],
+        ...                [[1.0, 0.0]], [[0.0, 0.0]], inputs=["vcm", "pzt"])
+        >>> u = UncertainStateSpace.from_ranges(g, {("A", 1, 0): (-4.4e6, -3.6e6)})
+        >>> sampled_problem(u, 1e-4).plant_matrices([g]).shape
+        (1, 12, 12)
+        """
+        models = list(models)
+        Sd = []
+        for i, g in enumerate(models):
+            _check_continuous(g, f"models[{i}]")
+            dims = (g.nstates, g.noutputs, g.ninputs)
+            if dims != self.plant.shape:
+                raise ValueError(
+                    f"models[{i}]: (states, outputs, inputs) = {dims} differ from the "
+                    f"plant's {self.plant.shape}"
+                )
+            gd = c2d_delay(g, self.Ts, self.delay)
+            Sd.append(np.block([[gd.A, gd.B], [gd.C, gd.D]]))
+        nom = self.plant_d.nominal
+        shape = (nom.nstates + nom.noutputs, nom.nstates + nom.ninputs)
+        return self._exact_problems(np.array(Sd).reshape(len(Sd), *shape))
+
+
+def sampled_problem(plant, Ts: float, delay: float = 0.0, weights=None) -> SampledProblem:
+    """The track-following problem of a continuous uncertain plant at the sample rate.
+
+    Parameters
+    ----------
+    plant : UncertainStateSpace or control.StateSpace
+        Continuous dual-stage plant (1 output, inputs vcm and pzt).
+    Ts : float
+        Sample time in s, > 0.
+    delay : float, optional
+        Computation (input) delay τ ≥ 0 in s.
+    weights : TrackFollowingWeights, optional
+        Weights; default ``TrackFollowingWeights()``.
+
+    Returns
+    -------
+    SampledProblem
+        The affine discrete problem ``P`` and exact sampled problems on demand.
+
+    Raises
+    ------
+    ValueError
+        If ``plant`` is not continuous time, ``Ts`` is not positive, ``delay`` is
+        negative, or the plant or weights are invalid for the problem.
+
+    Examples
+    --------
+    >>> import control
+    >>> g = control.ss([[0.0, 1.0], [-4e6, -400.0]], [[0.0, 0.0], [1e6, 2e6]],
+    ...                [[1.0, 0.0]], [[0.0, 0.0]], inputs=["vcm", "pzt"])
+    >>> u = UncertainStateSpace.from_ranges(g, {("A", 1, 0): (-4.4e6, -3.6e6)})
+    >>> sampled_problem(u, 1e-4, delay=5e-5).P.dt
+    0.0001
+    """
+    plant = _check_continuous(plant, "plant")
+    ud = c2d_uncertain(plant, Ts, delay)
+    P, sel = _track_following(ud, weights)
+    if weights is None:
+        weights = TrackFollowingWeights()
+    return SampledProblem(plant, float(Ts), float(delay), weights, ud, P, 1, 2, tuple(sel))
+
+
+@dataclass(frozen=True)
+class SampledH2Analysis:
+    """Result of :func:`sampled_h2_analysis` (discrete H2 norms, spectral radii).
+
+    Parameters
+    ----------
+    nominal : float
+        ``‖T‖₂`` at δ = 0 (``inf`` if unstable).
+    nominal_radius : float
+        Spectral radius of the nominal closed loop.
+    vertex_h2 : numpy.ndarray
+        ``‖T‖₂`` at the exactly sampled vertices (``inf`` where unstable).
+    vertex_radius : numpy.ndarray
+        Their spectral radii.
+    vertex_deltas : numpy.ndarray
+        The vertices, shape (2^k, k).
+    sample_h2 : numpy.ndarray
+        ``‖T‖₂`` at the exactly sampled random points.
+    sample_radius : numpy.ndarray
+        Their spectral radii.
+    sample_deltas : numpy.ndarray
+        The samples, shape (N, k).
+    model_h2 : numpy.ndarray
+        ``‖T‖₂`` with each given continuous plant, discretised exactly.
+    model_radius : numpy.ndarray
+        Their spectral radii.
+    times : dict
+        Seconds spent building the sampled problems and evaluating the loops.
+
+    Examples
+    --------
+    >>> SampledH2Analysis.__name__
+    'SampledH2Analysis'
+    """
+
+    nominal: float
+    nominal_radius: float
+    vertex_h2: np.ndarray
+    vertex_radius: np.ndarray
+    vertex_deltas: np.ndarray
+    sample_h2: np.ndarray
+    sample_radius: np.ndarray
+    sample_deltas: np.ndarray
+    model_h2: np.ndarray
+    model_radius: np.ndarray
+    times: dict = field(default_factory=dict)
+
+    @staticmethod
+    def _max(x: np.ndarray) -> float:
+        return float(np.max(x)) if x.size else float("nan")
+
+    @property
+    def worst_vertex(self) -> float:
+        """Largest vertex H2 norm (``nan`` if none)."""
+        return self._max(self.vertex_h2)
+
+    @property
+    def worst_sample(self) -> float:
+        """Largest sampled H2 norm (``nan`` if none)."""
+        return self._max(self.sample_h2)
+
+    @property
+    def worst_model(self) -> float:
+        """Largest H2 norm over the given plants (``nan`` if none)."""
+        return self._max(self.model_h2)
+
+    @property
+    def worst(self) -> float:
+        """Largest H2 norm over the nominal, vertices, samples and plants."""
+        vals = [self.nominal, *self.vertex_h2, *self.sample_h2, *self.model_h2]
+        return float(np.max(vals))
+
+    @property
+    def stable(self) -> bool:
+        """Every evaluated closed loop has spectral radius < 1."""
+        radii = [self.nominal_radius, *self.vertex_radius, *self.sample_radius]
+        return bool(np.all(np.array([*radii, *self.model_radius]) < 1.0))
+
+
+def sampled_h2_analysis(
+    problem: SampledProblem,
+    K,
+    n_samples: int = 1000,
+    seed=0,
+    models=None,
+    vertices: bool = True,
+) -> SampledH2Analysis:
+    """Discrete closed-loop H2 of a controller on exactly sampled plants.
+
+    The loop is closed point by point (:func:`~ctrl_uncertain.robust.closed_loop_points`,
+    any discrete controller, also with a feedthrough) with the exact sampled problem
+    (:meth:`SampledProblem.matrices`) at δ = 0, at every vertex, at ``n_samples``
+    uniform random δ, and with each plant of ``models`` discretised exactly; the H2 norm
+    is the Stein-equation one (:mod:`ctrl_uncertain.robust.closedloop`).
+
+    Parameters
+    ----------
+    problem : SampledProblem
+        From :func:`sampled_problem`.
+    K : control.StateSpace
+        Discrete controller with ``dt = problem.Ts`` (1 input, 2 outputs).
+    n_samples : int, optional
+        Number of random δ (0 for none).
+    seed : int, numpy.random.Generator or None, optional
+        Seed of the samples (the draws of ``problem.plant.sample_delta``).
+    models : sequence of control.StateSpace, optional
+        Continuous plants (e.g. identified ones) in the plant's realisation.
+    vertices : bool, optional
+        Evaluate the ``2^k`` vertices (refused above 16 parameters).
+
+    Returns
+    -------
+    SampledH2Analysis
+        Norms and spectral radii per point.
+
+    Raises
+    ------
+    ValueError
+        If ``problem`` is not a :class:`SampledProblem`, ``K`` is not a discrete
+        controller of the problem's sample time and size, or the arguments are invalid.
+
+    Examples
+    --------
+    >>> import control
+    >>> from ctrl_uncertain.robust import nominal_h2syn
+    >>> g = control.ss([[0.0, 1.0], [-4e6, -400.0]], [[0.0, 0.0], [1e6, 2e6]],
+    ...                [[1.0, 0.0]], [[0.0, 0.0]], inputs=["vcm", "pzt"])
+    >>> u = UncertainStateSpace.from_ranges(g, {("A", 1, 0): (-4.4e6, -3.6e6)})
+    >>> sp = sampled_problem(u, 1e-4, delay=5e-5)
+    >>> K = nominal_h2syn(sp.P, sp.nmeas, sp.ncon, feedthrough=True)
+    >>> sampled_h2_analysis(sp, K, n_samples=5, models=[g]).stable
+    True
+    """
+    if not isinstance(problem, SampledProblem):
+        raise ValueError(f"problem: expected a SampledProblem, got {type(problem).__name__}")
+    if not isinstance(K, control.StateSpace):
+        raise ValueError(f"K: expected a control.StateSpace, got {type(K).__name__}")
+    if not K.isdtime(strict=True):
+        raise ValueError(
+            "K: is continuous time but the problem is sampled at "
+            f"Ts = {problem.Ts:g} s; discretise it first (e.g. control.c2d(K, Ts, 'tustin'))"
+        )
+    _check_timebases(problem.P, K)
+    n_samples = check_positive_int(n_samples, "n_samples", minimum=0)
+    k = problem.plant.n_params
+    if vertices and k > 16:
+        raise ValueError(f"vertices: {k} parameters give 2**{k} vertices; pass vertices=False")
+    t0 = time.perf_counter()
+    vd = np.array(list(itertools.product((-1.0, 1.0), repeat=k))) if vertices and k else None
+    vd = vd if vd is not None else np.zeros((0, k))
+    sd = problem.plant.sample_delta(n_samples, seed) if n_samples and k else np.zeros((0, k))
+    S = problem.matrices(np.vstack([np.zeros((1, k)), vd, sd]))
+    Sm = problem.plant_matrices(models) if models is not None else S[:0]
+    t_build = time.perf_counter() - t0
+    n, dt = problem.P.shape[0], problem.Ts
+    cl = closed_loop_points(np.concatenate([S, Sm]), n, K, problem.nmeas, problem.ncon)
+    n_cl = n + K.nstates
+    scaling = ClosedLoopScaling.from_matrix(cl[0, :n_cl, :n_cl], True)
+    h, a = points_h2(cl, n_cl, dt, scaling)
+    rho = np.exp(a * dt)
+    nv, ns = vd.shape[0], sd.shape[0]
+    iv, is_, im = slice(1, 1 + nv), slice(1 + nv, 1 + nv + ns), slice(1 + nv + ns, None)
+    return SampledH2Analysis(
+        nominal=float(h[0]),
+        nominal_radius=float(rho[0]),
+        vertex_h2=h[iv],
+        vertex_radius=rho[iv],
+        vertex_deltas=vd,
+        sample_h2=h[is_],
+        sample_radius=rho[is_],
+        sample_deltas=sd,
+        model_h2=h[im],
+        model_radius=rho[im],
+        times={"build": t_build, "evaluate": time.perf_counter() - t0 - t_build},
+    )

@@ -1,0 +1,256 @@
+"""Robust H2 at the sample rate: discrete norms, DARE controller, sampled problem, Tustin."""
+
+import control
+import numpy as np
+import pytest
+
+from ctrl_uncertain.h2 import h2_norm
+from ctrl_uncertain.robust import (
+    TrackFollowingWeights,
+    closed_loop,
+    closed_loop_h2,
+    closed_loop_points,
+    nominal_h2syn,
+    points_h2,
+    robust_h2_analysis,
+    robust_h2syn,
+    sampled_h2_analysis,
+    sampled_problem,
+    series,
+    track_following_problem,
+)
+from ctrl_uncertain.robust.discrete import _dare_controller, _DiscreteScenarios
+from ctrl_uncertain.uncertainty import UncertainStateSpace, c2d_delay, c2d_uncertain
+
+
+def _dual_stage(scale=1e7):
+    """Rigid body (VCM) and a 1.5 kHz resonance on both inputs; ±10 % on ωn², PZT gain."""
+    wn, z = 2 * np.pi * 1500.0, 0.02
+    A = np.array([[0, 1, 0, 0], [0, 0, 0, 0], [0, 0, 0, 1], [0, 0, -(wn**2), -2 * z * wn]])
+    B = np.array([[0, 0], [1, 0], [0, 0], [0.3, 4]]) * scale
+    g = control.ss(A, B, [[1.0, 0, 1, 0]], [[0.0, 0.0]], inputs=["vcm", "pzt"], outputs=["y"])
+    ranges = {("A", 3, 2): (-1.1 * wn**2, -0.9 * wn**2), ("B", 3, 1): (3.4 * scale, 4.6 * scale)}
+    return UncertainStateSpace.from_ranges(g, ranges)
+
+
+def _toy_discrete(dt=0.1):
+    """Lightly damped discrete plant: z = [C1 x; 0.5 u], y = C2 x + 0.3 v, w = [w_x, v]."""
+    A = np.array([[1.2, 0.3], [-0.4, 0.7]])
+    B = np.array([[0.5, 0.0, 0.0], [1.0, 0.0, 1.0]])
+    C = np.array([[1.0, 0.5], [0.0, 0.0], [1.0, 0.0]])
+    D = np.array([[0, 0, 0], [0, 0, 0.5], [0, 0.3, 0]])
+    return control.ss(A, B, C, D, dt)
+
+
+def _impulse_h2(Ssys, n, N=4000):
+    A, B, C, D = Ssys[:n, :n], Ssys[:n, n:], Ssys[n:, :n], Ssys[n:, n:]
+    tot, Ak = float(np.sum(D**2)), np.eye(n)
+    for _ in range(N):
+        tot += float(np.sum((C @ Ak @ B) ** 2))
+        Ak = A @ Ak
+    return np.sqrt(tot)
+
+
+def test_discrete_point_norms_against_impulse_responses():
+    g = control.ss([[0.5, 0.2], [-0.3, 0.8]], [[1.0], [0.5]], [[1.0, -1.0]], [[0.4]], 0.01)
+    S1 = np.zeros((3, 3))
+    S1[1, 1] = 0.1
+    cl = UncertainStateSpace(g, [S1])
+    deltas = np.array([[0.0], [1.0], [-1.0], [2.5]])
+    h, a = closed_loop_h2(cl, deltas)
+    for d, hv, av in zip(deltas, h, a, strict=True):
+        S = cl.matrices(d[None])[0]
+        rho = np.max(np.abs(np.linalg.eigvals(S[:2, :2])))
+        assert av == pytest.approx(np.log(rho) / 0.01)
+        if rho < 1:
+            assert hv == pytest.approx(_impulse_h2(S, 2), rel=1e-9)
+            assert hv == pytest.approx(h2_norm(cl(d, allow_outside=True)), rel=1e-9)
+        else:
+            assert hv == np.inf
+    h2, _ = points_h2(cl.matrices(deltas), 2, 0.01)
+    np.testing.assert_array_equal(h2, h)
+
+
+def test_discrete_track_following_channels():
+    u = _dual_stage()
+    Ts, tau = 1e-4, 5e-5
+    w = TrackFollowingWeights()
+    ud = c2d_uncertain(u, Ts, tau)
+    P, nm, nc = track_following_problem(ud, w)
+    assert P.dt == Ts and (nm, nc) == (1, 2)
+    wr, wf = 2 * np.pi * w.runout_corner_hz, 2 * np.pi * w.windage_corner_hz
+    Wr = control.c2d(control.tf([w.runout_gain * wr**2], [1, np.sqrt(2) * wr, wr**2]), Ts)
+    Wf = control.c2d(control.tf([w.windage_gain * wf], [1, wf]), Ts)
+    gd = c2d_delay(u.nominal, Ts, tau)
+    root = np.sqrt(Ts)
+    for om in (300.0, 5e3, 2.5e4):
+        z = np.exp(1j * om * Ts)
+        F, g = P.nominal(z), gd(z)
+        np.testing.assert_allclose(F[-1, 3:], g[0], rtol=1e-9)
+        np.testing.assert_allclose(F[-1, 0], Wr(z) / root, rtol=1e-9)
+        np.testing.assert_allclose(F[-1, 1], g[0, 0] * Wf(z) / root, rtol=1e-9)
+        np.testing.assert_allclose(F[-1, 2], w.noise / root)
+        np.testing.assert_allclose(F[3, 4], w.stroke * g[0, 1], rtol=1e-9)
+    D = np.concatenate([P.nominal.D[None], P.basis[:, P.shape[0] :, P.shape[0] :]])
+    assert not np.any(D[:, :4, :3])  # D11 = 0
+    with pytest.raises(ValueError, match="plant"):
+        track_following_problem(control.ss(ud.nominal.A, ud.nominal.B, ud.nominal.C, 0, True))
+
+
+def test_nominal_discrete_h2_controller_against_lqg_and_cost_formulas():
+    P = _toy_discrete()
+    n = 2
+    K = nominal_h2syn(P, 1, 1)
+    assert K.dt == P.dt and np.all(np.asarray(K.D) == 0)
+    S = np.block([[P.A, P.B], [P.C, P.D]])
+    cl = closed_loop_points(S[None], n, K, 1, 1)
+    h, _ = points_h2(cl, 4, P.dt)
+    # independent: python-control's dlqr and dlqe (predictor Kalman filter) -> LQG
+    Klqr, _, _ = control.dlqr(P.A, P.B[:, 2:], np.outer([1.0, 0.5], [1.0, 0.5]), [[0.25]])
+    L, _, _ = control.dlqe(P.A, P.B[:, :1], P.C[2:], [[1.0]], [[0.09]])
+    A2, B2, C2 = P.A, P.B[:, 2:], P.C[2:]
+    K_ref = control.ss(A2 - B2 @ Klqr - L @ C2, L, -Klqr, 0, P.dt)
+    h_ref, _ = points_h2(closed_loop_points(S[None], n, K_ref, 1, 1), 4, P.dt)
+    assert h[0] == pytest.approx(h_ref[0], rel=1e-9)
+    assert h[0] ** 2 == pytest.approx(_dare_controller(S, n, 2, 2, False)[-1], rel=1e-9)
+    # with feedthrough: the cost formula (JF), better than strictly proper
+    Kf = nominal_h2syn(P, 1, 1, feedthrough=True)
+    hf, _ = points_h2(closed_loop_points(S[None], n, Kf, 1, 1), 4, P.dt)
+    assert hf[0] ** 2 == pytest.approx(_dare_controller(S, n, 2, 2, True)[-1], rel=1e-9)
+    assert hf[0] < h[0]
+    # optimality (a direct check): the exact gradient vanishes, perturbations cost more
+    sc = _DiscreteScenarios(S[None], n, 2, 2)
+    args = [np.asarray(Kf.A), np.asarray(Kf.B), np.asarray(Kf.C)]
+    J, grads = sc.cost(*args, grad=True, Dk=np.asarray(Kf.D))
+    scale = max(np.abs(g).max() for g in grads) / J[0]
+    assert scale < 1e-6
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        pert = [a + 1e-3 * rng.standard_normal(a.shape) for a in args]
+        Jp, _ = sc.cost(
+            *pert, grad=False, Dk=np.asarray(Kf.D) + 1e-3 * rng.standard_normal((1, 1))
+        )
+        assert Jp[0] > J[0]
+
+
+@pytest.mark.parametrize("feedthrough", [False, True])
+def test_discrete_gradient_matches_finite_differences(feedthrough):
+    P = _toy_discrete()
+    Sd = np.block([[P.A, P.B], [P.C, P.D]])
+    if not feedthrough:
+        Sd[-1, -1] = 0.2  # D22 != 0 enters A_K + B_K D22 C_K
+    K = nominal_h2syn(control.ss(Sd[:2, :2], Sd[:2, 2:], Sd[2:, :2], Sd[2:, 2:], 0.1), 1, 1)
+    sc = _DiscreteScenarios(Sd[None], 2, 2, 2)
+    rng = np.random.default_rng(1)
+    Ak, Bk, Ck = (np.asarray(m) + 0.05 * rng.standard_normal(np.shape(m)) for m in (K.A, K.B, K.C))
+    Dk = np.array([[0.1]]) if feedthrough else None
+    J, grads = sc.cost(Ak, Bk, Ck, grad=True, Dk=Dk)
+    dirs = [rng.standard_normal(m.shape) for m in (Ak, Bk, Ck)]
+    dD = rng.standard_normal((1, 1)) if feedthrough else None
+    h = 1e-6
+
+    def at(t):
+        d = None if Dk is None else Dk + t * dD
+        return sc.cost(*(m + t * e for m, e in zip((Ak, Bk, Ck), dirs, strict=True)), False, d)[0]
+
+    fd = (at(h)[0] - at(-h)[0]) / (2 * h)
+    an = sum(np.sum(g[0] * e) for g, e in zip(grads[:3], dirs, strict=True))
+    if feedthrough:
+        an += np.sum(grads[3][0] * dD)
+    assert an == pytest.approx(fd, rel=1e-6)
+
+
+def test_sampled_problem_is_the_problem_of_the_exactly_sampled_plant():
+    u = _dual_stage()
+    Ts, tau = 1e-4, 1.3e-4  # one sample and a fraction
+    sp = sampled_problem(u, Ts, tau)
+    deltas = np.array([[0.0, 0.0], [1.0, -1.0], [0.3, 0.8]])
+    S = sp.matrices(deltas)
+    for d, Sx in zip(deltas, S, strict=True):
+        Pd, _, _ = track_following_problem(c2d_delay(u(d), Ts, tau))
+        ref = np.block([[Pd.nominal.A, Pd.nominal.B], [Pd.nominal.C, Pd.nominal.D]])
+        np.testing.assert_allclose(Sx, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+    np.testing.assert_allclose(sp.plant_matrices([u(deltas[2])])[0], S[2], rtol=1e-12, atol=1e-3)
+    # the affine model is first-order accurate
+    err = np.abs(sp.P.matrices(deltas) - S).max(axis=(1, 2))
+    assert err[0] < 1e-9 * np.abs(S[0]).max() and err[1] < 1e-2 * np.abs(S[1]).max()
+    with pytest.raises(ValueError, match=r"models\[0\]"):
+        sp.plant_matrices([control.c2d(u.nominal, Ts)])
+
+
+def test_pointwise_analysis_agrees_with_the_affine_closed_loop():
+    u = _dual_stage()
+    sp = sampled_problem(u, 1e-4, 5e-5)
+    for ft in (False, True):  # certain C2, D = 0: affine even with a feedthrough
+        K = nominal_h2syn(sp.P, 1, 2, feedthrough=ft)
+        an = robust_h2_analysis(sp.P, K, n_samples=20, seed=2, bound=False)
+        assert an.closed_loop is not None
+        S = closed_loop_points(sp.P.matrices(an.sample_deltas), sp.P.shape[0], K, 1, 2)
+        h, a = points_h2(S, S.shape[1] - 4, 1e-4)
+        np.testing.assert_allclose(h, an.sample_h2, rtol=1e-9)
+        np.testing.assert_allclose(a, an.sample_abscissa, rtol=1e-9)
+    # an uncertain plant feedthrough makes B2 D_K C2 quadratic: closed point by point
+    sp2 = sampled_problem(_with_d(u), 1e-4, 5e-5)
+    Kf = nominal_h2syn(sp2.P, 1, 2, feedthrough=True)
+    anf = robust_h2_analysis(sp2.P, Kf, n_samples=20, seed=2, bound=True)
+    assert anf.closed_loop is None and not anf.certified
+    S = closed_loop_points(sp2.P.matrices(anf.vertex_deltas), sp2.P.shape[0], Kf, 1, 2)
+    for Sv, hv in zip(S, anf.vertex_h2, strict=True):
+        assert hv == pytest.approx(_impulse_h2(Sv, S.shape[1] - 4, N=20000), rel=1e-6)
+
+
+def test_discrete_design_beats_tustin_on_exactly_sampled_plants():
+    """Issue 9 done-when: stabilises every sampled vertex and plant, worst H2 <= Tustin's."""
+    u = _dual_stage()
+    Ts, tau = 1e-4, 5e-5
+    sp = sampled_problem(u, Ts, tau)
+    plants = [u(d) for d in u.sample_delta(4, seed=3)]  # stand-ins for identified plants
+    Pc, nm, nc = track_following_problem(u)
+    kw = {"max_iter": 20, "n_samples": 30, "analysis_samples": 50, "bound": False, "seed": 0}
+    cont = robust_h2syn(Pc, nm, nc, **kw)
+    tustin = control.c2d(cont.K, Ts, method="tustin")
+    disc = robust_h2syn(sp.P, nm, nc, feedthrough=True, scenarios=sp.matrices, **kw)
+    at = sampled_h2_analysis(sp, tustin, n_samples=100, seed=5, models=plants)
+    ad = sampled_h2_analysis(sp, disc.K, n_samples=100, seed=5, models=plants)
+    assert ad.stable
+    assert np.all(np.isfinite(ad.vertex_h2)) and np.all(np.isfinite(ad.model_h2))
+    assert ad.worst_vertex <= at.worst_vertex
+    assert ad.worst_sample <= at.worst_sample
+    assert ad.worst_model <= at.worst_model
+    assert ad.worst <= 0.97 * at.worst
+    # the point values agree with python-control closing the loop on one sampled plant
+    Pd, _, _ = track_following_problem(c2d_delay(plants[0], Ts, tau))
+    cl = Pd.nominal.lft(disc.K)
+    assert ad.model_h2[0] == pytest.approx(h2_norm(cl), rel=1e-8)
+
+
+def test_time_base_errors():
+    u = _dual_stage()
+    sp = sampled_problem(u, 1e-4, 5e-5)
+    Pc, nm, nc = track_following_problem(u)
+    Kc = nominal_h2syn(Pc, nm, nc)
+    Kd = nominal_h2syn(sp.P, nm, nc)
+    with pytest.raises(ValueError, match="^K:"):
+        closed_loop(sp.P, Kc)
+    with pytest.raises(ValueError, match="^K:"):
+        robust_h2_analysis(Pc, Kd, n_samples=0, bound=False)
+    with pytest.raises(ValueError, match="^K:"):
+        sampled_h2_analysis(sp, Kc)
+    with pytest.raises(ValueError, match="^K:"):
+        sampled_h2_analysis(sp, control.c2d(Kc, 2e-4, "tustin"))
+    with pytest.raises(ValueError, match="^feedthrough:"):
+        nominal_h2syn(Pc, nm, nc, feedthrough=True)
+    with pytest.raises(ValueError, match="^feedthrough:"):  # D22 != 0 without a delay
+        nominal_h2syn(track_following_problem(c2d_uncertain(_with_d(u), 1e-4))[0], nm, nc, True)
+    with pytest.raises(ValueError, match="time bases"):
+        series(sp.plant_d, control.ss(-1.0, 1.0, 1.0, 0.0))
+    with pytest.raises(ValueError, match="^problem:"):
+        sampled_h2_analysis(sp.P, Kd)
+    with pytest.raises(ValueError, match="^scenarios:"):
+        robust_h2syn(sp.P, nm, nc, scenarios=lambda d: np.zeros((1, 2, 2)), max_iter=1)
+
+
+def _with_d(u):
+    S1 = np.zeros(u.basis.shape[1:])
+    S1[-1, -1] = 0.01  # an uncertain PZT feedthrough
+    return UncertainStateSpace(u.nominal, [*u.basis, S1])
