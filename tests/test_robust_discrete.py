@@ -194,7 +194,7 @@ def test_pointwise_analysis_agrees_with_the_affine_closed_loop():
     Kf = nominal_h2syn(sp2.P, 1, 2, feedthrough=True)
     anf = robust_h2_analysis(sp2.P, Kf, n_samples=20, seed=2, bound=True)
     assert anf.closed_loop is None and not anf.certified
-    S = closed_loop_points(sp2.P.matrices(anf.vertex_deltas), sp2.P.shape[0], Kf, 1, 2)
+    S = closed_loop_points(sp2.P.matrices(anf.vertex_deltas[:2]), sp2.P.shape[0], Kf, 1, 2)
     for Sv, hv in zip(S, anf.vertex_h2, strict=True):
         assert hv == pytest.approx(_impulse_h2(Sv, S.shape[1] - 4, N=20000), rel=1e-6)
 
@@ -254,3 +254,24 @@ def _with_d(u):
     S1 = np.zeros(u.basis.shape[1:])
     S1[-1, -1] = 0.01  # an uncertain PZT feedthrough
     return UncertainStateSpace(u.nominal, [*u.basis, S1])
+
+
+def test_discrete_robust_design_of_reduced_order_with_feedthrough():
+    P = _toy_discrete()
+    S1 = np.zeros((5, 5))
+    S1[0, 0] = 0.05  # uncertain pole
+    u = UncertainStateSpace(P, [S1])
+    res = robust_h2syn(
+        u,
+        1,
+        1,
+        order=1,
+        feedthrough=True,
+        max_iter=15,
+        n_samples=10,
+        analysis_samples=20,
+        bound=False,
+    )
+    assert res.K.nstates == 1 and res.K.dt == P.dt and np.any(np.asarray(res.K.D) != 0)
+    assert res.analysis.robustly_stable
+    assert res.worst_h2 <= res.analysis_nominal.worst * (1 + 1e-9)
