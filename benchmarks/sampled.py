@@ -1,8 +1,10 @@
-"""Identification from sampled data: ZOH-aware fit vs ignoring the hold (issue 9 items 2, 5).
+"""Sampled data: ZOH-aware identification, and design at the sample rate (issue 9, items 2-5).
 
 Run::
 
-    python benchmarks/sampled.py [--plants 2] [--noise 0.005] [--seed 5]
+    python benchmarks/sampled.py [--plants 2] [--noise 0.005] [--seed 5]   # identification
+    python benchmarks/sampled.py --design            # identification, then the design part
+    python benchmarks/sampled.py --design-only [--quick]
 
 On ``cu.datasets.dual_stage_hdd(sampled=True)`` (exact ZOH discretisation of the full
 continuous plant at Ts = π/1.26e5 s, times a computation delay Ts/2; data up to
@@ -32,7 +34,27 @@ sampled data (where the unlisted, aliased modes also count):
 - after+nuis: the same with the polish's nuisance terms (which stand in for the unlisted
   and aliased modes) kept as extra states.
 
-Times are printed, never gated on.
+Design at the sample rate (``--design``): on the 15-plant batch measured through the
+sampled loop (``dual_stage_hdd(15, seed=0, sampled=True)``: Ts = pi/1.26e5 s, computation
+delay Ts/2), the ZOH-aware identified plants give ``UncertainStateSpace.from_models(...,
+n_params=3)``; then
+
+- the error of the first-order affine discretisation (``c2d_uncertain``) against the exact
+  one at every vertex and 1,000 samples (``discretization_error``);
+- designs, each evaluated on the *same exactly sampled* plants (``sampled_h2_analysis``:
+  exact ZOH + delay of the continuous model at the 8 vertices and 1,000 samples, of every
+  identified plant; and of every true plant, its listed modes only and full order with
+  the out-of-band modes that alias into the band at this rate): the continuous nominal and
+  robust designs (``robust_h2syn`` on the continuous problem, as in
+  ``benchmarks/robust_h2.py``) discretised with Tustin, and the same robust design with
+  the hold and the delay modelled by a 2nd-order Pade approximant of a Ts delay; the
+  discrete nominal (two DAREs) and robust designs (``robust_h2syn`` on the sampled
+  problem, scenarios exactly sampled), with a feedthrough D_K (u_k from y_k; the
+  computation delay is in the plant) and strictly proper (u_k from y_(k-1)); ratios
+  discrete / Tustin, and the frequency of the largest closed-loop pole at δ = 0.
+
+BLAS is limited to one thread in the design part (threadpoolctl): the matrices are small,
+and on a shared machine threads only add overhead.  Times are printed, never gated on.
 """
 
 from __future__ import annotations
@@ -202,7 +224,18 @@ def main(argv=None) -> None:
     parser.add_argument("--seed", type=int, default=5)
     parser.add_argument("--fit-delay", action="store_true", help="ignore-hold fits the delay")
     parser.add_argument("--skip-ignore-polish", action="store_true")
+    parser.add_argument("--design", action="store_true", help="also the design comparison")
+    parser.add_argument("--design-only", action="store_true", help="only the design part")
+    parser.add_argument("--quick", action="store_true", help="design part: fewer iterations")
     args = parser.parse_args(argv)
+    if not args.design_only:
+        identification(args)
+    if args.design or args.design_only:
+        design(quick=args.quick)
+
+
+def identification(args) -> None:
+    """Issue 9 items 2 and 5 (identification half): see the module docstring."""
     modes = cu.load_modes(cu.datasets.DUAL_STAGE_MODES_FILE)
     n, noise, seed = args.plants, args.noise, args.seed
     print(f"dual_stage_hdd: {n} plants, noise {noise}, seed {seed}")
@@ -252,6 +285,162 @@ def main(argv=None) -> None:
     print(hdr)
     fits_l = _fits(listed, truth, modes, ["zoh-aware", "ignore-hold circle"], False)
     print_refine("listed-modes-only sampled data", fits_l, listed, truth)
+
+
+# ------------------------------------------------------------------------------ design
+def _true_h2(sp, plants, K) -> np.ndarray:
+    """Closed-loop discrete H2 of K on full-order continuous plants, each sampled exactly."""
+    from ctrl_uncertain.robust import closed_loop_points, points_h2, track_following_problem
+    from ctrl_uncertain.uncertainty import c2d_delay
+
+    out = []
+    for g in plants:
+        Pd, nm, nc = track_following_problem(c2d_delay(g, sp.Ts, sp.delay), sp.weights)
+        nom, n = Pd.nominal, Pd.nominal.nstates
+        S = np.block([[nom.A, nom.B], [nom.C, nom.D]])[None]
+        h, _ = points_h2(closed_loop_points(S, n, K, nm, nc), n + K.nstates, sp.Ts)
+        out.append(float(h[0]))
+    return np.array(out)
+
+
+def _fmt(x: float) -> str:
+    return "unstable" if not np.isfinite(x) else f"{x:9.3f}"
+
+
+def _pade_plant(uss, delay: float, order: int = 2):
+    """``G(s)`` behind a Pade approximant of ``delay`` on each input (labels kept)."""
+    from ctrl_uncertain.robust import append, series
+
+    num, den = control.pade(delay, order)
+    pd = control.ss(control.tf(num, den))
+    blk = append(pd, pd).nominal
+    blk = control.ss(blk.A, blk.B, blk.C, blk.D, inputs=list(uss.nominal.input_labels))
+    return series(blk, uss)
+
+
+def _top_pole_hz(sp, K) -> float:
+    """Frequency (Hz) of the largest-modulus pole of the nominal sampled closed loop."""
+    from ctrl_uncertain.robust import closed_loop_points
+
+    S = closed_loop_points(sp.matrices(np.zeros((1, sp.plant.n_params))), sp.P.shape[0], K, 1, 2)
+    n = sp.P.shape[0] + K.nstates
+    ev = np.linalg.eigvals(S[0, :n, :n])
+    return float(abs(np.angle(ev[np.argmax(np.abs(ev))])) / sp.Ts / (2 * np.pi))
+
+
+def design(quick: bool = False) -> None:
+    """Issue 9 items 4-5 (design half): see the module docstring."""
+    from threadpoolctl import threadpool_limits
+
+    from ctrl_uncertain.robust import (
+        nominal_h2syn,
+        robust_h2syn,
+        sampled_h2_analysis,
+        sampled_problem,
+        track_following_problem,
+    )
+
+    n_an = 200 if quick else 1000
+    iters = 15 if quick else 30
+    warnings.simplefilter("ignore", UserWarning)
+    with threadpool_limits(limits=1, user_api="blas"):
+        t0 = time.perf_counter()
+        batch, truth = cu.datasets.dual_stage_hdd(n_plants=15, seed=0, sampled=True)
+        Ts, tau = batch.measurement.sample_time, batch.measurement.delay
+        models = cu.fit_modal(
+            batch, cu.load_modes(cu.datasets.DUAL_STAGE_MODES_FILE)
+        ).statespaces()
+        true_full = [p.statespace() for p in truth.plants]
+        true_listed = [p.statespace(listed_only=True) for p in truth.plants]
+        uss = cu.UncertainStateSpace.from_models(models, n_params=3)
+        print(
+            f"\ndesign at the sample rate: {len(models)} plants identified (ZOH-aware) in "
+            f"{time.perf_counter() - t0:.1f} s; Ts = {Ts:.4g} s (Nyquist {np.pi / Ts:.4g} "
+            f"rad/s), delay {tau / Ts:g} Ts, {uss.n_params} parameters"
+        )
+        t = time.perf_counter()
+        err = cu.discretization_error(uss, Ts, tau, n_samples=n_an, seed=0)
+        print(f"affine discretisation vs exact ({time.perf_counter() - t:.1f} s):")
+        print("  " + err.summary().replace("\n", "\n  "))
+        sp = sampled_problem(uss, Ts, tau)
+        Pc, nm, nc = track_following_problem(uss)
+        kw = {"max_iter": iters, "n_samples": 100, "analysis_samples": n_an, "bound": False}
+        designs, times = {}, {}
+        t = time.perf_counter()
+        rc = robust_h2syn(Pc, nm, nc, **kw)
+        times["cont"] = time.perf_counter() - t
+        designs["cont nominal -> Tustin"] = control.c2d(rc.K_nominal, Ts, method="tustin")
+        designs["cont robust -> Tustin"] = control.c2d(rc.K, Ts, method="tustin")
+        t = time.perf_counter()
+        Pp, _, _ = track_following_problem(_pade_plant(uss, Ts / 2 + tau))
+        rp = robust_h2syn(Pp, nm, nc, **kw)
+        times["pade"] = time.perf_counter() - t
+        designs["cont+Pade robust -> Tustin"] = control.c2d(rp.K, Ts, method="tustin")
+        affine = {}
+        for ft, tag in ((True, "D_K"), (False, "strictly proper")):
+            t = time.perf_counter()
+            designs[f"disc nominal ({tag})"] = nominal_h2syn(sp.P, nm, nc, feedthrough=ft)
+            rd = robust_h2syn(sp.P, nm, nc, feedthrough=ft, scenarios=sp.matrices, **kw)
+            times[tag] = time.perf_counter() - t
+            designs[f"disc robust ({tag})"] = rd.K
+            affine[tag] = rd.analysis
+            print(
+                f"discrete design ({tag}): {times[tag]:.1f} s, stages {rd.history['stage_alpha']}"
+            )
+        print(
+            f"continuous robust design: {times['cont']:.1f} s (stages {rc.history['stage_alpha']})"
+        )
+        print(f"continuous + Pade robust design: {times['pade']:.1f} s")
+        rows = {}
+        for name, K in designs.items():
+            t = time.perf_counter()
+            a = sampled_h2_analysis(sp, K, n_samples=n_an, seed=1, models=models)
+            rho = max(a.nominal_radius, *a.vertex_radius, *a.sample_radius, *a.model_radius)
+            rows[name] = {
+                "nominal": a.nominal,
+                "vertex": a.worst_vertex,
+                "sample": a.worst_sample,
+                "identified": a.worst_model,
+                "true listed": float(np.max(_true_h2(sp, true_listed, K))),
+                "true full": float(np.max(_true_h2(sp, true_full, K))),
+                "rho": rho,
+                "f_top": _top_pole_hz(sp, K),
+                "stable": a.stable,
+                "t_eval": time.perf_counter() - t,
+            }
+    cols = ("nominal", "vertex", "sample", "identified", "true listed", "true full")
+    print(
+        f"\nclosed-loop discrete H2 on exactly sampled plants (ZOH + {tau / Ts:g} Ts delay), "
+        f"worst over: 8 vertices, {n_an} samples, {len(models)} identified plants, "
+        f"{len(true_full)} true plants (listed modes / full order); 'max rho' and "
+        "'stable' over nominal, vertices, samples and identified plants; 'f top' the "
+        "frequency of the largest nominal closed-loop pole"
+    )
+    hdr = f"{'design':28s} " + " ".join(f"{c:>11s}" for c in cols)
+    print(hdr + f" {'max rho':>8s} {'f top Hz':>8s} {'stable':>6s} {'t_eval':>7s}")
+    print("-" * (len(hdr) + 34))
+    for name, r in rows.items():
+        vals = " ".join(f"{_fmt(r[c]):>11s}" for c in cols)
+        print(
+            f"{name:28s} {vals} {r['rho']:8.5f} {r['f_top']:8.0f} {str(r['stable']):>6s} "
+            f"{r['t_eval']:6.1f}s"
+        )
+    print("\nratios discrete robust / Tustin (continuous robust design):")
+    ref = rows["cont robust -> Tustin"]
+    for tag in ("D_K", "strictly proper"):
+        r = rows[f"disc robust ({tag})"]
+        txt = "  ".join(
+            f"{c} {r[c] / ref[c]:.3f}" if np.isfinite(ref[c]) else f"{c} (Tustin unstable)"
+            for c in cols
+        )
+        print(f"  {tag:16s} {txt}")
+    print("\naffine model vs exactly sampled plants, discrete robust designs (worst vertex):")
+    for tag, an in affine.items():
+        print(
+            f"  {tag:16s} affine {an.worst_vertex[0]:.4f}  exact "
+            f"{rows[f'disc robust ({tag})']['vertex']:.4f}"
+        )
+    print(f"design part total {time.perf_counter() - t0:.1f} s")
 
 
 if __name__ == "__main__":
