@@ -195,7 +195,7 @@ def test_pointwise_analysis_agrees_with_the_affine_closed_loop():
     anf = robust_h2_analysis(sp2.P, Kf, n_samples=20, seed=2, bound=True)
     assert anf.closed_loop is None and not anf.certified
     S = closed_loop_points(sp2.P.matrices(anf.vertex_deltas[:2]), sp2.P.shape[0], Kf, 1, 2)
-    for Sv, hv in zip(S, anf.vertex_h2, strict=True):
+    for Sv, hv in zip(S, anf.vertex_h2[:2], strict=True):
         assert hv == pytest.approx(_impulse_h2(Sv, S.shape[1] - 4, N=20000), rel=1e-6)
 
 
