@@ -1,5 +1,7 @@
 """Robust H2 analysis: point values against control, bound never below samples."""
 
+import warnings
+
 import control
 import numpy as np
 import pytest
@@ -82,7 +84,7 @@ def test_hdd_point_values_agree_with_h2_norm():
     assert res.nominal == pytest.approx(h2_norm(control.ss(cl.A, cl.B, cl.C, 0 * cl.D)), rel=1e-6)
 
 
-@pytest.mark.parametrize("method", ["vertex", "scaling"])
+@pytest.mark.parametrize("method", ["pdlf", "vertex", "scaling"])
 def test_bound_never_below_sampled_values(method):
     P, nm, nc = _small_problem()
     K = nominal_h2syn(P, nm, nc)
@@ -92,9 +94,10 @@ def test_bound_never_below_sampled_values(method):
     assert res.bound.bound >= res.worst - 1e-9
     assert res.bound.bound >= res.worst_vertex[0]
     # the certificate: A X + X Aᵀ + B Bᵀ ⪯ 0 at sampled points, in original units
-    X = res.bound.X
     for delta in res.sample_deltas[:50]:
         S = res.closed_loop(delta)
+        X = res.bound.lyapunov_matrix(delta)
+        assert np.linalg.eigvalsh(X)[0] > 0
         L = S.A @ X + X @ S.A.T + S.B @ S.B.T
         assert np.linalg.eigvalsh(0.5 * (L + L.T))[-1] <= 1e-8 * np.abs(L).max()
 
@@ -113,6 +116,33 @@ def test_vertex_bound_is_tighter_than_scaling_bound():
     assert b0.bound == pytest.approx(h0[0], rel=1e-3)
 
 
+@pytest.mark.parametrize("grow", [1.0, 3.0])
+def test_parameter_dependent_certificate_is_tighter_and_reaches_further(grow):
+    """Common X fails on a 3x box that the affine parameter-dependent X certifies."""
+    P, nm, nc = _small_problem()
+    cl1 = closed_loop(P, nominal_h2syn(P, nm, nc))
+    cl = UncertainStateSpace(cl1.nominal, [grow * b for b in cl1.basis])
+    h, _ = closed_loop_h2(cl, np.random.default_rng(1).uniform(-1, 1, (3000, 2)))
+    hv, _ = closed_loop_h2(cl, np.array([[1.0, 1.0], [-1.0, 1.0], [1.0, -1.0], [-1.0, -1.0]]))
+    worst = max(h.max(), hv.max())
+    bp = guaranteed_h2_bound(cl, method="pdlf")
+    assert bp.certified and bp.X.shape == (3, 3 + 3, 3 + 3)
+    assert worst <= bp.bound <= 1.03 * worst  # within 3 % of the worst point found
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        bv = guaranteed_h2_bound(cl, method="vertex")
+    if grow == 1.0:
+        assert bv.certified and bp.bound < bv.bound  # pdlf includes the common-X test
+    else:
+        assert not bv.certified and bv.bound == np.inf
+    # the certificate holds off the vertices: (P1) holds with X(δ) at random points
+    for delta in np.random.default_rng(2).uniform(-1, 1, (30, 2)):
+        S, X = cl(delta), bp.lyapunov_matrix(delta)
+        L = S.A @ X + X @ S.A.T + S.B @ S.B.T
+        assert np.linalg.eigvalsh(0.5 * (L + L.T))[-1] <= 1e-9 * np.abs(L).max()
+        assert np.trace(S.C @ X @ S.C.T) <= bp.bound**2 * (1 + 1e-9)
+
+
 def test_unstable_points_skip_the_sdp_and_errors():
     P, nm, nc = _small_problem()
     K = nominal_h2syn(P, nm, nc)
@@ -125,3 +155,51 @@ def test_unstable_points_skip_the_sdp_and_errors():
         robust_h2_analysis(P, control.ss([], [], [], [[1.0]]))  # feedthrough
     with pytest.raises(ValueError, match="method"):
         guaranteed_h2_bound(closed_loop(P, K), method="nope")
+
+
+def test_bernstein_bound_is_rigorous_and_tight_on_random_cubics():
+    from ctrl_uncertain.robust._bound_sdp import cubic_box_max
+
+    rng = np.random.default_rng(0)
+    grid = np.stack(np.meshgrid(*[np.linspace(-1, 1, 401)] * 2), axis=-1).reshape(-1, 2)
+    for _ in range(6):
+        c = rng.normal(size=(4, 4))
+
+        def f(x, c=c):
+            pw = [np.stack([x[:, i] ** p for p in range(4)], axis=1) for i in range(2)]
+            return np.einsum("ij,ni,nj->n", c, pw[0], pw[1])
+
+        ub = cubic_box_max(f, 2)
+        assert f(grid).max() <= ub <= f(grid).max() + 1e-4 * abs(f(grid).max()) + 1e-3
+
+
+def test_certificate_errors():
+    P, nm, nc = _small_problem()
+    cl = closed_loop(P, nominal_h2syn(P, nm, nc))
+    with pytest.raises(ValueError, match="rank"):
+        guaranteed_h2_bound(cl, method="pdlf", rank=0)
+    b = guaranteed_h2_bound(cl, method="pdlf", rank=2)  # X(δ) varies in 2 directions only
+    assert b.certified and b.bound >= guaranteed_h2_bound(cl, method="pdlf").bound - 1e-9
+    with pytest.raises(ValueError, match="delta"):
+        b.lyapunov_matrix([0.0])
+
+
+def test_piecewise_certificate_covers_a_box_a_single_common_x_cannot():
+    P, nm, nc = _small_problem()
+    cl1 = closed_loop(P, nominal_h2syn(P, nm, nc))
+    cl = UncertainStateSpace(cl1.nominal, [2.0 * b for b in cl1.basis])
+    h, _ = closed_loop_h2(cl, np.random.default_rng(3).uniform(-1, 1, (2000, 2)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        assert not guaranteed_h2_bound(cl, method="vertex").certified
+    b = guaranteed_h2_bound(cl, method="vertex", split=2)
+    assert b.certified and len(b.pieces) == 4 and b.centres.shape == (4, 2)
+    assert h.max() <= b.bound <= 1.5 * h.max()
+    for delta in np.random.default_rng(4).uniform(-1, 1, (20, 2)):
+        S, X = cl(delta), b.lyapunov_matrix(delta)  # the piece holding δ
+        L = S.A @ X + X @ S.A.T + S.B @ S.B.T
+        assert np.linalg.eigvalsh(0.5 * (L + L.T))[-1] <= 1e-9 * np.abs(L).max()
+    with pytest.raises(ValueError, match="split"):
+        guaranteed_h2_bound(cl, split=0)
+    with pytest.raises(ValueError, match="delta"):
+        b.lyapunov_matrix([0.0])

@@ -1,7 +1,7 @@
-"""Guaranteed H2 cost over the whole box from a common Lyapunov matrix.
+"""Guaranteed H2 cost over the whole box from Lyapunov certificates.
 
-Guaranteed cost over the box (quadratic H2 performance)
--------------------------------------------------------
+Guaranteed cost with a common Lyapunov matrix (quadratic H2 performance)
+------------------------------------------------------------------------
 If a common ``X ≻ 0`` satisfies, for every δ of the box,
 
     (L1)  [[A(δ) X + X A(δ)ᵀ, B(δ)], [B(δ)ᵀ, −I]] ≺ 0
@@ -16,12 +16,46 @@ the ``2^k`` vertices implies them on the convex hull, i.e. the box
 (Boyd, El Ghaoui, Feron & Balakrishnan, *Linear Matrix Inequalities in System
 and Control Theory*, SIAM 1994, §6.2 and §10.2; Paganini & Feron, "Linear
 matrix inequality methods for robust H2 analysis: a survey with comparisons",
-in *Advances in LMI Methods in Control*, SIAM 2000).
+in *Advances in LMI Methods in Control*, SIAM 2000).  ``method="vertex"``.
 
-With many parameters the vertices are replaced by full-block scalings: writing
-the δ_i-term of an LMI as ``δ_i (L_i M_i + M_iᵀ L_iᵀ)`` with ``L_i`` constant
-(a rank factorisation of the basis matrix, ``M_i`` linear in ``X``), for any
-``S_i ≻ 0`` and ``|δ_i| ≤ 1``
+Affine parameter-dependent Lyapunov matrix (``method="pdlf"``, the default)
+---------------------------------------------------------------------------
+One common ``X`` must dominate the gramian at every δ; for lightly damped modes
+whose frequencies move by a few per cent against a fixed controller the gramian
+changes by orders of magnitude across the box and no common ``X`` exists (the
+HDD loop is quadratically stable on about a tenth of its box).  With
+``X(δ) = X₀ + Σ δ_i X_i`` and matrices ``M_i``:
+
+    (P1)  A_v X_v + X_v A_vᵀ + Σ_i M_i + B_v B_vᵀ ≺ 0       at every vertex v
+    (P2)  A_i X_i + X_i A_iᵀ + M_i ⪰ 0,   M_i ⪰ 0            for every parameter i
+
+imply ``A(δ)X(δ) + X(δ)A(δ)ᵀ + B(δ)B(δ)ᵀ ≺ 0`` on the whole box.  Proof:
+``g(δ) = [[A X + X Aᵀ + Σ δ_i² M_i, B], [Bᵀ, −I]]`` is quadratic in each δ_i
+with second derivative ``2 diag(A_i X_i + X_i A_iᵀ + M_i, 0) ⪰ 0`` (P2), so
+``vᵀ g(δ) v`` is convex in each δ_i separately and its maximum over the box
+sits at a vertex, where ``g ≺ 0`` is (P1) by a Schur complement; hence ``g ≺ 0``
+on the box, and so is the same matrix without the ``δ_i² M_i ⪰ 0`` terms
+(Gahinet, Apkarian & Chilali, "Affine parameter-dependent Lyapunov functions
+and real parametric uncertainty", *IEEE TAC* 41(3), 1996, multi-convexity).
+``X(δ) ≻ 0`` at the vertices (checked) gives ``X(δ) ≻ 0`` on the box, hence
+robust stability and ``X(δ) ⪰ P(δ)``, so
+``‖T(δ)‖₂² ≤ p(δ) = tr(C(δ) X(δ) C(δ)ᵀ)``, a polynomial of degree ≤ 3 in each
+δ_i.  Its maximum over the box is bounded rigorously by the largest of its
+Bernstein coefficients (the Bernstein basis is non-negative and sums to one),
+refined by branch and bound on sub-boxes until the gap to the largest value
+found is below 1e-6 (Garloff, "The Bernstein algorithm", *Interval Comput.*
+2, 1993).  With ``X_i = 0``, ``M_i = 0`` this is the common-X test, so the
+bound is never looser (up to solver accuracy).  ``X_i`` may be restricted to a
+subspace ``U`` of dimension ``r`` (``rank``), the dominant directions of the
+vertex gramians' deviation from the nominal one: any feasible point is still a
+certificate, and the SDP stays small enough for an interior-point solver at
+HDD size (38 states).
+
+Full-block scalings (``method="scaling"``, many parameters)
+-----------------------------------------------------------
+Writing the δ_i-term of an LMI as ``δ_i (L_i M_i + M_iᵀ L_iᵀ)`` with ``L_i``
+constant (a rank factorisation of the basis matrix, ``M_i`` linear in ``X``),
+for any ``S_i ≻ 0`` and ``|δ_i| ≤ 1``
 
     δ_i (L_i M_i + M_iᵀ L_iᵀ) ⪯ L_i S_i L_iᵀ + M_iᵀ S_i⁻¹ M_i,
 
@@ -31,16 +65,22 @@ scaled-bounded-real / D-scaling relaxation, e.g. Scherer, "LMI relaxations in
 robust control", *Eur. J. Control* 12, 2006).  It is more conservative than the
 vertex test but grows linearly in k.
 
-The bound returned is verified a posteriori in numpy: in vertex mode
-``A_v X + X A_vᵀ + B_v B_vᵀ ⪯ 0`` is checked at every vertex (a small violation
-is repaired by enlarging ``X``, which keeps the certificate exact), and the
-reported value is ``max_δ tr(C(δ) X C(δ)ᵀ)`` over the box — a convex quadratic in
-δ, so its maximum sits at a vertex and is computed exactly.
+Verification
+------------
+The solver's objective is never reported.  The certificate is checked in numpy
+and, where a solver residual violates it slightly, repaired so that it holds
+exactly: violated directions of (P2) are added to ``M_i`` (a positive
+semidefinite correction, the smallest that restores (P2)), then ``(X, M)`` is
+enlarged by a factor ``c ≥ 1`` until every vertex condition holds
+(``c Y_v + B_v B_vᵀ ⪯ (c − 1) λ_max(Y_v) I + η I ⪯ 0``, ``Y_v`` the part without
+``B``).  The bound is then recomputed from the certificate: ``c · max_δ p(δ)`` (Bernstein)
+for ``pdlf``, ``max_δ tr(C(δ) X C(δ)ᵀ)`` for a
+common ``X`` (a convex quadratic in δ: its maximum sits at a vertex and is
+enumerated exactly).
 """
 
 from __future__ import annotations
 
-import itertools
 import time
 import warnings
 from dataclasses import dataclass
@@ -50,8 +90,9 @@ import numpy as np
 import scipy.linalg as sla
 
 from .._validation import check_positive_int
-from ..uncertainty.lft import factor_basis
 from ..uncertainty.uss import UncertainStateSpace
+from ._bound_sdp import at, cubic_box_max, pdlf_sdp, scaling_sdp, vertex_sdp
+from ._bound_sdp import corners as _corners
 from .closedloop import ClosedLoopScaling, _h2_scaled
 
 __all__ = ["GuaranteedBound", "guaranteed_h2_bound"]
@@ -61,12 +102,9 @@ MAX_SDP_VERTICES = 64
 _MAX_INFLATION = 4.0
 #: exact vertex enumeration of the convex quadratic up to this many parameters
 _MAX_ENUM_PARAMS = 20
-
-
-def _corners(k: int) -> np.ndarray:
-    if k == 0:
-        return np.zeros((1, 0))
-    return np.array(list(itertools.product((-1.0, 1.0), repeat=k)))
+#: pdlf: X(δ) varies in every direction up to this many states, else in _PDLF_RANK
+_PDLF_IPM_STATES = 20
+_PDLF_RANK = 24
 
 
 @dataclass(frozen=True)
@@ -78,12 +116,14 @@ class GuaranteedBound:
     bound : float
         Upper bound of ``‖T(δ)‖₂`` over the whole box (``inf`` if not certified).
     certified : bool
-        Whether the LMIs were feasible and verified: robust (quadratic) stability
-        and the bound hold on the box.
+        Whether the LMIs were feasible and verified: robust stability and the
+        bound hold on the box.
     method : str
-        ``"vertex"`` or ``"scaling"``.
+        ``"pdlf"``, ``"vertex"`` or ``"scaling"``.
     X : numpy.ndarray or None
-        The common Lyapunov matrix, in the closed loop's own coordinates and units.
+        The Lyapunov certificate in the closed loop's own coordinates and units:
+        shape (n, n) for a common matrix, (k + 1, n, n) for ``pdlf``
+        (``X(δ) = X[0] + Σ δ_i X[i]``); see :meth:`lyapunov_matrix`.
     solve_time : float
         Seconds spent in the SDP solver.
     status : str
@@ -91,6 +131,11 @@ class GuaranteedBound:
     inflation : float
         Factor ``c ≥ 1`` by which the solver's ``X`` was enlarged to pass the
         numerical check (1 when it passed as is).
+    pieces : tuple of GuaranteedBound
+        With ``split > 1``: the certificate of every sub-box (in its own
+        coordinates ``δ' = (δ − centre) · split``), else empty.
+    centres : numpy.ndarray or None
+        With ``split > 1``: the sub-box centres, shape (split^k, k).
 
     Examples
     --------
@@ -105,6 +150,50 @@ class GuaranteedBound:
     solve_time: float
     status: str
     inflation: float = 1.0
+    pieces: tuple = ()
+    centres: np.ndarray | None = None
+
+    def lyapunov_matrix(self, delta) -> np.ndarray:
+        """The certificate ``X(δ)``: ``A(δ)X(δ) + X(δ)A(δ)ᵀ + B(δ)B(δ)ᵀ ⪯ 0`` on the box.
+
+        Parameters
+        ----------
+        delta : array_like, shape (k,)
+            A point of the box.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``X(δ)`` (the common ``X`` for ``vertex`` and ``scaling``).
+
+        Raises
+        ------
+        ValueError
+            If there is no certificate or ``delta`` has the wrong length.
+
+        Examples
+        --------
+        >>> b = GuaranteedBound(1.0, True, "pdlf", np.array([np.eye(2), np.eye(2)]), 0.0, "ok")
+        >>> b.lyapunov_matrix([0.5]).tolist()
+        [[1.5, 0.0], [0.0, 1.5]]
+        """
+        if self.pieces:
+            d = np.asarray(delta, dtype=float).reshape(-1)
+            if d.shape[0] != self.centres.shape[1]:
+                raise ValueError(
+                    f"delta: expected {self.centres.shape[1]} values, got {d.shape[0]}"
+                )
+            split = round(len(self.pieces) ** (1.0 / d.shape[0])) if d.shape[0] else 1
+            j = int(np.argmin(np.max(np.abs(self.centres - d), axis=1)))
+            return self.pieces[j].lyapunov_matrix((d - self.centres[j]) * split)
+        if self.X is None:
+            raise ValueError("delta: there is no certificate (the bound is not certified)")
+        if self.X.ndim == 2:
+            return self.X
+        d = np.asarray(delta, dtype=float).reshape(-1)
+        if d.shape[0] != self.X.shape[0] - 1:
+            raise ValueError(f"delta: expected {self.X.shape[0] - 1} values, got {d.shape[0]}")
+        return at(self.X, d)
 
 
 def _quad_box_max(Cs: np.ndarray, X: np.ndarray) -> float:
@@ -123,95 +212,19 @@ def _quad_box_max(Cs: np.ndarray, X: np.ndarray) -> float:
     return best
 
 
-def guaranteed_h2_bound(
-    cl: UncertainStateSpace,
-    method: str = "auto",
-    scaling: ClosedLoopScaling | None = None,
-    margin: float = 1e-6,
-    solver: str = "auto",
-    eps: float = 1e-4,
-    max_iters: int = 5000,
-) -> GuaranteedBound:
-    """Guaranteed H2 cost of an affine closed loop over the whole box ‖δ‖∞ ≤ 1.
+def _whitened(cl: UncertainStateSpace, scaling: ClosedLoopScaling):
+    """Time-scaled, balanced, gramian-whitened stacks ``As, Bs, Cs`` and the maps back.
 
-    Solves ``min tr Z`` subject to (L1), (L2) of the module docstring, at every
-    vertex (``method="vertex"``) or with full-block scalings
-    (``method="scaling"``), on the time-scaled, balanced closed loop with the
-    output normalised by the nominal norm and the states whitened by the
-    nominal gramian (``P₀ = L Lᵀ``, ``x = L x̂``, so that ``X ≈ I``).
-    Interior-point CLARABEL forms dense barrier Hessians of every PSD cone
-    (cost ~ size⁶), which rules out the Schur-complement form at HDD size; the
-    vertex form drops the Schur-complement cones, so CLARABEL handles HDD-size
-    loops (38 states, 8 vertices) in a few minutes; SCS (first order) is faster
-    but its ~1e-4 residuals usually fail the numerical check.
-    Solver accuracy only affects tightness: the certificate is verified and,
-    if needed, repaired in numpy (see the module docstring), so the returned
-    bound is rigorous.
-
-    Parameters
-    ----------
-    cl : UncertainStateSpace
-        Closed loop with ``D = 0`` (see :func:`closed_loop`).
-    method : {"auto", "vertex", "scaling"}, optional
-        ``"auto"``: vertices if ``2^k ≤ 64``, else scalings.
-    scaling : ClosedLoopScaling, optional
-        Default: from the nominal ``A``.
-    margin : float, optional
-        Strictness margin ε of (L1) in scaled units (``⪯ −ε I``); it absorbs the
-        solver's residuals so that the numerical check passes.
-    solver : {"auto", "CLARABEL", "SCS"}, optional
-        ``"auto"``: CLARABEL for the vertex form or at most 16 states, else SCS.
-    eps : float, optional
-        SCS tolerance (``eps_abs = eps_rel``).
-    max_iters : int, optional
-        SCS iteration limit.
-
-    Returns
-    -------
-    GuaranteedBound
-        The bound and certificate; ``bound = inf``, ``certified = False`` (with a
-        warning) if the SDP is infeasible, e.g. the closed loop is not
-        quadratically stable on the box.
-
-    Raises
-    ------
-    ValueError
-        If ``method`` is unknown, ``margin`` is not positive, or the nominal closed
-        loop is unstable.
-
-    Examples
-    --------
-    >>> import control
-    >>> cl = UncertainStateSpace(control.ss(-2.0, 1.0, 1.0, 0.0), [np.diag([1.0, 0.0])])
-    >>> res = guaranteed_h2_bound(cl)
-    >>> res.certified, bool(abs(res.bound - 1 / np.sqrt(2)) < 1e-3)
-    (True, True)
+    ``x = diag(d) L x̃`` with ``P₀ = L Lᵀ`` the scaled nominal gramian, and the output
+    divided by the nominal norm, so that the nominal ``X ≈ I`` and the bound ≈ 1.
     """
-    if method not in ("auto", "vertex", "scaling"):
-        raise ValueError(f"method: expected 'auto', 'vertex' or 'scaling', got {method!r}")
-    if not (np.isfinite(margin) and margin > 0):
-        raise ValueError(f"margin: must be a positive number, got {margin}")
-    if solver not in ("auto", "CLARABEL", "SCS"):
-        raise ValueError(f"solver: expected 'auto', 'CLARABEL' or 'SCS', got {solver!r}")
-    if not (np.isfinite(eps) and eps > 0):
-        raise ValueError(f"eps: must be a positive number, got {eps}")
-    max_iters = check_positive_int(max_iters, "max_iters")
-    n, nz, nw = cl.shape
-    if solver == "auto":
-        solver = "CLARABEL" if method == "vertex" or n <= 16 else "SCS"
-
-    k = cl.n_params
-    if method == "auto":
-        method = "vertex" if 2**k <= MAX_SDP_VERTICES else "scaling"
-    if scaling is None:
-        scaling = ClosedLoopScaling.from_matrix(cl.nominal.A)
+    n, k = cl.shape[0], cl.n_params
     S0 = scaling.apply(cl.matrices(np.zeros((1, k))))[0]
     h0sq, absc = _h2_scaled(S0[None], n)
     if not np.isfinite(h0sq[0]):
         raise ValueError(
             f"cl: the nominal closed loop is unstable (abscissa {absc[0] * scaling.w0:.4g})"
         )
-    # second change of coordinates x̃ = L x̂ with P₀ = L Lᵀ: nominal gramian -> I, norm -> 1
     P0 = sla.solve_continuous_lyapunov(S0[:n, :n], -(S0[:n, n:] @ S0[:n, n:].T))
     lam, V = np.linalg.eigh(0.5 * (P0 + P0.T))
     root = np.sqrt(np.clip(lam, 1e-12 * max(lam[-1], 1e-300), None))
@@ -222,134 +235,280 @@ def guaranteed_h2_bound(
     Sh[:, :n, :n] = Li @ basis[:, :n, :n] @ Lm
     Sh[:, :n, n:] = Li @ basis[:, :n, n:]
     Sh[:, n:, :n] = basis[:, n:, :n] @ Lm / hn
-    As, Bs, Cs = Sh[:, :n, :n], Sh[:, :n, n:], Sh[:, n:, :n]
-    X = cp.Variable((n, n), symmetric=True)
-    Z = cp.Variable((nz, nz), symmetric=True) if method == "scaling" else None
-    eps = margin
-    # vertex form: X ≻ 0 follows from A_v X + X A_vᵀ ≺ 0 with A_v Hurwitz (checked in _verify)
-    cons = [X >> eps * np.eye(n)] if method == "scaling" else []
+    return Sh[:, :n, :n], Sh[:, :n, n:], Sh[:, n:, :n], hn, scaling.d[:, None] * Lm
 
-    def sym(M):
-        return 0.5 * (M + M.T)
 
-    if method == "vertex":
-        # at a vertex, (L1) <=> A_v X + X A_vᵀ + B_v B_vᵀ ≺ 0 and (L2) <=> Z ⪰ C_v X C_vᵀ
-        # (Schur complements): same feasible set, smaller cones, and tr Z -> a scalar t
-        t = cp.Variable()
-        for dv in _corners(k):
-            Av = As[0] + np.tensordot(dv, As[1:], axes=(0, 0))
-            Bv = Bs[0] + np.tensordot(dv, Bs[1:], axes=(0, 0))
-            Cv = Cs[0] + np.tensordot(dv, Cs[1:], axes=(0, 0))
-            cons.append(sym(Av @ X + X @ Av.T + Bv @ Bv.T) << -eps * np.eye(n))
-            cons.append(cp.trace((Cv.T @ Cv) @ X) <= t)
-        objective = t
+def _neg_part(M: np.ndarray) -> np.ndarray:
+    """The positive semidefinite ``N`` of least norm with ``M + N ⪰ 0``."""
+    lam, V = np.linalg.eigh(0.5 * (M + M.T))
+    return (V * np.clip(-lam, 0.0, None)) @ V.T
+
+
+def _inflation(Ys, Bvs) -> float:
+    """Least ``c ≥ 1`` with ``c Y_v + B_v B_vᵀ ⪯ 0`` (sufficient test); inf if impossible."""
+    c = 1.0
+    for Y, Bv in zip(Ys, Bvs, strict=True):
+        Y = 0.5 * (Y + Y.T)
+        ymax = np.linalg.eigvalsh(Y)[-1]
+        eta = np.linalg.eigvalsh(Y + Bv @ Bv.T)[-1]
+        if eta <= 0:
+            continue
+        if ymax >= 0:
+            return np.inf
+        # c Y + B Bᵀ = (c − 1) Y + (Y + B Bᵀ) ⪯ ((c − 1) ymax + η) I
+        c = max(c, 1.0 + eta / -ymax)
+    return c
+
+
+def _verify_common(As, Bs, Cs, X, method):
+    """Common ``X``: check (L1) at vertices (or samples for ``scaling``); bound² or None."""
+    k = As.shape[0] - 1
+    X = 0.5 * (X + X.T)
+    if np.linalg.eigvalsh(X)[0] <= 0:
+        return None, X, np.inf
+    if method == "vertex" or k <= 12:
+        test = _corners(k)
+    else:  # the scaled LMI was solved with a margin; check a set of random vertices
+        test = np.random.default_rng(0).choice([-1.0, 1.0], (4096, k))
+    Ys = [at(As, d) @ X + X @ at(As, d).T for d in test]
+    c = _inflation(Ys, [at(Bs, d) for d in test])
+    if c > _MAX_INFLATION:
+        return None, X, c
+    return c * _quad_box_max(Cs, X), c * X, c
+
+
+def _verify_pdlf(As, Bs, Cs, cert):
+    """Check and repair (P1), (P2) of the module docstring; bound², ``X`` stack, inflation."""
+    if cert.get("X") is None:
+        return None, None, np.inf
+    k = As.shape[0] - 1
+    Xs = 0.5 * (cert["X"] + cert["X"].transpose(0, 2, 1))
+    M = 0.5 * (cert["M"] + cert["M"].transpose(0, 2, 1))
+    for i in range(k):  # (P2): add the violated directions to M_i, then keep M_i ⪰ 0
+        M[i] += _neg_part(As[i + 1] @ Xs[i + 1] + Xs[i + 1] @ As[i + 1].T + M[i])
+        M[i] += _neg_part(M[i])
+    m_sum = M.sum(axis=0) if k else 0.0
+    V = _corners(k)
+    Xv = [at(Xs, d) for d in V]
+    if min(np.linalg.eigvalsh(x)[0] for x in Xv) <= 0:
+        return None, None, np.inf
+    Ys = [at(As, d) @ x + x @ at(As, d).T + m_sum for d, x in zip(V, Xv, strict=True)]
+    c = _inflation(Ys, [at(Bs, d) for d in V])
+    if c > _MAX_INFLATION:
+        return None, None, c
+
+    def p(deltas):  # tr(C(δ) X(δ) C(δ)ᵀ) at many δ
+        Cd = Cs[0] + np.tensordot(deltas, Cs[1:], axes=(1, 0))
+        Xd = Xs[0] + np.tensordot(deltas, Xs[1:], axes=(1, 0))
+        return np.einsum("nab,nbc,nac->n", Cd, Xd, Cd)
+
+    return c * cubic_box_max(p, k), c * Xs, c
+
+
+def _piecewise(cl, split, method, margin, solver, eps, max_iters, rank) -> GuaranteedBound:
+    """Certify the ``split^k`` sub-boxes of the box one by one (see ``split``)."""
+    k, h = cl.n_params, 1.0 / split
+    ticks = -1.0 + h * (2.0 * np.arange(split) + 1.0)  # centres of the parts of [-1, 1]
+    centres = np.stack(np.meshgrid(*[ticks] * k, indexing="ij"), axis=-1).reshape(-1, k)
+    pieces = []
+    for c in centres:
+        sub = UncertainStateSpace(cl(c), [h * b for b in cl.basis])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            pieces.append(
+                guaranteed_h2_bound(sub, method, None, margin, solver, eps, max_iters, rank)
+            )
+        if not pieces[-1].certified:
+            break  # one uncertified sub-box leaves the whole box uncertified
+    ok = len(pieces) == len(centres) and all(p.certified for p in pieces)
+    name = pieces[0].method
+    t = sum(p.solve_time for p in pieces)
+    if not ok:
+        warnings.warn(
+            f"guaranteed_h2_bound: sub-box {len(pieces)} of {len(centres)} (centre "
+            f"{np.round(centres[len(pieces) - 1], 3).tolist()}) has no verified certificate",
+            stacklevel=3,
+        )
+        return GuaranteedBound(np.inf, False, name, None, t, pieces[-1].status)
+    return GuaranteedBound(
+        max(p.bound for p in pieces),
+        True,
+        name,
+        None,
+        t,
+        "; ".join(sorted({p.status for p in pieces})),
+        max(p.inflation for p in pieces),
+        pieces=tuple(pieces),
+        centres=centres,
+    )
+
+
+def _gramian_subspace(As, Bs, rank: int) -> np.ndarray:
+    """Dominant ``rank`` directions of the vertex gramians' deviations from the nominal one."""
+    n, k = As.shape[1], As.shape[0] - 1
+    if rank >= n or k == 0:
+        return np.eye(n)
+    dev = []
+    for d in _corners(k):
+        Bv = at(Bs, d)
+        P = sla.solve_continuous_lyapunov(at(As, d), -(Bv @ Bv.T))
+        dev.append(0.5 * (P + P.T) - np.eye(n))  # whitened: nominal gramian = I
+    return np.linalg.svd(np.hstack(dev))[0][:, :rank]
+
+
+def guaranteed_h2_bound(
+    cl: UncertainStateSpace,
+    method: str = "auto",
+    scaling: ClosedLoopScaling | None = None,
+    margin: float = 1e-6,
+    solver: str = "auto",
+    eps: float = 1e-4,
+    max_iters: int = 5000,
+    rank: int | None = None,
+    split: int = 1,
+) -> GuaranteedBound:
+    """Guaranteed H2 cost of an affine closed loop over the whole box ‖δ‖∞ ≤ 1.
+
+    Solves the SDP of the chosen certificate (module docstring): an affine
+    parameter-dependent Lyapunov matrix (``"pdlf"``), a common one at every
+    vertex (``"vertex"``) or with full-block scalings (``"scaling"``), on the
+    time-scaled, balanced closed loop with the output normalised by the nominal
+    norm and the states whitened by the nominal gramian (``P₀ = L Lᵀ``,
+    ``x = L x̂``, so that ``X ≈ I``).  Interior-point CLARABEL forms dense
+    barrier Hessians of every PSD cone, which limits it to small loops for
+    ``pdlf`` (≤ 20 states) and to the common-X vertex form at HDD size (38
+    states, 8 vertices, about a minute); first-order SCS solves the HDD ``pdlf``
+    problem in about a minute.  Solver accuracy only affects tightness: the
+    certificate is verified and, if needed, repaired in numpy, so the returned
+    bound is rigorous.
+
+    Parameters
+    ----------
+    cl : UncertainStateSpace
+        Closed loop with ``D = 0`` (see :func:`closed_loop`).
+    method : {"auto", "pdlf", "vertex", "scaling"}, optional
+        ``"auto"``: ``pdlf`` if ``2^k ≤ 64``, else ``scaling``.
+    scaling : ClosedLoopScaling, optional
+        Default: from the nominal ``A``.
+    margin : float, optional
+        Strictness margin ε of the Lyapunov inequality in whitened units
+        (``⪯ −ε I``); it absorbs the solver's residuals so that the numerical
+        check passes.
+    solver : {"auto", "CLARABEL", "SCS"}, optional
+        ``"auto"``: CLARABEL for ``vertex``, for ``pdlf`` up to 20 states and for
+        ``scaling`` up to 16 states; else SCS.  The other solver is tried if the
+        first one's certificate does not verify.
+    eps : float, optional
+        SCS tolerance (``eps_abs = eps_rel``).
+    max_iters : int, optional
+        SCS iteration limit.
+    rank : int, optional
+        ``pdlf`` only: dimension ``r`` of the subspace in which ``X(δ)`` varies
+        (module docstring).  Default: every state up to 20 states, else 24.
+    split : int, optional
+        Divide every axis of the box into ``split`` equal parts and certify each
+        of the ``split^k`` sub-boxes on its own (each is again an affine box
+        around its centre); the bound is the largest sub-box bound and holds on
+        the whole box.  A piecewise certificate reaches boxes that no single one
+        covers, at ``split^k`` times the cost.
+
+    Returns
+    -------
+    GuaranteedBound
+        The bound and certificate; ``bound = inf``, ``certified = False`` (with a
+        warning) if the SDP is infeasible or its solution does not verify.
+
+    Raises
+    ------
+    ValueError
+        If ``method`` or ``solver`` is unknown, ``margin`` or ``eps`` is not
+        positive, or the nominal closed loop is unstable.
+
+    Examples
+    --------
+    >>> import control
+    >>> cl = UncertainStateSpace(control.ss(-2.0, 1.0, 1.0, 0.0), [np.diag([1.0, 0.0])])
+    >>> res = guaranteed_h2_bound(cl)
+    >>> res.certified, bool(abs(res.bound - 1 / np.sqrt(2)) < 1e-3)
+    (True, True)
+    """
+    if method not in ("auto", "pdlf", "vertex", "scaling"):
+        raise ValueError(f"method: expected 'auto', 'pdlf', 'vertex' or 'scaling', got {method!r}")
+    if not (np.isfinite(margin) and margin > 0):
+        raise ValueError(f"margin: must be a positive number, got {margin}")
+    if solver not in ("auto", "CLARABEL", "SCS"):
+        raise ValueError(f"solver: expected 'auto', 'CLARABEL' or 'SCS', got {solver!r}")
+    if not (np.isfinite(eps) and eps > 0):
+        raise ValueError(f"eps: must be a positive number, got {eps}")
+    max_iters = check_positive_int(max_iters, "max_iters")
+    split = check_positive_int(split, "split")
+    n = cl.shape[0]
+    k = cl.n_params
+    if split > 1 and k:
+        if split**k > 4096:
+            raise ValueError(f"split: {split}**{k} sub-boxes is too many (at most 4096)")
+        return _piecewise(cl, split, method, margin, solver, eps, max_iters, rank)
+    if method == "auto":
+        method = "pdlf" if 2**k <= MAX_SDP_VERTICES else "scaling"
+    if solver == "auto":
+        solver = "SCS" if method == "scaling" and n > 16 else "CLARABEL"
+    if scaling is None:
+        scaling = ClosedLoopScaling.from_matrix(cl.nominal.A)
+    As, Bs, Cs, hn, T = _whitened(cl, scaling)
+    if method == "pdlf":
+        if (
+            k
+            and np.max(
+                np.linalg.eigvals(As[0] + np.tensordot(_corners(k), As[1:], axes=(1, 0))).real
+            )
+            >= 0
+        ):
+            warnings.warn(
+                "guaranteed_h2_bound: a vertex is unstable; no certificate exists", stacklevel=2
+            )
+            return GuaranteedBound(np.inf, False, method, None, 0.0, "unstable vertex")
+        if rank is None:
+            rank = n if n <= _PDLF_IPM_STATES else _PDLF_RANK
+        rank = check_positive_int(rank, "rank")
+        prob, read = pdlf_sdp(As, Bs, Cs, margin, _gramian_subspace(As, Bs, rank))
     else:
-        F1 = cp.bmat([[As[0] @ X + X @ As[0].T, Bs[0]], [Bs[0].T, -np.eye(nw)]])
-        F2 = -cp.bmat([[Z, Cs[0] @ X], [X @ Cs[0].T, X]])
-        blocks1, blocks2 = [], []
-        if k:
-            fac = factor_basis(np.concatenate([As[1:], Bs[1:]], axis=2))
-            for L, R in fac:
-                r = L.shape[1]
-                if r == 0:
-                    continue
-                Si = cp.Variable((r, r), symmetric=True)
-                cons.append(Si >> eps * np.eye(r))
-                Lf = np.vstack([L, np.zeros((nw, r))])
-                Mi = cp.hstack([R[:, :n] @ X, R[:, n:]])
-                blocks1.append((Lf, Mi, Si))
-            facc = factor_basis(np.concatenate([Cs[1:], np.zeros((k, nz, 1))], axis=2))
-            for L, R in facc:
-                r = L.shape[1]
-                if r == 0:
-                    continue
-                Ti = cp.Variable((r, r), symmetric=True)
-                cons.append(Ti >> eps * np.eye(r))
-                Lf = np.vstack([-L, np.zeros((n, r))])
-                Mi = cp.hstack([np.zeros((r, nz)), R[:, :n] @ X])
-                blocks2.append((Lf, Mi, Ti))
+        prob, read = {"vertex": vertex_sdp, "scaling": scaling_sdp}[method](As, Bs, Cs, margin)
 
-        def scaled(F0, blocks):
-            if not blocks:
-                return sym(F0)
-            top = F0 + sum(Lf @ Si @ Lf.T for Lf, _, Si in blocks)
-            rs = [Si.shape[0] for _, _, Si in blocks]
-            rows = [[top] + [Mi.T for _, Mi, _ in blocks]]
-            for a, (_, Mi, Si) in enumerate(blocks):
-                row = [Mi]
-                for b in range(len(blocks)):
-                    row.append(-Si if a == b else np.zeros((rs[a], rs[b])))
-                rows.append(row)
-            return sym(cp.bmat(rows))
-
-        big1 = scaled(F1, blocks1)
-        cons.append(big1 << -eps * np.eye(big1.shape[0]))
-        big2 = scaled(F2, blocks2)
-        cons.append(big2 << 0)
-        objective = cp.trace(Z)
-    prob = cp.Problem(cp.Minimize(objective), cons)
     t0 = time.perf_counter()
-    status, certified, infl, Xv = "error", False, np.inf, None
-    for name in dict.fromkeys((solver, "SCS")):
-        if name == "SCS":
-            opts = {"eps_abs": eps, "eps_rel": eps, "max_iters": max_iters}
-        else:  # default settings: looser tolerances fail the numerical check on HDD loops
-            opts = {}
+    status, val, Xw, infl = "error", None, None, np.inf
+    for name in dict.fromkeys((solver, "SCS" if solver == "CLARABEL" else "CLARABEL")):
+        # CLARABEL at default settings: looser tolerances fail the numerical check
+        opts = {"eps_abs": eps, "eps_rel": eps, "max_iters": max_iters} if name == "SCS" else {}
         try:
             prob.solve(solver=name, **opts)
         except cp.error.SolverError as exc:
             status = f"solver error: {exc}"
             continue
         status = str(prob.status)
-        if status.startswith("infeasible"):
-            break  # no common X: a certificate cannot exist, another solver will not help
-        if X.value is None:
+        if status.startswith("infeasible") and not status.endswith("inaccurate"):
+            break  # no certificate of this form exists: another solver will not help
+        cert = read()
+        if cert.get("X") is None:
             continue
-        # an inaccurate solution may still verify; if not, try the next solver
-        certified, Xv, infl = _verify(As, Bs, 0.5 * (X.value + X.value.T), method, k)
-        if certified:
+        if method == "pdlf":
+            val, Xw, infl = _verify_pdlf(As, Bs, Cs, cert)
+        else:
+            val, Xw, infl = _verify_common(As, Bs, Cs, cert["X"], method)
+            if val is not None and cert.get("Z") is not None:
+                val = min(val, infl * float(np.trace(cert["Z"])))
+        if val is not None:
             break
     solve_time = time.perf_counter() - t0
-    if not certified:
+    if val is None:
         warnings.warn(
-            f"guaranteed_h2_bound: no verified common Lyapunov certificate ({method} SDP "
-            f"status {status}); the closed loop may not be quadratically stable on the box",
+            f"guaranteed_h2_bound: no verified Lyapunov certificate ({method} SDP status "
+            f"{status}); the closed loop may not be robustly stable on the box, or the "
+            "certificate is too conservative",
             stacklevel=2,
         )
         return GuaranteedBound(np.inf, False, method, None, solve_time, status, infl)
-    val = _quad_box_max(Cs, Xv)
-    if Z is not None and Z.value is not None:
-        val = min(val, float(np.trace(Z.value)))
     bound = np.sqrt(scaling.w0) * hn * np.sqrt(max(val, 0.0))
-    # back to the closed loop's coordinates: x = T x̃, T = diag(d s), time unit 1/ω₀
-    Tt = scaling.d[:, None] * Lm  # x = diag(d) L x̂
-    Xorig = Tt @ Xv @ Tt.T  # A X + X Aᵀ + B Bᵀ = ω₀ T (Â X̂ + X̂ Âᵀ + B̂ B̂ᵀ) Tᵀ
-    return GuaranteedBound(float(bound), True, method, Xorig, solve_time, str(status), infl)
-
-
-def _verify(As, Bs, X, method, k) -> tuple[bool, np.ndarray, float]:
-    """Check (L1) numerically; in vertex mode repair small violations by scaling X."""
-    lam = np.linalg.eigvalsh(X)
-    if lam[0] <= 0:
-        return False, X, np.inf
-    if method != "vertex":
-        # the scaled LMI was solved with a margin; check a set of vertices/samples
-        test = _corners(k) if k <= 12 else np.random.default_rng(0).choice([-1.0, 1.0], (4096, k))
-    else:
-        test = _corners(k)
-    c = 1.0
-    for dv in test:
-        Av = As[0] + np.tensordot(dv, As[1:], axes=(0, 0))
-        Bv = Bs[0] + np.tensordot(dv, Bs[1:], axes=(0, 0))
-        Y = Av @ X + X @ Av.T
-        ymax = np.linalg.eigvalsh(0.5 * (Y + Y.T))[-1]
-        eta = np.linalg.eigvalsh(0.5 * (Y + Y.T) + Bv @ Bv.T)[-1]
-        if eta <= 0:
-            continue
-        if ymax >= 0:
-            return False, X, np.inf
-        # c Y + B Bᵀ ⪯ (c − 1) ymax I + η I ⪯ 0 for c ≥ 1 + η / |ymax|
-        c = max(c, 1.0 + eta / -ymax)
-    if c > _MAX_INFLATION:
-        return False, X, c
-    return True, X * c, c
+    # back to the closed loop's coordinates: x = T x̃, time unit 1/ω₀:
+    # A X + X Aᵀ + B Bᵀ = ω₀ T (Ã X̃ + X̃ Ãᵀ + B̃ B̃ᵀ) Tᵀ
+    Xorig = T @ Xw @ T.T if Xw.ndim == 2 else np.einsum("ab,ibc,dc->iad", T, Xw, T)
+    return GuaranteedBound(float(bound), True, method, Xorig, solve_time, status, infl)
