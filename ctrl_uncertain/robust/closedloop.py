@@ -116,7 +116,7 @@ def _dt_value(dt) -> float:
 
 def _check_timebases(P, K) -> None:
     """ValueError naming ``K`` when plant and controller mix time bases."""
-    dp, dk = P.dt, K.dt
+    dp, dk = getattr(P, "dt", None), getattr(K, "dt", None)
     if dk is None or dp is None:
         return
     if _is_discrete(dp) != _is_discrete(dk) or (

@@ -54,8 +54,6 @@ in the continuous case with ``G`` in place of ``2QP``.
 
 from __future__ import annotations
 
-import warnings
-
 import control
 import numpy as np
 import scipy.linalg as sla
@@ -205,9 +203,7 @@ class _DiscreteScenarios:
         gA, gB, gC, gD = [], [], [], []
         for s in range(self.size):
             A, B, C, D = self.closed(s, Ak, Bk, Ck, Dk)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                Pg = sla.solve_discrete_lyapunov(A, B @ B.T)
+            Pg = sla.solve_discrete_lyapunov(A, B @ B.T)
             Pg = 0.5 * (Pg + Pg.T)
             J[s] = float(np.einsum("ij,jk,ik->", C, Pg, C)) + float(np.sum(D * D))
             if not grad:
