@@ -203,3 +203,27 @@ def test_piecewise_certificate_covers_a_box_a_single_common_x_cannot():
         guaranteed_h2_bound(cl, split=0)
     with pytest.raises(ValueError, match="delta"):
         b.lyapunov_matrix([0.0])
+
+
+def test_discrete_time_bound_scalar_closed_form_and_sampled_loop():
+    # x⁺ = (0.5 + 0.2 δ) x + w, z = x: ‖T‖₂² = 1 / (1 − a²), largest at a = 0.7
+    cl = UncertainStateSpace(
+        control.ss(0.5, 1.0, 1.0, 0.0, 0.1), [np.array([[0.2, 0.0], [0.0, 0.0]])]
+    )
+    b = guaranteed_h2_bound(cl)
+    assert b.certified and b.method == "vertex"
+    assert b.bound == pytest.approx(1 / np.sqrt(1 - 0.49), rel=1e-4)
+    with pytest.raises(ValueError, match="method"):
+        guaranteed_h2_bound(cl, method="pdlf")
+    # a sampled loop: ZOH of the small continuous closed loop, affine in δ
+    P, nm, nc = _small_problem()
+    ccl = closed_loop(P, nominal_h2syn(P, nm, nc))
+    dcl = cu.c2d_uncertain(ccl, 0.05)
+    h, _ = closed_loop_h2(dcl, np.random.default_rng(5).uniform(-1, 1, (1000, 2)))
+    bd = guaranteed_h2_bound(dcl)
+    assert bd.certified and h.max() <= bd.bound <= 1.2 * h.max()
+    X = bd.lyapunov_matrix([0.0, 0.0])
+    for delta in np.random.default_rng(6).uniform(-1, 1, (20, 2)):
+        S = dcl(delta)
+        L = S.A @ X @ S.A.T - X + S.B @ S.B.T  # Stein inequality, original units
+        assert np.linalg.eigvalsh(0.5 * (L + L.T))[-1] <= 1e-9 * np.abs(X).max()

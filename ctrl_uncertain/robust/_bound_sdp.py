@@ -36,8 +36,17 @@ def _sym(M):
     return 0.5 * (M + M.T)
 
 
-def vertex_sdp(As, Bs, Cs, margin: float) -> tuple[cp.Problem, Callable]:
+def lyapunov_term(A, X, discrete: bool):
+    """``A X + X Aᵀ`` (continuous time) or ``A X Aᵀ − X`` (discrete time, Stein)."""
+    return A @ X @ A.T - X if discrete else A @ X + X @ A.T
+
+
+def vertex_sdp(As, Bs, Cs, margin: float, discrete: bool = False) -> tuple[cp.Problem, Callable]:
     """Common ``X``: ``A_v X + X A_vᵀ + B_v B_vᵀ ⪯ −ε I``, ``tr(C_v X C_vᵀ) ≤ t`` at every vertex.
+
+    Discrete time: ``A_v X A_vᵀ − X + B_v B_vᵀ ⪯ −ε I``, the Schur complement of
+    ``[[X, A X, B], [X Aᵀ, X, 0], [Bᵀ, 0, I]] ≻ 0``, which is affine in ``(A, B)``
+    for fixed ``X``, so the vertices again imply the box (Boyd et al. 1994, §2.2).
 
     At a vertex the (L1), (L2) LMIs of :mod:`.bound` are equivalent to these
     (Schur complements): same feasible set, smaller cones, ``tr Z`` -> a scalar.
@@ -47,7 +56,7 @@ def vertex_sdp(As, Bs, Cs, margin: float) -> tuple[cp.Problem, Callable]:
     cons = []
     for dv in corners(k):
         Av, Bv, Cv = at(As, dv), at(Bs, dv), at(Cs, dv)
-        cons.append(_sym(Av @ X + X @ Av.T + Bv @ Bv.T) << -margin * np.eye(n))
+        cons.append(_sym(lyapunov_term(Av, X, discrete) + Bv @ Bv.T) << -margin * np.eye(n))
         cons.append(cp.trace((Cv.T @ Cv) @ X) <= t)
     return cp.Problem(cp.Minimize(t), cons), lambda: {"X": X.value}
 

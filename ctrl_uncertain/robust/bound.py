@@ -91,9 +91,9 @@ import scipy.linalg as sla
 
 from .._validation import check_positive_int
 from ..uncertainty.uss import UncertainStateSpace
-from ._bound_sdp import at, cubic_box_max, pdlf_sdp, scaling_sdp, vertex_sdp
+from ._bound_sdp import at, cubic_box_max, lyapunov_term, pdlf_sdp, scaling_sdp, vertex_sdp
 from ._bound_sdp import corners as _corners
-from .closedloop import ClosedLoopScaling, _h2_scaled
+from .closedloop import ClosedLoopScaling, _h2_scaled, _is_discrete
 
 __all__ = ["GuaranteedBound", "guaranteed_h2_bound"]
 
@@ -212,7 +212,7 @@ def _quad_box_max(Cs: np.ndarray, X: np.ndarray) -> float:
     return best
 
 
-def _whitened(cl: UncertainStateSpace, scaling: ClosedLoopScaling):
+def _whitened(cl: UncertainStateSpace, scaling: ClosedLoopScaling, discrete: bool):
     """Time-scaled, balanced, gramian-whitened stacks ``As, Bs, Cs`` and the maps back.
 
     ``x = diag(d) L x̃`` with ``P₀ = L Lᵀ`` the scaled nominal gramian, and the output
@@ -220,12 +220,16 @@ def _whitened(cl: UncertainStateSpace, scaling: ClosedLoopScaling):
     """
     n, k = cl.shape[0], cl.n_params
     S0 = scaling.apply(cl.matrices(np.zeros((1, k))))[0]
-    h0sq, absc = _h2_scaled(S0[None], n)
+    h0sq, absc = _h2_scaled(S0[None], n, discrete)
     if not np.isfinite(h0sq[0]):
         raise ValueError(
             f"cl: the nominal closed loop is unstable (abscissa {absc[0] * scaling.w0:.4g})"
         )
-    P0 = sla.solve_continuous_lyapunov(S0[:n, :n], -(S0[:n, n:] @ S0[:n, n:].T))
+    BBt = S0[:n, n:] @ S0[:n, n:].T
+    if discrete:
+        P0 = sla.solve_discrete_lyapunov(S0[:n, :n], BBt)
+    else:
+        P0 = sla.solve_continuous_lyapunov(S0[:n, :n], -BBt)
     lam, V = np.linalg.eigh(0.5 * (P0 + P0.T))
     root = np.sqrt(np.clip(lam, 1e-12 * max(lam[-1], 1e-300), None))
     Lm, Li = V * root[None, :], V.T / root[:, None]
@@ -260,7 +264,7 @@ def _inflation(Ys, Bvs) -> float:
     return c
 
 
-def _verify_common(As, Bs, Cs, X, method):
+def _verify_common(As, Bs, Cs, X, method, discrete):
     """Common ``X``: check (L1) at vertices (or samples for ``scaling``); bound² or None."""
     k = As.shape[0] - 1
     X = 0.5 * (X + X.T)
@@ -270,7 +274,7 @@ def _verify_common(As, Bs, Cs, X, method):
         test = _corners(k)
     else:  # the scaled LMI was solved with a margin; check a set of random vertices
         test = np.random.default_rng(0).choice([-1.0, 1.0], (4096, k))
-    Ys = [at(As, d) @ X + X @ at(As, d).T for d in test]
+    Ys = [lyapunov_term(at(As, d), X, discrete) for d in test]
     c = _inflation(Ys, [at(Bs, d) for d in test])
     if c > _MAX_INFLATION:
         return None, X, c
@@ -387,7 +391,9 @@ def guaranteed_h2_bound(
     cl : UncertainStateSpace
         Closed loop with ``D = 0`` (see :func:`closed_loop`).
     method : {"auto", "pdlf", "vertex", "scaling"}, optional
-        ``"auto"``: ``pdlf`` if ``2^k ≤ 64``, else ``scaling``.
+        ``"auto"``: ``pdlf`` if ``2^k ≤ 64``, else ``scaling``; discrete-time
+        loops (``cl.dt > 0``) support ``"vertex"`` only (the Stein-inequality
+        form of :func:`vertex_sdp`), which ``"auto"`` selects.
     scaling : ClosedLoopScaling, optional
         Default: from the nominal ``A``.
     margin : float, optional
@@ -448,13 +454,16 @@ def guaranteed_h2_bound(
         if split**k > 4096:
             raise ValueError(f"split: {split}**{k} sub-boxes is too many (at most 4096)")
         return _piecewise(cl, split, method, margin, solver, eps, max_iters, rank)
+    discrete = _is_discrete(cl.dt)
     if method == "auto":
-        method = "pdlf" if 2**k <= MAX_SDP_VERTICES else "scaling"
+        method = "vertex" if discrete else "pdlf" if 2**k <= MAX_SDP_VERTICES else "scaling"
+    if discrete and method != "vertex":
+        raise ValueError(f"method: discrete-time loops support 'vertex' only, got {method!r}")
     if solver == "auto":
         solver = "SCS" if method == "scaling" and n > 16 else "CLARABEL"
     if scaling is None:
-        scaling = ClosedLoopScaling.from_matrix(cl.nominal.A)
-    As, Bs, Cs, hn, T = _whitened(cl, scaling)
+        scaling = ClosedLoopScaling.from_matrix(cl.nominal.A, discrete)
+    As, Bs, Cs, hn, T = _whitened(cl, scaling, discrete)
     if method == "pdlf":
         if (
             k
@@ -471,8 +480,10 @@ def guaranteed_h2_bound(
             rank = n if n <= _PDLF_IPM_STATES else _PDLF_RANK
         rank = check_positive_int(rank, "rank")
         prob, read = pdlf_sdp(As, Bs, Cs, margin, _gramian_subspace(As, Bs, rank))
+    elif method == "vertex":
+        prob, read = vertex_sdp(As, Bs, Cs, margin, discrete)
     else:
-        prob, read = {"vertex": vertex_sdp, "scaling": scaling_sdp}[method](As, Bs, Cs, margin)
+        prob, read = scaling_sdp(As, Bs, Cs, margin)
 
     t0 = time.perf_counter()
     status, val, Xw, infl = "error", None, None, np.inf
@@ -493,7 +504,7 @@ def guaranteed_h2_bound(
         if method == "pdlf":
             val, Xw, infl = _verify_pdlf(As, Bs, Cs, cert)
         else:
-            val, Xw, infl = _verify_common(As, Bs, Cs, cert["X"], method)
+            val, Xw, infl = _verify_common(As, Bs, Cs, cert["X"], method, discrete)
             if val is not None and cert.get("Z") is not None:
                 val = min(val, infl * float(np.trace(cert["Z"])))
         if val is not None:
