@@ -88,6 +88,7 @@ from dataclasses import dataclass
 import cvxpy as cp
 import numpy as np
 import scipy.linalg as sla
+from tqdm.auto import tqdm
 
 from .._validation import check_positive_int
 from ..uncertainty.uss import UncertainStateSpace
@@ -309,13 +310,15 @@ def _verify_pdlf(As, Bs, Cs, cert):
     return c * cubic_box_max(p, k), c * Xs, c
 
 
-def _piecewise(cl, split, method, margin, solver, eps, max_iters, rank) -> GuaranteedBound:
+def _piecewise(
+    cl, split, method, margin, solver, eps, max_iters, rank, progress
+) -> GuaranteedBound:
     """Certify the ``split^k`` sub-boxes of the box one by one (see ``split``)."""
     k, h = cl.n_params, 1.0 / split
     ticks = -1.0 + h * (2.0 * np.arange(split) + 1.0)  # centres of the parts of [-1, 1]
     centres = np.stack(np.meshgrid(*[ticks] * k, indexing="ij"), axis=-1).reshape(-1, k)
     pieces = []
-    for c in centres:
+    for c in tqdm(centres, desc="sub-box certificates", disable=not progress, unit="box"):
         sub = UncertainStateSpace(cl(c), [h * b for b in cl.basis])
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)
@@ -370,6 +373,7 @@ def guaranteed_h2_bound(
     max_iters: int = 5000,
     rank: int | None = None,
     split: int = 1,
+    progress: bool = False,
 ) -> GuaranteedBound:
     """Guaranteed H2 cost of an affine closed loop over the whole box ‖δ‖∞ ≤ 1.
 
@@ -417,6 +421,8 @@ def guaranteed_h2_bound(
         around its centre); the bound is the largest sub-box bound and holds on
         the whole box.  A piecewise certificate reaches boxes that no single one
         covers, at ``split^k`` times the cost.
+    progress : bool, optional
+        Show a progress bar over the sub-boxes (``split > 1``).
 
     Returns
     -------
@@ -453,7 +459,7 @@ def guaranteed_h2_bound(
     if split > 1 and k:
         if split**k > 4096:
             raise ValueError(f"split: {split}**{k} sub-boxes is too many (at most 4096)")
-        return _piecewise(cl, split, method, margin, solver, eps, max_iters, rank)
+        return _piecewise(cl, split, method, margin, solver, eps, max_iters, rank, progress)
     discrete = _is_discrete(cl.dt)
     if method == "auto":
         method = "vertex" if discrete else "pdlf" if 2**k <= MAX_SDP_VERTICES else "scaling"
