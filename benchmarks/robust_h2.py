@@ -6,8 +6,10 @@ Run ``python benchmarks/robust_h2.py`` (``--quick`` for a short run).  Steps:
 2. ``UncertainStateSpace.from_models`` with 3 parameters and with all of them;
 3. for each: the track-following problem, the nominal ``h2syn`` controller and
    the robust design; worst-case closed-loop H2 over the vertices, over 1,000
-   samples and over every identified plant, the guaranteed bound (k = 3 only: the
-   SDP over 2^k vertices), and times;
+   samples and over every identified plant, the guaranteed bound of the robust
+   design (k = 3 only: affine parameter-dependent Lyapunov certificate, rank-16
+   variation subspace, on 2^k sub-boxes of half width 1/2, ``--bound full``; or on
+   the centred half box only, ``--bound half``), and times;
 4. the effect of k: each controller is also evaluated on the other model's box.
 
 Prints one table with the ratios robust / nominal.  Not a test; no timing gates.
@@ -25,6 +27,7 @@ import numpy as np
 import ctrl_uncertain as cu
 from ctrl_uncertain.h2 import h2_norm
 from ctrl_uncertain.robust import (
+    guaranteed_h2_bound,
     robust_h2_analysis,
     robust_h2syn,
     track_following_problem,
@@ -70,7 +73,13 @@ def _ratio(a: float, b: float) -> str:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer iterations and samples")
-    ap.add_argument("--no-bound", action="store_true", help="skip the guaranteed-bound SDP")
+    ap.add_argument(
+        "--bound",
+        choices=("full", "half", "none"),
+        default="full",
+        help="guaranteed bound of the robust k=3 design: whole box (2^k sub-box SDPs, "
+        "~25 min), centred half box (one SDP, ~4 min) or none",
+    )
     args = ap.parse_args(argv)
     n_an = 200 if args.quick else 1000
     iters = 15 if args.quick else 30
@@ -96,17 +105,31 @@ def main(argv=None) -> None:
             max_iter=iters,
             n_samples=100,
             analysis_samples=n_an,
-            bound=(kk <= 6 and not args.no_bound),
+            bound=False,
         )
         t_all = time.perf_counter() - t
         designs[label] = (P, res)
+        gb = None
+        if kk <= 6 and args.bound != "none":
+            cl = res.analysis.closed_loop
+            if args.bound == "half":
+                cl = cu.UncertainStateSpace(cl.nominal, [0.5 * b for b in cl.basis])
+            gb = guaranteed_h2_bound(
+                cl, method="pdlf", rank=16, split=2 if args.bound == "full" else 1, progress=True
+            )
+            where = "whole box" if args.bound == "full" else "centred half box |δ| <= 1/2"
+            print(
+                f"{label}: guaranteed bound of the robust design on the {where}: "
+                f"{_fmt(gb.bound)} (certified {gb.certified}, {gb.solve_time:.0f} s)"
+            )
         for name, K, an in (
             ("nominal h2syn", res.K_nominal, res.analysis_nominal),
             ("robust", res.K, res.analysis),
         ):
             ph = _plant_h2(models, K)
-            b = an.bound.bound if an.bound is not None and an.bound.certified else np.nan
-            bt = an.times.get("sdp", np.nan) if an.bound is not None else np.nan
+            full = name == "robust" and gb is not None and args.bound == "full"
+            b = gb.bound if full and gb.certified else np.nan
+            bt = gb.solve_time if full else np.nan
             rows.append(
                 {
                     "model": f"{label} ({kk} params)",

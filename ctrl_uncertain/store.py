@@ -45,12 +45,9 @@ plant ranges of their chunk, which they read themselves.
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
 import shutil
 import tempfile
-import zipfile
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from os import PathLike
@@ -58,8 +55,16 @@ from pathlib import Path
 
 import numpy as np
 
+from ._store_files import (
+    STORE_TAG,
+    check_chunk_size,
+    concatenate,
+    measurement_from_text,
+    npz_header,
+    replace_folder,
+    write_chunks,
+)
 from .frf import FRFBatch
-from .frf_io import FORMAT_TAG as _BATCH_TAG
 from .frf_io import atomic_write
 from .measurement import Measurement
 
@@ -67,7 +72,6 @@ __all__ = ["FRFStore", "StoreSlice", "MANIFEST_NAME"]
 
 #: File name of the manifest of a chunked store.
 MANIFEST_NAME = "frfstore.json"
-_STORE_TAG = "ctrl_uncertain.FRFStore/1"
 _READABLE = (".npz", ".mat", ".csv", ".uff", ".unv")
 
 
@@ -119,7 +123,7 @@ class StoreSlice:
             store was opened.
         """
         batches = [_read(Path(path))[first:stop] for path, first, stop in self.pieces]
-        batch = _concatenate(batches)
+        batch = concatenate(batches)
         if batch.plants != self.plants:
             raise ValueError(
                 f"store: files changed on disk; expected plants {list(self.plants[:3])}..., "
@@ -133,40 +137,10 @@ def _read(path: Path) -> FRFBatch:
     return FRFBatch.load(path)
 
 
-def _concatenate(batches: list[FRFBatch]) -> FRFBatch:
-    return batches[0] if len(batches) == 1 else FRFBatch.concat(batches)
-
-
-def _measurement(text) -> Measurement | None:
-    """Measurement settings from their JSON text (None or empty: none)."""
-    text = "" if text is None else str(text)
-    return Measurement.from_json(text) if text else None
-
-
-def _npz_header(path: Path) -> tuple:
-    """Grid and names of an FRFBatch ``.npz`` file without reading its FRFs."""
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            missing = [k for k in ("omega", "frf", "inputs", "outputs", "plants") if k not in data]
-            if missing:
-                raise ValueError(f"{path.name}: not an FRFBatch npz file: missing {missing}")
-            tag = str(data["format"]) if "format" in data else _BATCH_TAG
-            if tag != _BATCH_TAG:
-                raise ValueError(f"{path.name}: unexpected format tag {tag!r}")
-            names = [tuple(str(v) for v in np.atleast_1d(data[k])) for k in _NAME_KEYS]
-            measurement = _measurement(data["measurement"] if "measurement" in data else None)
-            return (np.ravel(data["omega"]).astype(float), *names, measurement)
-    except (zipfile.BadZipFile, OSError, EOFError) as exc:
-        raise ValueError(f"{path.name}: corrupt or unreadable npz file ({exc})") from exc
-
-
-_NAME_KEYS = ("inputs", "outputs", "plants")
-
-
 def _header(path: Path) -> tuple:
     """``(omega, inputs, outputs, plants, measurement)`` of one file."""
     if path.suffix.lower() == ".npz":
-        return _npz_header(path)
+        return npz_header(path)
     batch = _read(path)
     return np.asarray(batch.omega), batch.inputs, batch.outputs, batch.plants, batch.measurement
 
@@ -219,14 +193,14 @@ class FRFStore:
             doc = json.loads(manifest.read_text())
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise ValueError(f"{manifest}: corrupt manifest ({exc})") from exc
-        if not isinstance(doc, dict) or doc.get("format") != _STORE_TAG:
+        if not isinstance(doc, dict) or doc.get("format") != STORE_TAG:
             raise ValueError(f"{manifest}: not an FRFStore manifest (format tag missing)")
         try:
             self._omega = np.asarray(doc["omega"], dtype=float)
             self._inputs = tuple(doc["inputs"])
             self._outputs = tuple(doc["outputs"])
             self._plants = tuple(doc["plants"])
-            self._measurement = _measurement(doc.get("measurement"))
+            self._measurement = measurement_from_text(doc.get("measurement"))
             self._parts = tuple(
                 _Part(str(self._path / c["file"]), int(c["start"]), int(c["stop"]))
                 for c in doc["chunks"]
@@ -465,7 +439,7 @@ class FRFStore:
         """
         if chunk_size is None:
             return list(self.chunk_bounds)
-        size = _check_chunk_size(chunk_size)
+        size = check_chunk_size(chunk_size)
         return [(s, min(s + size, self.n_plants)) for s in range(0, self.n_plants, size)]
 
     def chunks(self, chunk_size: int | None = None) -> Iterator[FRFBatch]:
@@ -501,7 +475,7 @@ class FRFStore:
                 j += 1
             batches.append(self.load_range(idx[k], idx[j] + 1))
             k = j + 1
-        return _concatenate(batches)
+        return concatenate(batches)
 
     def to_batch(self) -> FRFBatch:
         """Read every plant into one in-memory batch.
@@ -554,7 +528,7 @@ class FRFStore:
             exists and ``overwrite`` is False. Nothing is left at ``path`` then.
         """
         dest = Path(path)
-        size = None if chunk_size is None else _check_chunk_size(chunk_size)
+        size = None if chunk_size is None else check_chunk_size(chunk_size)
         if not dest.parent.is_dir():
             raise ValueError(f"path: parent folder {str(dest.parent)!r} does not exist")
         if dest.exists() and not dest.is_dir():
@@ -565,94 +539,11 @@ class FRFStore:
             batches = [batches]
         tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent))
         try:
-            meta = _write_chunks(batches, tmp, size)
+            meta = write_chunks(batches, tmp, size)
             with atomic_write(tmp / MANIFEST_NAME, "w") as (handle, _):
                 json.dump(meta, handle)
-            _replace_folder(tmp, dest)
+            replace_folder(tmp, dest)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
         return cls(dest)
-
-
-def _check_chunk_size(chunk_size) -> int:
-    if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)):
-        raise ValueError(f"chunk_size: expected a positive integer, got {chunk_size!r}")
-    if chunk_size < 1:
-        raise ValueError(f"chunk_size: expected a positive integer, got {chunk_size}")
-    return int(chunk_size)
-
-
-def _write_chunks(batches: Iterable[FRFBatch], folder: Path, size: int | None) -> dict:
-    """Re-cut ``batches`` into chunk files in ``folder``; return the manifest."""
-    ref, plants, seen, chunks = None, [], set(), []
-    pending: list[FRFBatch] = []
-
-    def flush(parts: list[FRFBatch]) -> None:
-        batch = _concatenate(parts)
-        name = f"chunk-{len(chunks):06d}.npz"
-        batch.save(folder / name)
-        start = sum(c["stop"] - c["start"] for c in chunks)
-        chunks.append({"file": name, "start": start, "stop": start + batch.n_plants})
-
-    for k, batch in enumerate(batches):
-        if not isinstance(batch, FRFBatch):
-            raise ValueError(f"batches[{k}]: expected an FRFBatch, got {type(batch).__name__}")
-        if ref is None:
-            ref = batch
-        elif not np.array_equal(batch.omega, ref.omega):
-            raise ValueError(f"batches[{k}]: frequency grid differs from batches[0]")
-        elif (batch.inputs, batch.outputs) != (ref.inputs, ref.outputs):
-            raise ValueError(f"batches[{k}]: channel names differ from batches[0]")
-        elif batch.measurement != ref.measurement:
-            raise ValueError(f"batches[{k}]: measurement settings differ from batches[0]")
-        for name in batch.plants:
-            if name in seen:
-                raise ValueError(f"batches[{k}]: plant name {name!r} repeated")
-            seen.add(name)
-        plants.extend(batch.plants)
-        if size is None:
-            flush([batch])
-            continue
-        pending.append(batch)
-        held = sum(b.n_plants for b in pending)
-        while held >= size:
-            whole = _concatenate(pending)
-            flush([whole[:size]])
-            pending = [whole[size:]] if held > size else []
-            held -= size
-    if pending:
-        flush(pending)
-    if ref is None:
-        raise ValueError("batches: no plant given")
-    return {
-        "format": _STORE_TAG,
-        "omega": [float(w) for w in ref.omega],
-        "inputs": list(ref.inputs),
-        "outputs": list(ref.outputs),
-        "plants": plants,
-        "measurement": None if ref.measurement is None else ref.measurement.to_json(),
-        "chunk_size": size if size is not None else max(c["stop"] - c["start"] for c in chunks),
-        "chunks": chunks,
-    }
-
-
-def _replace_folder(tmp: Path, dest: Path) -> None:
-    """Move the finished folder ``tmp`` onto ``dest`` (replacing an old store)."""
-    if not dest.exists():
-        os.replace(tmp, dest)
-        return
-    if dest.is_dir() and not any(dest.iterdir()):
-        dest.rmdir()
-        os.replace(tmp, dest)
-        return
-    old = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".old", dir=dest.parent))
-    old.rmdir()
-    os.replace(dest, old)
-    try:
-        os.replace(tmp, dest)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.replace(old, dest)
-        raise
-    shutil.rmtree(old, ignore_errors=True)

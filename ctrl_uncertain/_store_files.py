@@ -1,0 +1,139 @@
+"""File-level helpers of :mod:`ctrl_uncertain.store`: headers without FRF data, chunk writing.
+
+Kept apart from :class:`~ctrl_uncertain.store.FRFStore` so that the store module
+holds the lazy reader only.  Writes go to a temporary folder that replaces the
+destination in one rename (:func:`replace_folder`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import tempfile
+import zipfile
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+from .frf import FRFBatch
+from .frf_io import FORMAT_TAG as _BATCH_TAG
+from .measurement import Measurement
+
+STORE_TAG = "ctrl_uncertain.FRFStore/1"
+
+
+_NAME_KEYS = ("inputs", "outputs", "plants")
+
+
+def concatenate(batches: list[FRFBatch]) -> FRFBatch:
+    return batches[0] if len(batches) == 1 else FRFBatch.concat(batches)
+
+
+def measurement_from_text(text) -> Measurement | None:
+    """Measurement settings from their JSON text (None or empty: none)."""
+    text = "" if text is None else str(text)
+    return Measurement.from_json(text) if text else None
+
+
+def npz_header(path: Path) -> tuple:
+    """Grid and names of an FRFBatch ``.npz`` file without reading its FRFs."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            missing = [k for k in ("omega", "frf", "inputs", "outputs", "plants") if k not in data]
+            if missing:
+                raise ValueError(f"{path.name}: not an FRFBatch npz file: missing {missing}")
+            tag = str(data["format"]) if "format" in data else _BATCH_TAG
+            if tag != _BATCH_TAG:
+                raise ValueError(f"{path.name}: unexpected format tag {tag!r}")
+            names = [tuple(str(v) for v in np.atleast_1d(data[k])) for k in _NAME_KEYS]
+            measurement = measurement_from_text(
+                data["measurement"] if "measurement" in data else None
+            )
+            return (np.ravel(data["omega"]).astype(float), *names, measurement)
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        raise ValueError(f"{path.name}: corrupt or unreadable npz file ({exc})") from exc
+
+
+def check_chunk_size(chunk_size) -> int:
+    if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)):
+        raise ValueError(f"chunk_size: expected a positive integer, got {chunk_size!r}")
+    if chunk_size < 1:
+        raise ValueError(f"chunk_size: expected a positive integer, got {chunk_size}")
+    return int(chunk_size)
+
+
+def write_chunks(batches: Iterable[FRFBatch], folder: Path, size: int | None) -> dict:
+    """Re-cut ``batches`` into chunk files in ``folder``; return the manifest."""
+    ref, plants, seen, chunks = None, [], set(), []
+    pending: list[FRFBatch] = []
+
+    def flush(parts: list[FRFBatch]) -> None:
+        batch = concatenate(parts)
+        name = f"chunk-{len(chunks):06d}.npz"
+        batch.save(folder / name)
+        start = sum(c["stop"] - c["start"] for c in chunks)
+        chunks.append({"file": name, "start": start, "stop": start + batch.n_plants})
+
+    for k, batch in enumerate(batches):
+        if not isinstance(batch, FRFBatch):
+            raise ValueError(f"batches[{k}]: expected an FRFBatch, got {type(batch).__name__}")
+        if ref is None:
+            ref = batch
+        elif not np.array_equal(batch.omega, ref.omega):
+            raise ValueError(f"batches[{k}]: frequency grid differs from batches[0]")
+        elif (batch.inputs, batch.outputs) != (ref.inputs, ref.outputs):
+            raise ValueError(f"batches[{k}]: channel names differ from batches[0]")
+        elif batch.measurement != ref.measurement:
+            raise ValueError(f"batches[{k}]: measurement settings differ from batches[0]")
+        for name in batch.plants:
+            if name in seen:
+                raise ValueError(f"batches[{k}]: plant name {name!r} repeated")
+            seen.add(name)
+        plants.extend(batch.plants)
+        if size is None:
+            flush([batch])
+            continue
+        pending.append(batch)
+        held = sum(b.n_plants for b in pending)
+        while held >= size:
+            whole = concatenate(pending)
+            flush([whole[:size]])
+            pending = [whole[size:]] if held > size else []
+            held -= size
+    if pending:
+        flush(pending)
+    if ref is None:
+        raise ValueError("batches: no plant given")
+    return {
+        "format": STORE_TAG,
+        "omega": [float(w) for w in ref.omega],
+        "inputs": list(ref.inputs),
+        "outputs": list(ref.outputs),
+        "plants": plants,
+        "measurement": None if ref.measurement is None else ref.measurement.to_json(),
+        "chunk_size": size if size is not None else max(c["stop"] - c["start"] for c in chunks),
+        "chunks": chunks,
+    }
+
+
+def replace_folder(tmp: Path, dest: Path) -> None:
+    """Move the finished folder ``tmp`` onto ``dest`` (replacing an old store)."""
+    if not dest.exists():
+        os.replace(tmp, dest)
+        return
+    if dest.is_dir() and not any(dest.iterdir()):
+        dest.rmdir()
+        os.replace(tmp, dest)
+        return
+    old = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".old", dir=dest.parent))
+    old.rmdir()
+    os.replace(dest, old)
+    try:
+        os.replace(tmp, dest)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.replace(old, dest)
+        raise
+    shutil.rmtree(old, ignore_errors=True)
