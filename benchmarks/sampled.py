@@ -148,10 +148,13 @@ def _fits(batch, truth, modes, labels, fit_delay):
         batch.plants,
         measurement=meas,
     )
+    # the same data without the measurement (dual_stage_hdd(sampled=True) attaches it):
+    # otherwise fit_plant would model the hold and the "ignore" rows would not ignore it
+    plain = cu.FRFBatch(batch.omega, batch.frf, batch.inputs, batch.outputs, batch.plants)
     variants = {
         "zoh-aware": (with_meas, {}),
-        "ignore-hold": (batch, {"delay": True if fit_delay else truth.delay}),
-        "ignore-hold circle": (batch, {"delay": truth.delay, "polish": False}),
+        "ignore-hold": (plain, {"delay": True if fit_delay else truth.delay}),
+        "ignore-hold circle": (plain, {"delay": truth.delay, "polish": False}),
     }
     out = {}
     for label in labels:
