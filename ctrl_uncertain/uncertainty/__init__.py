@@ -4,8 +4,9 @@ Re-exports the public names of :mod:`.characterize` (scalar and vectorial
 characterisation, the §V.C methodology: eqs. 32–38, 44–46), :mod:`.reduction`
 (SVD dimensionality reduction, eqs. 39–43), :mod:`.uss` (``UncertainStateSpace``),
 :mod:`.lft` (exact LFT), :mod:`.sampling` (batched frequency responses of
-sampled realisations) and :mod:`.discretize` (exact and affine ZOH discretisation
-with a computation delay, issue 9); :mod:`.io` is used through ``UncertainStateSpace.save``,
+sampled realisations), :mod:`.discretize` (exact and affine ZOH discretisation
+with a computation delay, issue 9) and :mod:`.discretize_error` (the affine model's
+error); :mod:`.io` is used through ``UncertainStateSpace.save``,
 ``load`` and ``to_mat``.
 
 Note: the functions ``characterize`` and ``lft`` share their names with the
@@ -24,13 +25,8 @@ from .characterize import (
     scalar_characterization,
     vectorial_characterization,
 )
-from .discretize import (
-    DiscretizationError,
-    c2d_delay,
-    c2d_exact,
-    c2d_uncertain,
-    discretization_error,
-)
+from .discretize import c2d_delay, c2d_exact, c2d_uncertain
+from .discretize_error import DiscretizationError, discretization_error
 from .lft import factor_basis, lft, uss_to_lft
 from .reduction import DimensionReduction, reduce_dimension
 from .sampling import batch_frequency_response
