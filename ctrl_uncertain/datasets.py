@@ -203,6 +203,9 @@ class BatchTruth:
         Sample time of the sampled-data measurement, None if continuous.
     delay : float
         Pure delay in seconds applied on top of the hold (0 if continuous).
+    hold_divisions : int, optional
+        DAC updates per sample N of the multirate hold (eq. M2 of
+        :mod:`ctrl_uncertain.measurement`: ZOH at ``sample_time / N``); default 1.
     """
 
     plants: tuple[TruePlant, ...]
@@ -212,6 +215,7 @@ class BatchTruth:
     seed: int
     sample_time: float | None = None
     delay: float = 0.0
+    hold_divisions: int = 1
 
     def frequency_response(self, omega) -> np.ndarray:
         """Noise-free data as measured (with hold and delay when sampled).
@@ -230,7 +234,10 @@ class BatchTruth:
         if self.sample_time is None:
             return np.stack([p.frequency_response(omega) for p in self.plants])
         return np.stack(
-            [_sampled_response(p, omega, self.sample_time, self.delay) for p in self.plants]
+            [
+                _sampled_response(p, omega, self.sample_time / self.hold_divisions, self.delay)
+                for p in self.plants
+            ]
         )
 
     def parameters(self, name: str, attr: str = "wn", channel: tuple[int, int] = (0, 0)):
@@ -258,7 +265,7 @@ class BatchTruth:
 
 
 def _sampled_response(plant: TruePlant, omega, ts: float, delay: float) -> np.ndarray:
-    """ZOH-equivalent response of the full continuous plant, times a delay."""
+    """ZOH-equivalent response at hold time ``ts`` of the full plant, times a delay (eq. M2)."""
     sys = plant.statespace(listed_only=False)
     n = sys.nstates
     # exact ZOH: expm([[A, B], [0, 0]] Ts) = [[Ad, Bd], [0, I]]
@@ -292,6 +299,7 @@ def dual_stage_hdd(
     scatter: float = 0.1,
     sample_time: float = np.pi / 1.26e5,
     delay: float | None = None,
+    hold_divisions: int = 1,
 ) -> tuple[FRFBatch, BatchTruth]:
     """A synthetic batch of dual-stage HDD frequency responses with known truth.
 
@@ -304,7 +312,8 @@ def dual_stage_hdd(
     seed : int, optional
         Seed of every random draw (variation and noise).
     sampled : bool, optional
-        Measure through a sampled-data loop (ZOH at ``sample_time`` plus ``delay``).
+        Measure through a sampled-data loop (ZOH at ``sample_time / hold_divisions``
+        plus ``delay``, eqs. M1, M2 of :mod:`ctrl_uncertain.measurement`).
     omega : array_like, optional
         Frequency grid in rad/s; overrides ``n_freq`` and ``f_range``.
     n_freq : int, optional
@@ -323,12 +332,17 @@ def dual_stage_hdd(
         Sample time in s for ``sampled=True`` (default: Nyquist 1.26e5 rad/s).
     delay : float, optional
         Computation delay in s for ``sampled=True`` (default half a sample).
+    hold_divisions : int, optional
+        DAC updates per sample N ≥ 1 for ``sampled=True``: a multirate hold, the
+        data are the exact ZOH discretisation at ``sample_time / N`` of the full
+        plant, times the delay (eq. M2 of :mod:`ctrl_uncertain.measurement`),
+        still only below the Nyquist frequency ``π / sample_time``. Default 1.
 
     Returns
     -------
     batch : FRFBatch
         Outputs ``("y",)``, inputs ``("vcm", "pzt")``; with ``sampled=True`` its
-        ``measurement`` holds the sample time and the delay.
+        ``measurement`` holds the sample time, the hold divisions and the delay.
     truth : BatchTruth
         Every mode of every plant, the feedthrough, and the measurement settings;
         ``truth.frequency_response(batch.omega)`` is the noise-free data.
@@ -359,6 +373,7 @@ def dual_stage_hdd(
                 f"frequency {np.pi / sample_time:g} rad/s"
             )
         delay = 0.5 * sample_time if delay is None else float(delay)
+    hold_divisions = check_positive_int(hold_divisions, "hold_divisions")
 
     rng = np.random.default_rng(seed)
     inputs, outputs = ("vcm", "pzt"), ("y",)
@@ -387,6 +402,7 @@ def dual_stage_hdd(
         seed,
         sample_time if sampled else None,
         float(delay) if sampled else 0.0,
+        hold_divisions if sampled else 1,
     )
     clean = truth.frequency_response(omega)
     if noise > 0:
@@ -394,7 +410,11 @@ def dual_stage_hdd(
         data = clean * (1.0 + noise * e)
     else:
         data = clean
-    measurement = Measurement(sample_time=sample_time, delay=delay) if sampled else None
+    measurement = (
+        Measurement(sample_time=sample_time, hold_divisions=hold_divisions, delay=delay)
+        if sampled
+        else None
+    )
     batch = FRFBatch(
         omega,
         data,

@@ -12,6 +12,21 @@ continuous plant ``G(s) = C (sI − A)⁻¹ B + D`` is
 with ``A_d = e^{AT}``, ``B_d = ∫₀ᵀ e^{At} dt B`` (the exact ZOH discretisation;
 D is unchanged). A continuous measurement (no sampling) is
 ``Measurement()``, for which ``F(jω) = G(jω) e^{−jωτ}``.
+
+A multirate hold (``hold_divisions=N``): the DAC updates N times per sample, so
+the plant input is held for ``h = T/N`` (a zero-order hold at the fast rate)
+while the output is sampled at T. In the steady state of a tone generated at the
+fast rate the fast-rate loop is LTI at rate h, and keeping every N-th output
+sample does not change the tone's complex amplitude (``e^{jωmh}`` decimated is
+``e^{jωkT}``), so
+
+    F(jω) = G_h(e^{jωh}) e^{−jωτ},   G_h(z) = C (zI − A_h)⁻¹ B_h + D,       (M2)
+
+with ``A_h = e^{Ah}``, ``B_h = ∫₀ʰ e^{At} dt B``. It is valid below the output
+Nyquist frequency π/T (:attr:`Measurement.nyquist`; data above it are aliased);
+N = 1 is eq. M1. Everything that models the hold (the ZOH discretisation, the
+z-domain basis of the polish) uses h = :attr:`Measurement.hold_time`; the valid
+band uses T.
 """
 
 from __future__ import annotations
@@ -29,7 +44,7 @@ _HOLDS = ("zoh",)
 
 @dataclass(frozen=True)
 class Measurement:
-    """Sampled-data measurement settings of an FRF (eq. M1 of this module).
+    """Sampled-data measurement settings of an FRF (eqs. M1, M2 of this module).
 
     Parameters
     ----------
@@ -37,20 +52,23 @@ class Measurement:
         Sample time T in s of the loop that measured the FRF; None (default) for
         a continuous-time measurement.
     hold : {"zoh"}, optional
-        Digital-to-analogue hold. ``"zoh"`` (zero-order hold) is the only one
-        supported yet; a multirate hold (the DAC updating ``hold_divisions``
-        times per sample) is not implemented.
+        Digital-to-analogue hold: ``"zoh"`` (zero-order hold), the only one; a
+        multirate hold is a ZOH of ``sample_time / hold_divisions``.
     hold_divisions : int, optional
-        Number of DAC updates per sample; must be 1 (plain ZOH) for now.
+        Number N ≥ 1 of DAC updates per sample (default 1, a plain ZOH, eq. M1):
+        the input is held for ``h = sample_time / N`` and the data are
+        ``F = G_h(e^{jωh}) e^{−jωτ}`` (eq. M2). A single-rate controller at T
+        that holds each value for N fast steps is a ZOH at T, so a design at the
+        sample rate (:mod:`ctrl_uncertain.uncertainty.discretize`) is unchanged.
     delay : float, optional
         Pure (computation / transport) delay τ in s applied on top of the hold:
-        the data are ``F = G_d(e^{jωT}) e^{−jωτ}``. Default 0.
+        the data are ``F = G_h(e^{jωh}) e^{−jωτ}``. Default 0.
 
     Raises
     ------
     ValueError
         If ``sample_time`` is not positive and finite, ``hold`` is not ``"zoh"``,
-        ``hold_divisions`` is not 1, or ``delay`` is not finite and
+        ``hold_divisions`` is not an integer ≥ 1, or ``delay`` is not finite and
         non-negative (the message names the argument).
 
     Examples
@@ -59,6 +77,9 @@ class Measurement:
     >>> m = Measurement(sample_time=np.pi / 1.26e5, delay=np.pi / 2.52e5)
     >>> m.sampled, round(m.nyquist, 3)
     (True, 126000.0)
+    >>> fast = Measurement(sample_time=4e-5, hold_divisions=4)
+    >>> fast.hold_time
+    1e-05
     >>> Measurement.from_json(m.to_json()) == m
     True
     """
@@ -78,13 +99,13 @@ class Measurement:
             object.__setattr__(self, "sample_time", float(ts))
         if self.hold not in _HOLDS:
             raise ValueError(
-                f"hold: only 'zoh' is supported yet (a multirate hold is not implemented), "
-                f"got {self.hold!r}"
+                f"hold: only 'zoh' is supported (a multirate hold is 'zoh' with "
+                f"hold_divisions > 1), got {self.hold!r}"
             )
         n = self.hold_divisions
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n != 1:
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise ValueError(
-                f"hold_divisions: only 1 (a plain zero-order hold) is supported yet; got {n!r}"
+                f"hold_divisions: expected an integer >= 1 (DAC updates per sample), got {n!r}"
             )
         object.__setattr__(self, "hold_divisions", int(n))
         d = self.delay
@@ -100,8 +121,16 @@ class Measurement:
         return self.sample_time is not None
 
     @property
+    def hold_time(self) -> float | None:
+        """Hold time h = T/N in s of the DAC (eq. M2); None for a continuous measurement."""
+        return None if self.sample_time is None else self.sample_time / self.hold_divisions
+
+    @property
     def nyquist(self) -> float:
-        """Nyquist frequency π/T in rad/s (``inf`` for a continuous measurement)."""
+        """Nyquist frequency π/T in rad/s of the output sampling (``inf`` if continuous).
+
+        Also with a multirate hold (eq. M2) the data are valid only below π/T.
+        """
         return math.inf if self.sample_time is None else math.pi / self.sample_time
 
     def to_dict(self) -> dict:
@@ -177,7 +206,7 @@ class Measurement:
 
 
 def zoh_response(sys, omega, measurement: Measurement) -> np.ndarray:
-    """Response of a continuous model as measured (eq. M1 of this module).
+    """Response of a continuous model as measured (eqs. M1, M2 of this module).
 
     Parameters
     ----------
@@ -192,7 +221,8 @@ def zoh_response(sys, omega, measurement: Measurement) -> np.ndarray:
     Returns
     -------
     ndarray, shape (ny, nu, L)
-        ``G_d(e^{jωT}) e^{−jωτ}`` with the exact ZOH discretisation ``G_d``.
+        ``G_h(e^{jωh}) e^{−jωτ}`` with the exact ZOH discretisation ``G_h`` at the
+        hold time ``h = measurement.hold_time`` (``T/N``; ``T`` for a plain ZOH).
 
     Raises
     ------
@@ -216,7 +246,7 @@ def zoh_response(sys, omega, measurement: Measurement) -> np.ndarray:
         x = 1j * omega
         ad, bd = a, b
     else:
-        ts = measurement.sample_time
+        ts = measurement.hold_time
         block = np.zeros((n + nu, n + nu))
         block[:n, :n], block[:n, n:] = a, b
         phi = scipy.linalg.expm(block * ts)

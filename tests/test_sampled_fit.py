@@ -91,6 +91,28 @@ def test_polish_with_sample_time_recovers_continuous_modes_exactly():
     assert cont.cost > 1e6 * max(res.cost, 1e-30)
 
 
+def test_polish_multirate_hold_recovers_modes_exactly():
+    """Eq. M2: data through a ZOH at Ts/4 (output at Ts); the basis at h = Ts/4 recovers
+    the continuous modes, the plain-ZOH basis (N = 1) on the same data does not."""
+    omega, _, modes = _small_sampled()
+    sys = sum(
+        (control.tf([r], [1.0, 2 * z * w, w**2]) for w, z, r in modes),
+        control.tf([0.05], [1.0]),
+    )
+    frf = zoh_response(control.ss(sys), omega, Measurement(TS, hold_divisions=4))
+    res = polish_plant(omega, frf, _groups(modes), sample_time=TS, hold_divisions=4)
+    for k, (w, z, r) in enumerate(modes):
+        if w:
+            assert abs(res.wn[k] / w - 1) < 1e-10 and abs(res.zeta[k] / z - 1) < 1e-8
+        assert abs(res.coefficients[k][(0, 0)] / r - 1) < 1e-8
+    wrong = polish_plant(omega, frf, _groups(modes), sample_time=TS)
+    assert abs(wrong.zeta[2] / modes[2][1] - 1) > 1e-3
+    assert wrong.cost > 1e6 * max(res.cost, 1e-30)
+    for bad in (0, 2.5, True):
+        with pytest.raises(ValueError, match="hold_divisions"):
+            polish_plant(omega, frf, _groups(modes), sample_time=TS, hold_divisions=bad)
+
+
 def test_polish_sample_time_validation():
     omega, frf, modes = _small_sampled()
     with pytest.raises(ValueError, match="sample_time"):
@@ -192,6 +214,33 @@ def test_sampled_accuracy_matches_unsampled(noisy_fits):
     ignore = noisy_fits["ignore"]
     for key in ("wn", "zeta", "b0"):
         assert ignore[key] > 10 * zoh[key], (key, ignore[key], zoh[key])
+
+
+def test_multirate_hold_identification(modes):
+    """dual_stage_hdd(sampled=True, hold_divisions=4): the fit with the right measurement
+    (eq. M2) is as accurate as the plain-ZOH sampled fit (within 2x); treating the same
+    data as a plain ZOH at Ts (wrong measurement) is far off. One plant, L = 300."""
+    kw = dict(n_plants=1, noise=0.005, seed=5, sampled=True, n_freq=300)
+    plain, truth1 = cu.datasets.dual_stage_hdd(**kw)
+    multi, truth4 = cu.datasets.dual_stage_hdd(hold_divisions=4, **kw)
+    assert multi.measurement.hold_divisions == 4
+    wrong = cu.FRFBatch(
+        multi.omega,
+        multi.frf,
+        multi.inputs,
+        multi.outputs,
+        multi.plants,
+        measurement=Measurement(truth4.sample_time, delay=truth4.delay),
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref = _summary(_errors([fit_plant(plain, 0, modes)[0]], truth1))
+        right = _summary(_errors([fit_plant(multi, 0, modes)[0]], truth4))
+        bad = _summary(_errors([fit_plant(wrong, 0, modes)[0]], truth4))
+    for key in ("wn", "zeta", "b0", "b0_weak"):
+        assert right[key] <= 2.0 * max(ref[key], 1e-5), (key, right[key], ref[key])
+    for key in ("wn", "zeta", "b0"):
+        assert bad[key] > 100 * right[key], (key, bad[key], right[key])
 
 
 @pytest.fixture(scope="module")

@@ -61,20 +61,33 @@ def nuisance_groups(omega, checked, nominal: dict[tuple, NominalFit]) -> list[Mo
 
 
 def aliased_nuisance_groups(
-    omega, checked, nominal: dict[tuple, NominalFit], sample_time: float
+    omega,
+    checked,
+    nominal: dict[tuple, NominalFit],
+    hold_time: float,
+    above_band: bool = False,
 ) -> list[ModeGroup]:
-    """Nuisance starts for sampled data: the unmatched nominal poles below Nyquist.
+    """Nuisance starts for sampled data: the unmatched nominal poles below π/h.
 
-    In the z-domain every continuous mode, also one above the band or above the
-    Nyquist frequency π/T, is one pole pair ``e^{λT}``, the same as that of a
-    continuous pole inside (0, π/T) (an aliased mode: same σ, ``ωd' = 2π/T − ωd``,
+    ``h`` is the hold time (the sample time T for a plain ZOH, T/N for a
+    multirate hold, eq. M2 of :mod:`ctrl_uncertain.measurement`): the z-domain
+    model lives at rate h. There every continuous mode, also one above the band or
+    above π/h, is one pole pair ``e^{λh}``, the same as that of a
+    continuous pole inside (0, π/h) (an aliased mode: same σ, ``ωd' = 2π/h − ωd``,
     usually broad), which the nominal fit finds there. So, unlike
     :func:`nuisance_groups`, unmatched poles inside a listed mode's band are kept
-    (the band's own mode is the pole closest to its centre), poles above Nyquist
+    (the band's own mode is the pole closest to its centre), poles above π/h
     are dropped (artefacts of a continuous fit), and no default pairs above the
     band are added: surplus free poles only fit noise (notes/findings.md).
+
+    ``above_band`` (a multirate hold, ``h = T/N`` with N > 1): the data end near
+    π/T, well below π/h, so modes in between are not aliased into the band but lie
+    above it, as for continuous data; then, as in :func:`nuisance_groups`, default
+    pairs at 1.3 and 2 times the top frequency (those below π/h) fill up to two
+    nuisance pairs per channel. On ``dual_stage_hdd(sampled=True,
+    hold_divisions=4)`` this brings ζ from 8x to 1x the unsampled error.
     """
-    nyquist = np.pi / sample_time
+    nyquist = np.pi / hold_time
     groups = []
     for c, fit in nominal.items():
         bands = [spec.band for spec, chans in checked if c in chans and spec.kind == "resonant"]
@@ -86,6 +99,12 @@ def aliased_nuisance_groups(
             for k in range(wn.size)
             if k not in matched and lowest < wn[k] < nyquist and zeta[k] < 1.0
         ]
-        for k in sorted(keep, key=lambda k: wn[k])[:MAX_NUISANCE]:
-            groups.append(ModeGroup((c,), float(wn[k]), float(max(zeta[k], 1e-4)), "nuisance"))
+        chosen = [(wn[k], zeta[k]) for k in sorted(keep, key=lambda k: wn[k])[:MAX_NUISANCE]]
+        for factor in (1.3, 2.0) if above_band else ():
+            if len(chosen) >= 2:
+                break
+            if factor * omega[-1] < nyquist:
+                chosen.append((factor * omega[-1], 0.05))
+        for w, z in chosen:
+            groups.append(ModeGroup((c,), float(w), float(max(z, 1e-4)), "nuisance"))
     return groups

@@ -12,6 +12,8 @@ with the hold and delay divided out approximately (the ZOH's own response
 below the Nyquist frequency; the joint polish then fits the exact ZOH image of
 the continuous modal sum (eqs. Z1–Z4 of :mod:`~ctrl_uncertain.modal.polish`),
 so the identified ωn, ζ and modal constants are those of the continuous plant.
+With a multirate hold (``hold_divisions=N``, eq. M2) every hold model uses the
+hold time ``h = T/N`` (``Measurement.hold_time``); the data stay below π/T.
 """
 
 from __future__ import annotations
@@ -210,18 +212,18 @@ def _circle_modes(batch, p, checked, nominal, fuse) -> list[Mode]:
     return modes
 
 
-def _feedthrough(omega, frf, modes, channels, sample_time=None) -> np.ndarray:
+def _feedthrough(omega, frf, modes, channels, hold_time=None) -> np.ndarray:
     """D per channel: weighted least-squares constant of F − Σ modes (1/|F| weights).
 
-    For sampled data the modes enter through their exact ZOH image; D itself is
-    unchanged by the hold.
+    For sampled data the modes enter through their exact ZOH image at the hold
+    time; D itself is unchanged by the hold.
     """
     ny, nu = frf.shape[:2]
     tmp = ModalModel(tuple(modes), np.zeros((ny, nu)), ("",) * nu, ("",) * ny)
-    if sample_time is None:
+    if hold_time is None:
         rest = frf - tmp.frequency_response(omega)
     else:
-        rest = frf - _zoh_modal_response(tmp, omega, sample_time, nuisance=False)
+        rest = frf - _zoh_modal_response(tmp, omega, hold_time, nuisance=False)
     d = np.zeros((ny, nu))
     for c in channels:
         w2 = 1.0 / np.maximum(np.abs(frf[c]), np.finfo(float).tiny) ** 2
@@ -229,22 +231,30 @@ def _feedthrough(omega, frf, modes, channels, sample_time=None) -> np.ndarray:
     return d
 
 
-def _polish(batch, p, checked, modes, nominal, delay=False, sample_time=None):
+def _polish(batch, p, checked, modes, nominal, delay=False, measurement=None):
     groups = [
         ModeGroup(tuple(map(tuple, np.argwhere(m.residues != 0))), m.wn, m.zeta, m.kind)
         for m in modes
     ]
-    if sample_time is None:
+    sampled = measurement is not None and measurement.sampled
+    if not sampled:
         nuisance = nuisance_groups(batch.omega, checked, nominal)
     else:
-        nuisance = aliased_nuisance_groups(batch.omega, checked, nominal, sample_time)
+        nuisance = aliased_nuisance_groups(
+            batch.omega,
+            checked,
+            nominal,
+            measurement.hold_time,
+            above_band=measurement.hold_divisions > 1,
+        )
     result = polish_plant(
         batch.omega,
         batch.frf[p],
         groups + nuisance,
         channels=list(nominal),
         delay=delay,
-        sample_time=sample_time,
+        sample_time=measurement.sample_time if sampled else None,
+        hold_divisions=measurement.hold_divisions if sampled else 1,
     )
     polished = []
     for k, m in enumerate(modes):
@@ -299,7 +309,8 @@ def fit_plant(
     model : ModalModel
         The plant's model: the CONTINUOUS modes, also for sampled data
         (``batch.measurement.sample_time`` set: the polish fits their exact ZOH
-        image, see :mod:`~ctrl_uncertain.modal.polish`). ``model.delay`` is the
+        image at the hold time, see :mod:`~ctrl_uncertain.modal.polish`;
+        ``hold_divisions`` > 1: at ``T/N``, eq. M2). ``model.delay`` is the
         known plus fitted delay.
     nominal : dict
         Channel → nominal fit.
@@ -310,7 +321,7 @@ def fit_plant(
         If the mode table does not fit the data or ``delay`` is invalid.
     """
     measurement = batch.measurement
-    ts = None if measurement is None else measurement.sample_time
+    h = None if measurement is None else measurement.hold_time
     known_delay = 0.0
     if not isinstance(delay, bool):
         known_delay = float(delay)
@@ -333,18 +344,18 @@ def fit_plant(
             delay = False
     checked = check_modes(modes, batch)
     start = batch
-    if ts is not None:
+    if h is not None:
         # nominal and circle fits on the data with the hold divided out (approximate)
-        held = batch.frf[p] / _hold_response(batch.omega, ts)
+        held = batch.frf[p] / _hold_response(batch.omega, h)
         start = FRFBatch(batch.omega, held, batch.inputs, batch.outputs, [batch.plants[p]])
     ps = 0 if start is not batch else p
     nominal = _nominal_fits(start, ps, checked)
     found = _circle_modes(start, ps, checked, nominal, fuse)
     terms, fitted_delay, fit_feed = (), 0.0, None
     if polish:
-        found, terms, result = _polish(batch, p, checked, found, nominal, delay, ts)
+        found, terms, result = _polish(batch, p, checked, found, nominal, delay, measurement)
         fitted_delay, fit_feed = result.delay, result.feedthrough
-    feed = _feedthrough(batch.omega, batch.frf[p], found, list(nominal), ts)
+    feed = _feedthrough(batch.omega, batch.frf[p], found, list(nominal), h)
     model = ModalModel(
         tuple(found),
         feed,
@@ -355,11 +366,11 @@ def fit_plant(
         delay=fitted_delay + known_delay,
         nuisance_feedthrough=fit_feed,
     )
-    _check_quality(batch, p, model, nominal, polish, fitted=delay, sample_time=ts)
+    _check_quality(batch, p, model, nominal, polish, fitted=delay, hold_time=h)
     return model, nominal
 
 
-def _check_quality(batch, p, model, nominal, polished, fitted=False, sample_time=None) -> None:
+def _check_quality(batch, p, model, nominal, polished, fitted=False, hold_time=None) -> None:
     """Warn about a fitted pure delay, and when the model misses the data.
 
     With a fitted delay (``fit_plant(..., delay=True)``) a delay whose phase at the
@@ -367,8 +378,8 @@ def _check_quality(batch, p, model, nominal, polished, fitted=False, sample_time
     out. The nominal fit's relative RMS error estimates the noise; a model several
     times worse than that is missing dynamics. When the phase of the misfit is
     close to linear in ω the likely cause is a pure delay, and the warning gives
-    its estimate (slope of the phase). With ``sample_time`` the model's exact ZOH
-    image is compared with the (delay-compensated) data.
+    its estimate (slope of the phase). With ``hold_time`` the model's exact ZOH
+    image (eqs. M1, M2) is compared with the (delay-compensated) data.
     """
     if not polished:
         return
@@ -382,10 +393,10 @@ def _check_quality(batch, p, model, nominal, polished, fitted=False, sample_time
             "(ModalModel.delay)",
             stacklevel=3,
         )
-    if sample_time is None:
+    if hold_time is None:
         response = model.frequency_response(batch.omega, nuisance=True, delay=fitted)
     else:
-        response = _zoh_modal_response(model, batch.omega, sample_time, nuisance=True)
+        response = _zoh_modal_response(model, batch.omega, hold_time, nuisance=True)
         if fitted and model.delay:
             response = response * np.exp(-1j * batch.omega * model.delay)
     for c, nom in nominal.items():

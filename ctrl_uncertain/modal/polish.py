@@ -33,6 +33,11 @@ D is unchanged). All are linear in the modal constant, so the variable
 projection keeps its structure; a nuisance pair ``(a s + b)/den(s)`` becomes the
 general strictly proper ``(α z + β)/den_T(z)`` (Z2, Z3 span it), which also
 stands in for modes above the Nyquist frequency (aliased).
+
+A multirate hold (``hold_divisions=N``, eq. M2 of :mod:`ctrl_uncertain.measurement`):
+the data are the ZOH discretisation at the hold time ``h = T/N`` evaluated at
+``z = e^{jωh}``, so eqs. Z1–Z4 hold with T replaced by h; the data must still lie
+below the output Nyquist frequency π/T.
 """
 
 from __future__ import annotations
@@ -42,6 +47,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.optimize
+
+from .._validation import check_positive_int
 
 __all__ = ["ModeGroup", "PolishResult", "polish_plant", "zoh_mode_coefficients", "zoh_basis"]
 
@@ -59,7 +66,8 @@ def zoh_mode_coefficients(wn, zeta, sample_time: float):
     zeta : array_like, shape (N,)
         Damping ratios (positive).
     sample_time : float
-        Sample time T in s (same time unit as ``1/wn``).
+        Sample time T in s (same time unit as ``1/wn``); for a multirate hold
+        the hold time h = T/N (eq. M2 of :mod:`ctrl_uncertain.measurement`).
 
     Returns
     -------
@@ -96,7 +104,8 @@ def zoh_basis(z, wn, zeta, sample_time: float):
     wn, zeta : array_like, shape (N,)
         Continuous natural frequencies (rad/s) and damping ratios.
     sample_time : float
-        Sample time T, s.
+        Sample time T, s (the hold time h = T/N for a multirate hold, with
+        ``z = e^{jωh}``).
 
     Returns
     -------
@@ -167,12 +176,13 @@ class PolishResult:
 class _Problem:
     """Variable-projection residual of the joint fit (all frequencies at once)."""
 
-    def __init__(self, omega, frf, groups, channels, delay=False, sample_time=None):
+    def __init__(self, omega, frf, groups, channels, delay=False, hold_time=None):
         self.scale = float(omega[-1])  # s/ω_max keeps every column O(1)
         self.s = 1j * omega / self.scale
-        # sampled data: T̃ = T ω_s in the same scaled time unit, z = e^{jωT} = e^{s̃ T̃}
-        self.ts = None if sample_time is None else float(sample_time) * self.scale
-        self.z = None if sample_time is None else np.exp(self.s * self.ts)
+        # sampled data: h̃ = h ω_s in the same scaled time unit, z = e^{jωh} = e^{s̃ h̃}
+        # (h = T for a plain ZOH, T/N for a multirate hold, eq. M2)
+        self.ts = None if hold_time is None else float(hold_time) * self.scale
+        self.z = None if hold_time is None else np.exp(self.s * self.ts)
         self.groups = list(groups)
         self.channels = list(channels)
         self.data = {c: frf[c] for c in self.channels}
@@ -336,6 +346,7 @@ def polish_plant(
     channels=None,
     delay: bool = False,
     sample_time: float | None = None,
+    hold_divisions: int = 1,
     max_nfev: int | None = 200,
     xtol: float = 1e-12,
 ) -> PolishResult:
@@ -360,6 +371,11 @@ def polish_plant(
         and the returned poles and coefficients are still the CONTINUOUS ones
         (ωn, ζ, modal constants, nuisance ``(a s + b)/den``). Frequencies must
         lie below the Nyquist frequency π/T. Default None: continuous data.
+    hold_divisions : int, optional
+        DAC updates per sample N ≥ 1 (a multirate hold, eq. M2 of
+        :mod:`ctrl_uncertain.measurement`): the basis is the ZOH at ``h = T/N``
+        evaluated at ``z = e^{jωh}``; the Nyquist limit stays π/T. Default 1
+        (plain ZOH); ignored without ``sample_time``.
     max_nfev : int, optional
         Limit on residual evaluations. A fit that converges needs 10–40 on HDD-like
         data; one whose model form misses the data (see the misfit warning of
@@ -376,10 +392,13 @@ def polish_plant(
     ------
     ValueError
         If a group has no channel or a starting pole is not positive, or
-        ``sample_time`` is not positive or the data reach the Nyquist frequency.
+        ``sample_time`` is not positive or the data reach the Nyquist frequency,
+        or ``hold_divisions`` is not an integer ≥ 1.
     """
     groups = list(groups)
     omega = np.asarray(omega, float)
+    hold_divisions = check_positive_int(hold_divisions, "hold_divisions")
+    hold_time = None
     if sample_time is not None:
         sample_time = float(sample_time)
         if not (np.isfinite(sample_time) and sample_time > 0):
@@ -389,6 +408,7 @@ def polish_plant(
                 f"sample_time: data reach {omega[-1]:g} rad/s, not below the Nyquist "
                 f"frequency {np.pi / sample_time:g} rad/s"
             )
+        hold_time = sample_time / hold_divisions
     for k, g in enumerate(groups):
         if not g.channels:
             raise ValueError(f"groups[{k}]: a group needs at least one channel")
@@ -396,7 +416,7 @@ def polish_plant(
             raise ValueError(f"groups[{k}]: starting wn and zeta must be positive")
     if channels is None:
         channels = sorted({c for g in groups for c in g.channels})
-    problem = _Problem(omega, np.asarray(frf), groups, channels, delay, sample_time)
+    problem = _Problem(omega, np.asarray(frf), groups, channels, delay, hold_time)
     x0 = problem.pack()
     r0 = problem.residual(x0)
     initial_cost = float(r0 @ r0)
