@@ -7,7 +7,7 @@ Run ``python benchmarks/robust_h2.py`` (``--quick`` for a short run).  Steps:
 3. for each: the track-following problem, the nominal ``h2syn`` controller and
    the robust design; worst-case closed-loop H2 over the vertices, over 1,000
    samples and over every identified plant, the guaranteed bound of the robust
-   design (k = 3 only: affine parameter-dependent Lyapunov certificate, rank-16
+   design (k = 3 only: affine parameter-dependent Lyapunov certificate, rank-24
    variation subspace, on 2^k sub-boxes of half width 1/2, ``--bound full``; or on
    the centred half box only, ``--bound half``), and times;
 4. the effect of k: each controller is also evaluated on the other model's box.
@@ -18,6 +18,7 @@ Prints one table with the ratios robust / nominal.  Not a test; no timing gates.
 from __future__ import annotations
 
 import argparse
+import concurrent.futures as cf
 import os
 import time
 import warnings
@@ -114,9 +115,14 @@ def main(argv=None) -> None:
             cl = res.analysis.closed_loop
             if args.bound == "half":
                 cl = cu.UncertainStateSpace(cl.nominal, [0.5 * b for b in cl.basis])
-            gb = guaranteed_h2_bound(
-                cl, method="pdlf", rank=16, split=2 if args.bound == "full" else 1, progress=True
-            )
+            with cf.ProcessPoolExecutor(2) as pool:  # the sub-box SDPs in parallel
+                gb = guaranteed_h2_bound(
+                    cl,
+                    method="pdlf",
+                    split=2 if args.bound == "full" else 1,
+                    progress=True,
+                    executor=pool,
+                )
             where = "whole box" if args.bound == "full" else "centred half box |δ| <= 1/2"
             print(
                 f"{label}: guaranteed bound of the robust design on the {where}: "

@@ -1,5 +1,6 @@
 """Robust H2 analysis: point values against control, bound never below samples."""
 
+import concurrent.futures as cf
 import warnings
 
 import control
@@ -199,6 +200,9 @@ def test_piecewise_certificate_covers_a_box_a_single_common_x_cannot():
         S, X = cl(delta), b.lyapunov_matrix(delta)  # the piece holding δ
         L = S.A @ X + X @ S.A.T + S.B @ S.B.T
         assert np.linalg.eigvalsh(0.5 * (L + L.T))[-1] <= 1e-9 * np.abs(L).max()
+    with cf.ProcessPoolExecutor(2) as pool:  # sub-boxes in parallel: the same result
+        bp = guaranteed_h2_bound(cl, method="vertex", split=2, executor=pool)
+    assert bp.bound == b.bound
     with pytest.raises(ValueError, match="split"):
         guaranteed_h2_bound(cl, split=0)
     with pytest.raises(ValueError, match="delta"):

@@ -27,6 +27,13 @@ def corners(k: int) -> np.ndarray:
     return np.array(list(itertools.product((-1.0, 1.0), repeat=k)))
 
 
+def grid3(k: int) -> np.ndarray:
+    """The ``3^k`` points of ``{−1, 0, 1}^k``, shape (3^k, k)."""
+    if k == 0:
+        return np.zeros((1, 0))
+    return np.array(list(itertools.product((-1.0, 0.0, 1.0), repeat=k)))
+
+
 def at(stack: np.ndarray, delta: np.ndarray) -> np.ndarray:
     """Affine matrix ``stack[0] + Σ δ_i stack[i]`` (numpy or cvxpy terms)."""
     return stack[0] + np.tensordot(delta, stack[1:], axes=(0, 0))
@@ -69,11 +76,13 @@ def pdlf_sdp(As, Bs, Cs, margin: float, U: np.ndarray) -> tuple[cp.Problem, Call
     ``V_i = orth[U, A_i U]``, and so does ``M_i = V_i N_i V_iᵀ``, which keeps the
     multi-convexity cones at size ``≤ 2r``::
 
-        A_v X_v + X_v A_vᵀ + Σ M_i + B_v B_vᵀ ⪯ −ε I,   tr(C_v X_v C_vᵀ) ≤ t   (vertices)
+        A_v X_v + X_v A_vᵀ + Σ M_i + B_v B_vᵀ ⪯ −ε I                          (vertices)
+        tr(C(δ) X(δ) C(δ)ᵀ) ≤ t                                    (δ ∈ {−1, 0, 1}^k)
         V_iᵀ (A_i X_i + X_i A_iᵀ) V_i + N_i ⪰ 0,   N_i ⪰ 0                     (parameters)
 
-    ``t`` (the vertex values) is only the objective: the bound is the maximum of
-    the cubic ``tr(C(δ) X(δ) C(δ)ᵀ)`` over the box, computed afterwards.
+    ``t`` (the largest value on the grid ``{−1, 0, 1}^k``) is only the objective:
+    the bound is the maximum of the cubic ``tr(C(δ) X(δ) C(δ)ᵀ)`` over the box,
+    computed afterwards.
     """
     n, k = As.shape[1], As.shape[0] - 1
     r = U.shape[1]
@@ -88,11 +97,19 @@ def pdlf_sdp(As, Bs, Cs, margin: float, U: np.ndarray) -> tuple[cp.Problem, Call
         cons.append(N[i] >> 0)
         cons.append(_sym(Vs[i].T @ (As[i + 1] @ Xi + Xi @ As[i + 1].T) @ Vs[i]) + N[i] >> 0)
     m_sum = sum(Vs[i] @ N[i] @ Vs[i].T for i in range(k)) if k else np.zeros((n, n))
+
+    def x_at(dv):
+        return X0 + U @ sum(dv[i] * S[i] for i in range(k)) @ U.T if k else X0
+
     for dv in corners(k):
-        Av, Bv, Cv = at(As, dv), at(Bs, dv), at(Cs, dv)
-        Xv = X0 + U @ sum(dv[i] * S[i] for i in range(k)) @ U.T if k else X0
+        Av, Bv = at(As, dv), at(Bs, dv)
+        Xv = x_at(dv)
         cons.append(_sym(Av @ Xv + Xv @ Av.T + m_sum) + Bv @ Bv.T << -margin * np.eye(n))
-        cons.append(cp.trace((Cv.T @ Cv) @ Xv) <= t)
+    # the cost is cubic, not convex, in δ: holding it on the grid {−1, 0, 1}^k (linear
+    # in X for fixed δ) keeps the optimum from bulging between vertices
+    for dv in grid3(k):
+        Cv = at(Cs, dv)
+        cons.append(cp.trace((Cv.T @ Cv) @ x_at(dv)) <= t)
 
     def read():
         if X0.value is None or any(v.value is None for v in S + N):

@@ -85,6 +85,7 @@ import time
 import warnings
 from dataclasses import dataclass
 
+import control
 import cvxpy as cp
 import numpy as np
 import scipy.linalg as sla
@@ -310,33 +311,50 @@ def _verify_pdlf(As, Bs, Cs, cert):
     return c * cubic_box_max(p, k), c * Xs, c
 
 
-def _piecewise(
-    cl, split, method, margin, solver, eps, max_iters, rank, progress
-) -> GuaranteedBound:
-    """Certify the ``split^k`` sub-boxes of the box one by one (see ``split``)."""
+def _sub_box_bound(packed, dt, basis, options) -> GuaranteedBound:
+    """One sub-box certificate from plain arrays (picklable for process executors)."""
+    A, B, C, D = packed
+    sub = UncertainStateSpace(control.ss(A, B, C, D, dt), list(basis))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        return guaranteed_h2_bound(sub, **options)
+
+
+def _piecewise(cl, split, options, progress, executor) -> GuaranteedBound:
+    """Certify the ``split^k`` sub-boxes of the box (see ``split``), in order."""
     k, h = cl.n_params, 1.0 / split
     ticks = -1.0 + h * (2.0 * np.arange(split) + 1.0)  # centres of the parts of [-1, 1]
     centres = np.stack(np.meshgrid(*[ticks] * k, indexing="ij"), axis=-1).reshape(-1, k)
+    basis = h * np.asarray(cl.basis)
+    jobs = []
+    for c in centres:
+        s = cl(c)
+        jobs.append(((s.A, s.B, s.C, s.D), cl.dt, basis, options))
+    bar = tqdm(total=len(jobs), desc="sub-box certificates", disable=not progress, unit="box")
     pieces = []
-    for c in tqdm(centres, desc="sub-box certificates", disable=not progress, unit="box"):
-        sub = UncertainStateSpace(cl(c), [h * b for b in cl.basis])
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)
-            pieces.append(
-                guaranteed_h2_bound(sub, method, None, margin, solver, eps, max_iters, rank)
-            )
-        if not pieces[-1].certified:
-            break  # one uncertified sub-box leaves the whole box uncertified
-    ok = len(pieces) == len(centres) and all(p.certified for p in pieces)
+    if executor is None:
+        for job in jobs:
+            pieces.append(_sub_box_bound(*job))
+            bar.update()
+            if not pieces[-1].certified:
+                break  # one uncertified sub-box leaves the whole box uncertified
+    else:
+        futures = [executor.submit(_sub_box_bound, *job) for job in jobs]
+        for f in futures:
+            pieces.append(f.result())
+            bar.update()
+    bar.close()
     name = pieces[0].method
     t = sum(p.solve_time for p in pieces)
-    if not ok:
+    failed = [i for i, p in enumerate(pieces) if not p.certified]
+    if failed or len(pieces) < len(centres):
+        i = failed[0]
         warnings.warn(
-            f"guaranteed_h2_bound: sub-box {len(pieces)} of {len(centres)} (centre "
-            f"{np.round(centres[len(pieces) - 1], 3).tolist()}) has no verified certificate",
+            f"guaranteed_h2_bound: sub-box {i + 1} of {len(centres)} (centre "
+            f"{np.round(centres[i], 3).tolist()}) has no verified certificate",
             stacklevel=3,
         )
-        return GuaranteedBound(np.inf, False, name, None, t, pieces[-1].status)
+        return GuaranteedBound(np.inf, False, name, None, t, pieces[i].status)
     return GuaranteedBound(
         max(p.bound for p in pieces),
         True,
@@ -374,6 +392,7 @@ def guaranteed_h2_bound(
     rank: int | None = None,
     split: int = 1,
     progress: bool = False,
+    executor=None,
 ) -> GuaranteedBound:
     """Guaranteed H2 cost of an affine closed loop over the whole box ‖δ‖∞ ≤ 1.
 
@@ -423,6 +442,10 @@ def guaranteed_h2_bound(
         covers, at ``split^k`` times the cost.
     progress : bool, optional
         Show a progress bar over the sub-boxes (``split > 1``).
+    executor : concurrent.futures.Executor, optional
+        Solve the sub-boxes in parallel (e.g. a ``ProcessPoolExecutor``; each
+        job carries plain arrays); default serially, stopping at the first
+        sub-box without a certificate.
 
     Returns
     -------
@@ -459,7 +482,9 @@ def guaranteed_h2_bound(
     if split > 1 and k:
         if split**k > 4096:
             raise ValueError(f"split: {split}**{k} sub-boxes is too many (at most 4096)")
-        return _piecewise(cl, split, method, margin, solver, eps, max_iters, rank, progress)
+        options = dict(method=method, margin=margin, solver=solver, eps=eps)
+        options.update(max_iters=max_iters, rank=rank)
+        return _piecewise(cl, split, options, progress, executor)
     discrete = _is_discrete(cl.dt)
     if method == "auto":
         method = "vertex" if discrete else "pdlf" if 2**k <= MAX_SDP_VERTICES else "scaling"
