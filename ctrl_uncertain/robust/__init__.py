@@ -5,7 +5,7 @@
   affine in δ where the algebra allows (exact test of every product);
 * :mod:`.problem` — the dual-stage track-following generalised plant;
 * :mod:`.closedloop` — the closed loop and its H2 norm at points of the box;
-* :mod:`.bound` — a guaranteed H2 bound over the box from a common-Lyapunov SDP;
+* :mod:`.bound` — a guaranteed H2 bound over the box from Lyapunov-certificate SDPs;
 * :mod:`.analysis` — nominal, vertices, samples and bound together;
 * :mod:`.synthesis` — nominal ``h2syn`` on the scaled plant and a worst-case
   gradient design over the box;

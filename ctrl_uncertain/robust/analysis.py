@@ -119,7 +119,7 @@ class RobustH2Analysis:
 
     @property
     def certified(self) -> bool:
-        """The common-Lyapunov certificate holds: stability and the bound on the whole box."""
+        """The Lyapunov certificate holds: stability and the bound on the whole box."""
         return self.bound is not None and self.bound.certified
 
     def summary(self) -> str:
@@ -179,8 +179,9 @@ def robust_h2_analysis(
         Number of controls (default ``K.noutputs``).
     bound : bool, optional
         Compute the guaranteed bound (an SDP).
-    method : {"auto", "vertex", "scaling"}, optional
-        SDP formulation (see :func:`guaranteed_h2_bound`).
+    method : {"auto", "pdlf", "vertex", "scaling"}, optional
+        Certificate (see :func:`guaranteed_h2_bound`; ``"auto"``: the affine
+        parameter-dependent ``"pdlf"``, or ``"vertex"`` in discrete time).
     vertices : bool, optional
         Evaluate every vertex (refused above 16 parameters).
 
@@ -248,7 +249,7 @@ def robust_h2_analysis(
     elif cl is None:
         gb = GuaranteedBound(np.inf, False, "skipped (not affine)", None, 0.0, "skipped")
     elif np.any(va >= 0) or np.any(sa >= 0):
-        # an unstable point rules out any common Lyapunov certificate: skip the SDP
+        # an unstable point rules out any Lyapunov certificate: skip the SDP
         gb = GuaranteedBound(np.inf, False, "skipped (unstable points)", None, 0.0, "skipped")
     else:
         gb = guaranteed_h2_bound(cl, method=method, scaling=scaling)
