@@ -130,29 +130,30 @@ def scaling_sdp(As, Bs, Cs, margin: float) -> tuple[cp.Problem, Callable]:
     F1 = cp.bmat([[As[0] @ X + X @ As[0].T, Bs[0]], [Bs[0].T, -np.eye(nw)]])
     F2 = -cp.bmat([[Z, Cs[0] @ X], [X @ Cs[0].T, X]])
     blocks1, blocks2 = [], []
-    if k:
-        for L, R in factor_basis(np.concatenate([As[1:], Bs[1:]], axis=2)):
+
+    def add_blocks(stack, blocks, left, right):
+        # one δ_i term L_i M_i per factor of the basis, with its scaling S_i ≻ 0
+        for L, R in factor_basis(stack):
             r = L.shape[1]
             if r == 0:
                 continue
             S = cp.Variable((r, r), symmetric=True)
             cons.append(S >> margin * np.eye(r))
-            blocks1.append(
-                (np.vstack([L, np.zeros((nw, r))]), cp.hstack([R[:, :n] @ X, R[:, n:]]), S)
-            )
-        for L, R in factor_basis(np.concatenate([Cs[1:], np.zeros((k, nz, 1))], axis=2)):
-            r = L.shape[1]
-            if r == 0:
-                continue
-            T = cp.Variable((r, r), symmetric=True)
-            cons.append(T >> margin * np.eye(r))
-            blocks2.append(
-                (
-                    np.vstack([-L, np.zeros((n, r))]),
-                    cp.hstack([np.zeros((r, nz)), R[:, :n] @ X]),
-                    T,
-                )
-            )
+            blocks.append((left(L), right(R), S))
+
+    if k:
+        add_blocks(
+            np.concatenate([As[1:], Bs[1:]], axis=2),
+            blocks1,
+            lambda L: np.vstack([L, np.zeros((nw, L.shape[1]))]),
+            lambda R: cp.hstack([R[:, :n] @ X, R[:, n:]]),
+        )
+        add_blocks(
+            np.concatenate([Cs[1:], np.zeros((k, nz, 1))], axis=2),
+            blocks2,
+            lambda L: np.vstack([-L, np.zeros((n, L.shape[1]))]),
+            lambda R: cp.hstack([np.zeros((R.shape[0], nz)), R[:, :n] @ X]),
+        )
 
     def scaled(F0, blocks):
         if not blocks:
