@@ -439,7 +439,8 @@ def guaranteed_h2_bound(
         of the ``split^k`` sub-boxes on its own (each is again an affine box
         around its centre); the bound is the largest sub-box bound and holds on
         the whole box.  A piecewise certificate reaches boxes that no single one
-        covers, at ``split^k`` times the cost.
+        covers, at ``split^k`` times the cost (``scaling`` is then recomputed
+        per sub-box).
     progress : bool, optional
         Show a progress bar over the sub-boxes (``split > 1``).
     executor : concurrent.futures.Executor, optional
