@@ -35,8 +35,9 @@ def grid3(k: int) -> np.ndarray:
 
 
 def at(stack: np.ndarray, delta: np.ndarray) -> np.ndarray:
-    """Affine matrix ``stack[0] + Σ δ_i stack[i]`` (numpy or cvxpy terms)."""
-    return stack[0] + np.tensordot(delta, stack[1:], axes=(0, 0))
+    """Affine matrix ``stack[0] + Σ δ_i stack[i]``; for deltas of shape (N, k), N of them."""
+    delta = np.asarray(delta, dtype=float)
+    return stack[0] + np.tensordot(delta, stack[1:], axes=(delta.ndim - 1, 0))
 
 
 def _sym(M):

@@ -298,15 +298,14 @@ def _verify_pdlf(As, Bs, Cs, cert):
     Xv = [at(Xs, d) for d in V]
     if min(np.linalg.eigvalsh(x)[0] for x in Xv) <= 0:
         return None, None, np.inf
-    Ys = [at(As, d) @ x + x @ at(As, d).T + m_sum for d, x in zip(V, Xv, strict=True)]
+    Ys = [lyapunov_term(at(As, d), x, False) + m_sum for d, x in zip(V, Xv, strict=True)]
     c = _inflation(Ys, [at(Bs, d) for d in V])
     if c > _MAX_INFLATION:
         return None, None, c
 
     def p(deltas):  # tr(C(δ) X(δ) C(δ)ᵀ) at many δ
-        Cd = Cs[0] + np.tensordot(deltas, Cs[1:], axes=(1, 0))
-        Xd = Xs[0] + np.tensordot(deltas, Xs[1:], axes=(1, 0))
-        return np.einsum("nab,nbc,nac->n", Cd, Xd, Cd)
+        Cd = at(Cs, deltas)
+        return np.einsum("nab,nbc,nac->n", Cd, at(Xs, deltas), Cd)
 
     return c * cubic_box_max(p, k), c * Xs, c
 
@@ -346,8 +345,8 @@ def _piecewise(cl, split, options, progress, executor) -> GuaranteedBound:
     bar.close()
     name = pieces[0].method
     t = sum(p.solve_time for p in pieces)
-    failed = [i for i, p in enumerate(pieces) if not p.certified]
-    if failed or len(pieces) < len(centres):
+    failed = [i for i, p in enumerate(pieces) if not p.certified]  # serial: stops at one
+    if failed:
         i = failed[0]
         warnings.warn(
             f"guaranteed_h2_bound: sub-box {i + 1} of {len(centres)} (centre "
@@ -497,13 +496,7 @@ def guaranteed_h2_bound(
         scaling = ClosedLoopScaling.from_matrix(cl.nominal.A, discrete)
     As, Bs, Cs, hn, T = _whitened(cl, scaling, discrete)
     if method == "pdlf":
-        if (
-            k
-            and np.max(
-                np.linalg.eigvals(As[0] + np.tensordot(_corners(k), As[1:], axes=(1, 0))).real
-            )
-            >= 0
-        ):
+        if k and np.max(np.linalg.eigvals(at(As, _corners(k))).real) >= 0:
             warnings.warn(
                 "guaranteed_h2_bound: a vertex is unstable; no certificate exists", stacklevel=2
             )
