@@ -20,9 +20,10 @@ import control
 import numpy as np
 import scipy.linalg as sla
 
-from ctrl_uncertain.h2 import balance_states, h2_norm, marginal_split, time_scale
-from ctrl_uncertain.reduce import balanced_truncation, hankel_singular_values
-from ctrl_uncertain.refine import h2_cost, refine_h2
+from ctrl_uncertain.linalg import balance_states, time_scale
+from ctrl_uncertain.reduction import h2_cost, refine_h2
+from ctrl_uncertain.reduction.h2 import h2_norm, marginal_split
+from ctrl_uncertain.reduction.truncation import balanced_truncation, hankel_singular_values
 
 ORDER = 10
 TWO_PI = 2 * np.pi

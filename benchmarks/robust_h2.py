@@ -26,7 +26,7 @@ import warnings
 import numpy as np
 
 import ctrl_uncertain as cu
-from ctrl_uncertain.h2 import h2_norm
+from ctrl_uncertain.reduction.h2 import h2_norm
 from ctrl_uncertain.robust import (
     guaranteed_h2_bound,
     robust_h2_analysis,

@@ -14,7 +14,7 @@ and channel:
 
 - ``unsampled``: ``fit_plant`` on the continuous measurement (the reference);
 - ``zoh-aware``: ``fit_plant`` on the sampled batch carrying its
-  :class:`~ctrl_uncertain.measurement.Measurement` (polish in the z-domain, eqs. Z1-Z4
+  :class:`~ctrl_uncertain.data.measurement.Measurement` (polish in the z-domain, eqs. Z1-Z4
   of :mod:`ctrl_uncertain.modal.polish`);
 - ``ignore-hold``: ``fit_plant(..., delay=τ)`` on the same sampled data without the
   measurement: the current continuous fit, given the known delay (``--fit-delay``:
@@ -68,9 +68,9 @@ import numpy as np
 import scipy.linalg
 
 import ctrl_uncertain as cu
-from ctrl_uncertain.measurement import Measurement, zoh_response
+from ctrl_uncertain.data.measurement import Measurement, zoh_response
 from ctrl_uncertain.modal.fit import fit_plant
-from ctrl_uncertain.refine import refine_pointwise
+from ctrl_uncertain.reduction.pointwise import refine_pointwise
 
 WEAK = ("torsion2", 1)
 

@@ -1,7 +1,7 @@
 """Benchmark: modal identification of a production batch, serial vs processes vs Dask.
 
 For each size N (plants), synthetic dual-stage drives (``cu.datasets.dual_stage_hdd``)
-are generated chunk by chunk straight into an on-disk :class:`~ctrl_uncertain.store.FRFStore`
+are generated chunk by chunk straight into an on-disk :class:`~ctrl_uncertain.data.store.FRFStore`
 (so generation never holds the batch in memory either), then ``cu.fit_modal(store, ...)``
 runs
 
@@ -9,7 +9,7 @@ runs
 - ``processes``: ``concurrent.futures.ProcessPoolExecutor(workers)``;
 - ``dask``: a ``dask.distributed.LocalCluster(workers, threads_per_worker=1)`` on
   loopback, through ``client.get_executor()`` (``MALLOC_TRIM_THRESHOLD_`` unset in the
-  workers unless ``--dask-trim``; see :mod:`ctrl_uncertain.parallel`).
+  workers unless ``--dask-trim``; see :mod:`ctrl_uncertain.data.parallel`).
 
 Workers read their own chunk (10 plants, one file) from disk. Printed per size and
 executor: wall time, plants per second, wall and CPU time per plant (linearity: flat in
@@ -107,8 +107,8 @@ from pathlib import Path
 import numpy as np
 
 import ctrl_uncertain as cu
-from ctrl_uncertain.parallel import map_plants
-from ctrl_uncertain.store import FRFStore
+from ctrl_uncertain.data.parallel import map_plants
+from ctrl_uncertain.data.store import FRFStore
 
 _STORE_CHUNK = 10  # plants per chunk file (and per task)
 _TRIM_KEY = "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_"
@@ -225,7 +225,7 @@ def main() -> None:
             from distributed import Client, LocalCluster
 
             t0 = time.perf_counter()
-            trim = None if args.dask_no_trim else 65536  # see ctrl_uncertain.parallel
+            trim = None if args.dask_no_trim else 65536  # see ctrl_uncertain.data.parallel
             with dask.config.set({_TRIM_KEY: trim}):
                 cluster = stack.enter_context(
                     LocalCluster(

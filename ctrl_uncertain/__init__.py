@@ -4,12 +4,30 @@ From a batch of measured frequency responses of nominally identical plants to a
 low-order state-space model with a small, minimally conservative set of real
 uncertain parameters, ready for robust H2 synthesis (python-control companion).
 Equation numbers in docstrings refer to the reference paper (see README).
+
+The stage packages, in the order data flow through them:
+
+* :mod:`ctrl_uncertain.data` — FRF batches, file formats, lazy store, measurement
+  settings, synthetic datasets (§II.A);
+* :mod:`ctrl_uncertain.modal` — mode tables, nominal curve, circle fits, fusion,
+  polish, modal models (eqs. 1-10);
+* :mod:`ctrl_uncertain.reduction` — pointwise and H2 refinement, balanced truncation,
+  H2 norms (eqs. 11-31);
+* :mod:`ctrl_uncertain.uncertainty` — characterisation, dimension reduction and the
+  uncertain model (eqs. 32-46);
+* :mod:`ctrl_uncertain.robust` — robust H2 analysis and synthesis (beyond the paper);
+
+with :mod:`ctrl_uncertain.linalg` (scaling, balancing, gramian solves) and
+:mod:`ctrl_uncertain.atomic` (atomic writes) below them, and
+:mod:`ctrl_uncertain.plotting`, :mod:`ctrl_uncertain.report` and
+:mod:`ctrl_uncertain.app` (pipeline, configuration, command line) above them.
 """
 
-from . import datasets, robust
-from .frf import FRFBatch
-from .h2 import h2_norm
-from .measurement import Measurement
+import sys
+
+from . import _moved, robust
+from .app.executors import executor_from_config
+from .data import FRFBatch, FRFStore, Measurement, datasets, map_plants
 from .modal import (
     ModalFit,
     ModalModel,
@@ -23,10 +41,17 @@ from .modal import (
     save_modes,
     suggest_modes,
 )
-from .nominal import NominalFit, fit_nominal
-from .parallel import executor_from_config, map_plants
-from .reduce import balanced_truncation, hankel_singular_values, modal_form
-from .refine import RefinementResult, h2_cost, refine_h2, refine_pointwise
+from .modal.nominal import NominalFit, fit_nominal
+from .reduction import (
+    RefinementResult,
+    balanced_truncation,
+    h2_cost,
+    h2_norm,
+    hankel_singular_values,
+    modal_form,
+    refine_h2,
+    refine_pointwise,
+)
 from .robust import (
     GuaranteedBound,
     RobustH2Analysis,
@@ -42,7 +67,6 @@ from .robust import (
     sampled_problem,
     track_following_problem,
 )
-from .store import FRFStore
 from .uncertainty import (
     Characterization,
     DimensionReduction,
@@ -60,6 +84,19 @@ from .uncertainty import (
     scalar_characterization,
     vectorial_characterization,
 )
+
+# the public ``ctrl_uncertain.datasets`` module path (DESIGN.md) is the data stage's
+sys.modules[__name__ + ".datasets"] = datasets
+_moved.install()
+
+
+def __getattr__(name: str):
+    # ``ctrl_uncertain.refine`` etc. as attributes: the deprecated aliases of _moved
+    if f"{__name__}.{name}" in _moved.MOVED:
+        import importlib
+
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 __version__ = "0.1.0"
 

@@ -1,6 +1,6 @@
 """Files of a run: model.json, uncertain.json, lft.mat, the paper's figures, report.html.
 
-:func:`write_outputs` reads a :class:`~ctrl_uncertain.pipeline.PipelineResult`
+:func:`write_outputs` reads a :class:`~ctrl_uncertain.app.pipeline.PipelineResult`
 and writes everything into a temporary folder beside the destination, which is
 renamed into place at the end, so a failed run never leaves a half-written
 output folder.
@@ -20,7 +20,7 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 
-from .frf_io import atomic_write
+from .atomic import atomic_write
 
 __all__ = ["write_outputs", "FIGURES"]
 
@@ -328,7 +328,7 @@ def write_outputs(result, folder) -> Path:
     Parameters
     ----------
     result : PipelineResult
-        What :func:`~ctrl_uncertain.pipeline.run_pipeline` returned.
+        What :func:`~ctrl_uncertain.app.pipeline.run_pipeline` returned.
     folder : str or path-like
         Output folder; created, or replaced as a whole if it exists.
 

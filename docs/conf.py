@@ -68,7 +68,7 @@ _HERE = Path(__file__).resolve().parent
 def _write_cli_help() -> None:
     import argparse
 
-    from ctrl_uncertain.cli import build_parser
+    from ctrl_uncertain.app.cli import build_parser
 
     out = _HERE / "generated"
     out.mkdir(exist_ok=True)

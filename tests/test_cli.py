@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import ctrl_uncertain as cu
-from ctrl_uncertain.cli import main
-from ctrl_uncertain.config import load_config, parse_config
+from ctrl_uncertain.app.cli import main
+from ctrl_uncertain.app.config import load_config, parse_config
 from ctrl_uncertain.report import FIGURES
 
 MODES = str(cu.datasets.DUAL_STAGE_MODES_FILE)

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
+from ctrl_uncertain.datasets import DUAL_STAGE_MODES
 
 import ctrl_uncertain as cu
-from ctrl_uncertain.datasets import DUAL_STAGE_MODES
 
 
 def test_truth_reproduces_noise_free_data():

@@ -5,12 +5,16 @@ import control
 import numpy as np
 import pytest
 import scipy.linalg as sla
-from test_reduce import modal_model, unfused_model
+from test_truncation import modal_model, unfused_model
 
 import ctrl_uncertain as cu
-from ctrl_uncertain.h2 import controllability_gramian, h2_norm, observability_gramian
-from ctrl_uncertain.reduce import balanced_truncation, hankel_singular_values, modal_form
-from ctrl_uncertain.refine import h2_cost, refine_h2, refine_pointwise
+from ctrl_uncertain.reduction import h2_cost, refine_h2, refine_pointwise
+from ctrl_uncertain.reduction.h2 import controllability_gramian, h2_norm, observability_gramian
+from ctrl_uncertain.reduction.truncation import (
+    balanced_truncation,
+    hankel_singular_values,
+    modal_form,
+)
 
 TS = np.pi / 1.26e5
 
@@ -145,7 +149,7 @@ def test_pointwise_refinement_of_discrete_model():
     assert res.sys.dt == TS
     assert res.cost[-1] < 1e-10 * res.cost[0]
     batch = cu.FRFBatch(omega, true(np.exp(1j * omega * TS)))
-    bad = cu.FRFBatch(omega, batch.frf, measurement=cu.measurement.Measurement(2 * TS))
+    bad = cu.FRFBatch(omega, batch.frf, measurement=cu.Measurement(2 * TS))
     with pytest.raises(ValueError, match="sys: dt"):
         refine_pointwise(start, bad)
     with pytest.raises(ValueError, match="Nyquist"):

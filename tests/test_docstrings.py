@@ -9,7 +9,7 @@ from numpydoc.docscrape import ClassDoc, FunctionDoc
 
 import ctrl_uncertain
 
-SKIP_MODULES = {"ctrl_uncertain.cli"}
+SKIP_MODULES = {"ctrl_uncertain.app.cli"}
 
 
 def _public_objects():

@@ -6,13 +6,12 @@ import pytest
 import scipy.integrate as si
 import scipy.linalg as sla
 
-from ctrl_uncertain.h2 import (
-    balance_states,
+from ctrl_uncertain.linalg import balance_states, time_scale
+from ctrl_uncertain.reduction.h2 import (
     controllability_gramian,
     h2_norm,
     marginal_split,
     observability_gramian,
-    time_scale,
 )
 
 # HDD-scale modes: wn (rad/s), zeta, modal constants for (vcm, pzt)

@@ -1,4 +1,4 @@
-"""Measurement settings (ctrl_uncertain.measurement) and their FRFBatch / file round trips."""
+"""Measurement settings (ctrl_uncertain.data.measurement) and their FRFBatch / file round trips."""
 
 import warnings
 
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import ctrl_uncertain as cu
-from ctrl_uncertain.measurement import Measurement, zoh_response
+from ctrl_uncertain.data.measurement import Measurement, zoh_response
 
 TS = np.pi / 1.26e5
 

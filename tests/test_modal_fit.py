@@ -4,9 +4,9 @@ import control
 import numpy as np
 import pytest
 from _plants import mass_spring_chain
+from ctrl_uncertain.datasets import DUAL_STAGE_MODES_FILE
 
 import ctrl_uncertain as cu
-from ctrl_uncertain.datasets import DUAL_STAGE_MODES_FILE
 
 HZ = 2 * np.pi
 STRONG = ("coil", "torsion1", "torsion2", "sway")

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 import ctrl_uncertain as cu
-from ctrl_uncertain.nominal import fit_nominal, vector_fit
+from ctrl_uncertain.modal.nominal import fit_nominal, vector_fit
 
 HZ = 2 * np.pi
 

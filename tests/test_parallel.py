@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 
 import ctrl_uncertain as cu
-from ctrl_uncertain.modal.fit import ModalFit
-from ctrl_uncertain.parallel import (
+from ctrl_uncertain.app.executors import executor_from_config
+from ctrl_uncertain.data.parallel import (
     default_chunk_size,
-    executor_from_config,
     map_plants,
     plant_ranges,
     run_chunk,
 )
-from ctrl_uncertain.store import FRFStore
+from ctrl_uncertain.data.store import FRFStore
+from ctrl_uncertain.modal.fit import ModalFit
 
 MODES = cu.load_modes(cu.datasets.DUAL_STAGE_MODES_FILE)
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import scipy.optimize as so
 
-from ctrl_uncertain.reduce import balanced_truncation
-from ctrl_uncertain.refine import h2_cost, refine_h2, refine_pointwise
+from ctrl_uncertain.reduction import h2_cost, refine_h2, refine_pointwise
+from ctrl_uncertain.reduction.truncation import balanced_truncation
 
 WV = np.array([3.3e4, 5.6e4, 9.4e4, 1.45e5])
 ZV = np.array([0.02, 0.015, 0.03, 0.01])

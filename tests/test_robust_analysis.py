@@ -9,7 +9,7 @@ import pytest
 import scipy.integrate as si
 
 import ctrl_uncertain as cu
-from ctrl_uncertain.h2 import h2_norm
+from ctrl_uncertain.reduction.h2 import h2_norm
 from ctrl_uncertain.robust import (
     closed_loop,
     closed_loop_h2,

@@ -4,7 +4,7 @@ import control
 import numpy as np
 import pytest
 
-from ctrl_uncertain.h2 import h2_norm
+from ctrl_uncertain.reduction.h2 import h2_norm
 from ctrl_uncertain.robust import (
     TrackFollowingWeights,
     closed_loop,

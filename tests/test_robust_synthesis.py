@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import ctrl_uncertain as cu
-from ctrl_uncertain.h2 import h2_norm
+from ctrl_uncertain.reduction.h2 import h2_norm
 from ctrl_uncertain.robust import (
     nominal_h2syn,
     robust_h2syn,

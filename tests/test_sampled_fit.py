@@ -8,10 +8,10 @@ import pytest
 import scipy.signal
 
 import ctrl_uncertain as cu
-from ctrl_uncertain.measurement import Measurement, zoh_response
+from ctrl_uncertain.data.measurement import Measurement, zoh_response
 from ctrl_uncertain.modal.fit import fit_plant
 from ctrl_uncertain.modal.polish import ModeGroup, polish_plant, zoh_basis, zoh_mode_coefficients
-from ctrl_uncertain.refine import refine_pointwise
+from ctrl_uncertain.reduction.pointwise import refine_pointwise
 
 TS = np.pi / 1.26e5
 HZ = 2 * np.pi

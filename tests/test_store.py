@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import ctrl_uncertain as cu
-from ctrl_uncertain import store as store_mod
-from ctrl_uncertain.parallel import map_plants
-from ctrl_uncertain.store import MANIFEST_NAME, FRFStore
+from ctrl_uncertain.data import store as store_mod
+from ctrl_uncertain.data.parallel import map_plants
+from ctrl_uncertain.data.store import MANIFEST_NAME, FRFStore
 
 
 @pytest.fixture(scope="module")
@@ -245,7 +245,7 @@ def test_write_refuses_a_file(tmp_path, batch):
 
 
 def test_measurement_is_kept(tmp_path, batch):
-    from ctrl_uncertain.measurement import Measurement
+    from ctrl_uncertain.data.measurement import Measurement
 
     m = Measurement(sample_time=np.pi / 1.26e5, delay=1e-6)
     sampled = cu.FRFBatch(

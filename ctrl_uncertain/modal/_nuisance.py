@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..nominal import NominalFit
+from .nominal import NominalFit
 from .polish import ModeGroup
 
 __all__: list[str] = []
@@ -70,7 +70,7 @@ def aliased_nuisance_groups(
     """Nuisance starts for sampled data: the unmatched nominal poles below π/h.
 
     ``h`` is the hold time (the sample time T for a plain ZOH, T/N for a
-    multirate hold, eq. M2 of :mod:`ctrl_uncertain.measurement`): the z-domain
+    multirate hold, eq. M2 of :mod:`ctrl_uncertain.data.measurement`): the z-domain
     model lives at rate h. There every continuous mode, also one above the band or
     above π/h, is one pole pair ``e^{λh}``, the same as that of a
     continuous pole inside (0, π/h) (an aliased mode: same σ, ``ωd' = 2π/h − ωd``,

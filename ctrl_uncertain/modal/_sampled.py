@@ -4,7 +4,7 @@ Helpers of :mod:`ctrl_uncertain.modal.fit` when ``batch.measurement`` has a samp
 time: the ZOH basis itself is :func:`ctrl_uncertain.modal.polish.zoh_basis`
 (eqs. Z1–Z4 there). Every helper takes the hold time h (``Measurement.hold_time``:
 T for a plain ZOH, T/N for a multirate hold, eq. M2 of
-:mod:`ctrl_uncertain.measurement`).
+:mod:`ctrl_uncertain.data.measurement`).
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ several channels (eqs. 7–10) → feedthrough by least squares → optional joi
 polish of all modes (:mod:`ctrl_uncertain.modal.polish`).
 
 Sampled data (``batch.measurement`` with a ``sample_time``, see
-:mod:`ctrl_uncertain.measurement`): the nominal and circle fits run on the data
+:mod:`ctrl_uncertain.data.measurement`): the nominal and circle fits run on the data
 with the hold and delay divided out approximately (the ZOH's own response
 ``e^{−jωT/2} sin(ωT/2)/(ωT/2)``; aliasing is left in), which is accurate well
 below the Nyquist frequency; the joint polish then fits the exact ZOH image of
@@ -25,15 +25,15 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..frf import FRFBatch
-from ..nominal import fit_nominal
-from ..parallel import map_plants
-from ..store import FRFStore
+from ..data.frf import FRFBatch
+from ..data.parallel import map_plants
+from ..data.store import FRFStore
 from ._nuisance import aliased_nuisance_groups, nuisance_groups
 from ._sampled import _hold_response, _zoh_modal_response
 from .circle import CircleFit, circle_fit_mode, rigid_body_constant
 from .fusion import FusedMode, fuse_circle_fits, tangential_variance
 from .model import ModalModel, Mode, NuisanceTerm
+from .nominal import fit_nominal
 from .polish import ModeGroup, polish_plant
 from .spec import ModeSpec, check_modes
 
@@ -58,7 +58,7 @@ class ModalFit:
     polish : bool
         Whether the joint polish was applied.
     nominal : tuple of dict
-        Per model, channel → :class:`~ctrl_uncertain.nominal.NominalFit`.
+        Per model, channel → :class:`~ctrl_uncertain.modal.nominal.NominalFit`.
     plant_indices : tuple of int, optional
         Batch index of the plant of each model; default ``0, 1, ...`` (every
         plant). Differs from that only when plants failed with
@@ -465,13 +465,13 @@ def fit_modal(
     circle-fit values; finally the feedthrough D by least squares.
 
     Plants are independent: they are processed in chunks through
-    :func:`ctrl_uncertain.parallel.map_plants`, serially or on any
+    :func:`ctrl_uncertain.data.parallel.map_plants`, serially or on any
     :class:`concurrent.futures.Executor`, with results equal bit for bit.
 
     Parameters
     ----------
     batch : FRFBatch or FRFStore
-        Measured FRFs, in memory or on disk (:class:`~ctrl_uncertain.store.FRFStore`:
+        Measured FRFs, in memory or on disk (:class:`~ctrl_uncertain.data.store.FRFStore`:
         each task then reads only its own chunk, so memory is bounded by the
         chunk size).
     modes : sequence of ModeSpec
@@ -493,11 +493,11 @@ def fit_modal(
         ``None`` (default) runs in this process; a
         :class:`~concurrent.futures.ProcessPoolExecutor` uses the local cores;
         ``dask.distributed.Client(...).get_executor()`` runs on a Dask cluster
-        (see :func:`~ctrl_uncertain.parallel.executor_from_config`). Not shut down.
+        (see :func:`~ctrl_uncertain.app.executors.executor_from_config`). Not shut down.
     chunk_size : int, optional
         Plants per task; default: the stored chunks of a chunked store, else about
         four tasks per worker, at most 32 plants
-        (:func:`~ctrl_uncertain.parallel.default_chunk_size`).
+        (:func:`~ctrl_uncertain.data.parallel.default_chunk_size`).
     errors : {"raise", "collect"}, optional
         ``"raise"``: a failing plant raises :class:`ValueError` naming its index
         and name, chained to the original error. ``"collect"``: the other plants

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import control
 import numpy as np
 
-from .._modal import find_mode, modal_frequency_response, modal_statespace
+from ..modal_sum import find_mode, modal_frequency_response, modal_statespace
 
 __all__ = ["Mode", "NuisanceTerm", "ModalModel", "ModalStateSpace"]
 
@@ -279,7 +279,7 @@ class ModalStateSpace(control.StateSpace):
         ValueError
             If ``data`` holds more than one plant or the modes are invalid.
         """
-        from ..frf import FRFBatch
+        from ..data.frf import FRFBatch
         from .fit import fit_modal
 
         if isinstance(data, control.FrequencyResponseData):

@@ -34,7 +34,7 @@ projection keeps its structure; a nuisance pair ``(a s + b)/den(s)`` becomes the
 general strictly proper ``(α z + β)/den_T(z)`` (Z2, Z3 span it), which also
 stands in for modes above the Nyquist frequency (aliased).
 
-A multirate hold (``hold_divisions=N``, eq. M2 of :mod:`ctrl_uncertain.measurement`):
+A multirate hold (``hold_divisions=N``, eq. M2 of :mod:`ctrl_uncertain.data.measurement`):
 the data are the ZOH discretisation at the hold time ``h = T/N`` evaluated at
 ``z = e^{jωh}``, so eqs. Z1–Z4 hold with T replaced by h; the data must still lie
 below the output Nyquist frequency π/T.
@@ -67,7 +67,7 @@ def zoh_mode_coefficients(wn, zeta, sample_time: float):
         Damping ratios (positive).
     sample_time : float
         Sample time T in s (same time unit as ``1/wn``); for a multirate hold
-        the hold time h = T/N (eq. M2 of :mod:`ctrl_uncertain.measurement`).
+        the hold time h = T/N (eq. M2 of :mod:`ctrl_uncertain.data.measurement`).
 
     Returns
     -------
@@ -373,7 +373,7 @@ def polish_plant(
         lie below the Nyquist frequency π/T. Default None: continuous data.
     hold_divisions : int, optional
         DAC updates per sample N ≥ 1 (a multirate hold, eq. M2 of
-        :mod:`ctrl_uncertain.measurement`): the basis is the ZOH at ``h = T/N``
+        :mod:`ctrl_uncertain.data.measurement`): the basis is the ZOH at ``h = T/N``
         evaluated at ``z = e^{jωh}``; the Nyquist limit stays π/T. Default 1
         (plain ZOH); ignored without ``sample_time``.
     max_nfev : int, optional

@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from .._validation import check_positive_int
-from ..frf import FRFBatch
+from ..data.frf import FRFBatch
 
 if sys.version_info >= (3, 11):
     import tomllib

@@ -20,7 +20,7 @@ from scipy.ndimage import uniform_filter1d
 from scipy.signal import find_peaks
 
 from .._validation import check_positive_int
-from ..frf import FRFBatch
+from ..data.frf import FRFBatch
 from .spec import ModeSpec, _check_batch, _is_number, _seq
 
 __all__ = ["suggest_modes"]

@@ -1,13 +1,14 @@
 """Figs. 5 and 6: pointwise-refined model against data, and model reduction.
 
-Only reads results of :mod:`ctrl_uncertain.refine` and :mod:`ctrl_uncertain.reduce`.
+Only reads results of :mod:`ctrl_uncertain.reduction.pointwise` and
+:mod:`ctrl_uncertain.reduction.truncation`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..h2 import balance_states, time_scale
+from ..linalg import balance_states, time_scale
 from ._style import TWO_PI, db, hz, new_figure, phase_deg
 
 __all__ = ["plot_pointwise_refinement", "plot_reduction"]
@@ -47,7 +48,7 @@ def plot_pointwise_refinement(result, start=None, *, channels=None, title=None):
     Parameters
     ----------
     result : RefinementResult
-        Output of :func:`ctrl_uncertain.refine.refine_pointwise` (carries the
+        Output of :func:`ctrl_uncertain.reduction.pointwise.refine_pointwise` (carries the
         data, the frequencies and the weight).
     start : control.StateSpace, optional
         Model before refinement, drawn dashed for comparison.
@@ -69,7 +70,7 @@ def plot_pointwise_refinement(result, start=None, *, channels=None, title=None):
     Examples
     --------
     >>> import control, numpy as np
-    >>> from ctrl_uncertain.refine import refine_pointwise
+    >>> from ctrl_uncertain.reduction.pointwise import refine_pointwise
     >>> g = control.ss([[0, 1], [-1e8, -2e2]], [[0], [1e8]], [[1, 0]], [[0]])
     >>> w = np.linspace(1e3, 2e4, 200)
     >>> res = refine_pointwise(control.ss(g.A, 1.2 * g.B, g.C, g.D), control.frd(g(1j * w), w))

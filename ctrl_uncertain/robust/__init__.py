@@ -15,6 +15,7 @@
   sampled) and the evaluation of a discrete controller on exactly sampled plants.
 """
 
+from ..uncertainty.interconnect import append, feedback, lft, parallel, select, series
 from .analysis import (
     ClosedLoopScaling,
     GuaranteedBound,
@@ -25,7 +26,6 @@ from .analysis import (
     robust_h2_analysis,
 )
 from .closedloop import closed_loop_points, points_h2
-from .interconnect import append, feedback, lft, parallel, select, series
 from .problem import TrackFollowingWeights, track_following_problem
 from .sampled import SampledH2Analysis, SampledProblem, sampled_h2_analysis, sampled_problem
 from .synthesis import RobustH2Result, nominal_h2syn, robust_h2syn

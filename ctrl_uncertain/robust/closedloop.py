@@ -2,7 +2,7 @@
 
 The closed loop ``F_l(P(δ), K)`` of an affine generalised plant with a strictly
 proper certain controller is affine in δ (see
-:mod:`ctrl_uncertain.robust.interconnect`)::
+:mod:`ctrl_uncertain.uncertainty.interconnect`)::
 
     A(δ) = A₀ + Σ δ_i A_i,  B(δ) = B₀ + Σ δ_i B_i,  C(δ) = C₀ + Σ δ_i C_i,  D = 0.
 
@@ -27,7 +27,7 @@ Point closed loops
 ------------------
 :func:`closed_loop_points` closes the loop point by point on stacked plant matrices with
 the general formulas (controller feedthrough ``D_K`` and ``D₂₂`` included, module
-docstring of :mod:`ctrl_uncertain.robust.interconnect`); it needs no affinity and serves
+docstring of :mod:`ctrl_uncertain.uncertainty.interconnect`); it needs no affinity and serves
 exactly sampled plants and loops that are not affine in δ.
 """
 
@@ -39,9 +39,9 @@ import control
 import numpy as np
 import scipy.linalg as sla
 
-from ..h2 import balance_states, time_scale
+from ..linalg import balance_states, time_scale
+from ..uncertainty.interconnect import lft as uss_lft
 from ..uncertainty.uss import UncertainStateSpace
-from .interconnect import lft as uss_lft
 
 __all__ = [
     "ClosedLoopScaling",
@@ -76,7 +76,7 @@ def closed_loop(P, K, nmeas: int | None = None, ncon: int | None = None) -> Unce
     ------
     ValueError
         If the interconnection is not affine (see
-        :func:`ctrl_uncertain.robust.interconnect.lft`), the plant and controller
+        :func:`ctrl_uncertain.uncertainty.interconnect.lft`), the plant and controller
         mix continuous and discrete time, or a continuous closed loop has a
         feedthrough for some δ (infinite H2 norm; use ``D₁₁ = 0`` and a strictly
         proper controller).
@@ -288,7 +288,7 @@ def closed_loop_points(S, n: int, K, nmeas: int, ncon: int) -> np.ndarray:
     """Closed loops ``F_l(P, K)`` of stacked plant matrices, point by point.
 
     The general lower-LFT formulas (``R = (I − D₂₂ D_K)⁻¹``, ``R̃ = I + D_K R D₂₂``;
-    see :mod:`ctrl_uncertain.robust.interconnect`), vectorised over the stack, for any
+    see :mod:`ctrl_uncertain.uncertainty.interconnect`), vectorised over the stack, for any
     certain controller, also one with a feedthrough; no affinity in δ is needed.
 
     Parameters

@@ -58,7 +58,7 @@ import control
 import numpy as np
 import scipy.linalg as sla
 
-from ..h2 import balance_states
+from ..linalg import balance_states
 from ..uncertainty.uss import UncertainStateSpace
 from .closedloop import _dt_value, _is_discrete, closed_loop_points, points_h2
 

@@ -73,8 +73,15 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
+from ..uncertainty.affine import (
+    AffineMatrix,
+    AffineSystem,
+    affine_block,
+    affine_zeros,
+    finish,
+    lift,
+)
 from ..uncertainty.uss import UncertainStateSpace
-from .interconnect import _Aff, _block, _finish, _lift, _Sys, _zeros
 
 __all__ = ["TrackFollowingWeights", "track_following_problem"]
 
@@ -239,7 +246,7 @@ def _track_following(plant, weights, stroke_states=None) -> tuple[UncertainState
     discrete = dt is not None and float(dt) > 0
     names = plant.names if isinstance(plant, UncertainStateSpace) else ()
     k = len(names)
-    g = _lift(plant, names)
+    g = lift(plant, names)
     iv = _channel(nom.input_labels, "vcm", 0)
     ip = _channel(nom.input_labels, "pzt", 1)
     if iv == ip:
@@ -257,15 +264,15 @@ def _track_following(plant, weights, stroke_states=None) -> tuple[UncertainState
         noise = w.noise / root
     nr, nf = Wr.nstates, Wf.nstates
 
-    def const(m) -> _Aff:
-        return _Aff.const(np.asarray(m, dtype=float), k)
+    def const(m) -> AffineMatrix:
+        return AffineMatrix.const(np.asarray(m, dtype=float), k)
 
     Ag, Bg, Cg, Dg = g.A, g.B, g.C, g.D
     allx = list(range(n))
     Bv, Bp = Bg[allx, [iv]], Bg[allx, [ip]]
     Dv, Dp = Dg[[0], [iv]], Dg[[0], [ip]]
-    Bu = _block([[Bv, Bp]])  # columns reordered to (vcm, pzt)
-    Du = _block([[Dv, Dp]])
+    Bu = affine_block([[Bv, Bp]])  # columns reordered to (vcm, pzt)
+    Du = affine_block([[Dv, Dp]])
     if w.stroke > 0 and stroke_states is not None:
         sel = [int(i) for i in stroke_states]
     elif w.stroke > 0:
@@ -276,41 +283,43 @@ def _track_following(plant, weights, stroke_states=None) -> tuple[UncertainState
     ns = len(sel)
     As, Bs, Cs = Ag[sel, sel], Bp[sel, [0]], Cg[[0], sel]
     # states: [x_G (n), x_r (nr), x_f (nf), x_s (ns)]
-    A = _block(
+    A = affine_block(
         [
-            [Ag, _zeros(n, nr, k), Bv.mul(const(Wf.C), "W_f"), _zeros(n, ns, k)],
-            [_zeros(nr, n, k), const(Wr.A), _zeros(nr, nf + ns, k)],
-            [_zeros(nf, n + nr, k), const(Wf.A), _zeros(nf, ns, k)],
-            [_zeros(ns, n + nr + nf, k), As],
+            [Ag, affine_zeros(n, nr, k), Bv.mul(const(Wf.C), "W_f"), affine_zeros(n, ns, k)],
+            [affine_zeros(nr, n, k), const(Wr.A), affine_zeros(nr, nf + ns, k)],
+            [affine_zeros(nf, n + nr, k), const(Wf.A), affine_zeros(nf, ns, k)],
+            [affine_zeros(ns, n + nr + nf, k), As],
         ]
     )
-    B1 = _block(
+    B1 = affine_block(
         [
-            [_zeros(n, 3, k)],
+            [affine_zeros(n, 3, k)],
             [const(np.hstack([Wr.B, np.zeros((nr, 2))]))],
             [const(np.hstack([np.zeros((nf, 1)), Wf.B, np.zeros((nf, 1))]))],
-            [_zeros(ns, 3, k)],
+            [affine_zeros(ns, 3, k)],
         ]
     )
-    B2 = _block([[Bu], [_zeros(nr + nf, 2, k)], [_block([[_zeros(ns, 1, k), Bs]])]])
-    Ce = _block([[Cg, const(Wr.C), Dv.mul(const(Wf.C), "W_f"), _zeros(1, ns, k)]])
-    rows_C = [Ce.scale(w.error_weight), _zeros(2, n + nr + nf + ns, k)]
+    B2 = affine_block(
+        [[Bu], [affine_zeros(nr + nf, 2, k)], [affine_block([[affine_zeros(ns, 1, k), Bs]])]]
+    )
+    Ce = affine_block([[Cg, const(Wr.C), Dv.mul(const(Wf.C), "W_f"), affine_zeros(1, ns, k)]])
+    rows_C = [Ce.scale(w.error_weight), affine_zeros(2, n + nr + nf + ns, k)]
     rows_D12 = [Du.scale(w.error_weight), const([[w.vcm_effort, 0.0], [0.0, w.pzt_effort]])]
     outputs = ["z_pes", "z_vcm", "z_pzt"]
     if ns:
-        rows_C.append(_block([[_zeros(1, n + nr + nf, k), Cs.scale(w.stroke)]]))
-        rows_D12.append(_block([[_zeros(1, 1, k), Dp.scale(w.stroke)]]))
+        rows_C.append(affine_block([[affine_zeros(1, n + nr + nf, k), Cs.scale(w.stroke)]]))
+        rows_D12.append(affine_block([[affine_zeros(1, 1, k), Dp.scale(w.stroke)]]))
         outputs.append("z_stroke")
     nz = len(outputs)
-    C = _block([[r] for r in [*rows_C, Ce]])
-    D = _block(
+    C = affine_block([[r] for r in [*rows_C, Ce]])
+    D = affine_block(
         [
-            [_zeros(nz, 3, k), _block([[r] for r in rows_D12])],
+            [affine_zeros(nz, 3, k), affine_block([[r] for r in rows_D12])],
             [const([[0.0, 0.0, noise]]), Du],
         ]
     )
-    B = _block([[B1, B2]])
-    sysP = _Sys(
+    B = affine_block([[B1, B2]])
+    sysP = AffineSystem(
         A,
         B,
         C,
@@ -319,5 +328,5 @@ def _track_following(plant, weights, stroke_states=None) -> tuple[UncertainState
         [*outputs, "pes"],
         float(dt) if discrete else 0,
     )
-    P = _finish(sysP, tuple(names))
+    P = finish(sysP, tuple(names))
     return P, sel

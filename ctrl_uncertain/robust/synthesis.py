@@ -67,7 +67,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from .._validation import check_positive_int
-from ..h2 import balance_states, time_scale
+from ..linalg import balance_states, time_scale
 from ..uncertainty.uss import UncertainStateSpace
 from .analysis import RobustH2Analysis, _corners, robust_h2_analysis
 from .closedloop import _is_discrete

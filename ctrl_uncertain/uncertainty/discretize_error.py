@@ -16,7 +16,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from .._validation import as_finite_array, check_positive_int
-from ..h2 import balance_states
+from ..linalg import balance_states
 from .discretize import (
     _assemble,
     _augmented,

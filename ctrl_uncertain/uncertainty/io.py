@@ -22,39 +22,17 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import control
 import numpy as np
 
+from ..atomic import atomic_path
+
 __all__ = ["load_json", "save_json", "to_mat"]
 
 FORMAT = "ctrl_uncertain.UncertainStateSpace"
 VERSION = 1
-
-
-def _folder(path) -> tuple[Path, Path]:
-    path = Path(os.fspath(path))
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise ValueError(f"path: folder {str(folder)!r} does not exist")
-    return path, folder
-
-
-def _atomic_write(path, suffix: str, write) -> None:
-    """Call ``write(tmp_path)`` then move the temporary file onto ``path``."""
-    path, folder = _folder(path)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=suffix)
-    os.close(fd)
-    done = False
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-        done = True
-    finally:
-        if not done and os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def _dt_to_json(dt):
@@ -105,26 +83,25 @@ def save_json(uss, path) -> None:
     }
     text = json.dumps(doc, allow_nan=False, indent=1)
 
-    def write(tmp):
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(text)
-
-    _atomic_write(path, ".json", write)
+    with atomic_path(path, ".json") as tmp:
+        tmp.write_text(text, encoding="utf-8")
 
 
 def _reject_constant(token):
     raise ValueError(f"non-finite number {token} in JSON")
 
 
-def load_json(path, cls=None):
+def load_json(path, cls):
     """Read a model written by :func:`save_json`.
+
+    :meth:`UncertainStateSpace.load` calls this with its own class.
 
     Parameters
     ----------
     path : str or os.PathLike
         JSON file.
-    cls : type, optional
-        Class to build (default :class:`UncertainStateSpace`).
+    cls : type
+        Class to build: :class:`UncertainStateSpace` (or a subclass).
 
     Returns
     -------
@@ -144,12 +121,10 @@ def load_json(path, cls=None):
     >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.eye(2)])
     >>> with tempfile.TemporaryDirectory() as d:
     ...     save_json(u, os.path.join(d, "u.json"))
-    ...     v = load_json(os.path.join(d, "u.json"))
+    ...     v = load_json(os.path.join(d, "u.json"), UncertainStateSpace)
     >>> bool(np.array_equal(v.basis, u.basis))
     True
     """
-    if cls is None:
-        from .uss import UncertainStateSpace as cls
     path = Path(os.fspath(path))
     try:
         text = path.read_text(encoding="utf-8")
@@ -283,7 +258,5 @@ def to_mat(uss, path) -> None:
         "dt": -1.0 if dt is True else (0.0 if dt is None else float(dt)),
     }
 
-    def write(tmp):
+    with atomic_path(path, ".mat") as tmp:
         savemat(tmp, content, oned_as="row")
-
-    _atomic_write(path, ".mat", write)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import ctrl_uncertain as cu
-from ctrl_uncertain import frf_io
+from ctrl_uncertain.atomic import atomic_write
 
 
 @pytest.fixture
@@ -91,7 +91,7 @@ def test_mislabelled_npz(tmp_path, batch):
 def test_atomic_write_leaves_nothing_on_failure(tmp_path):
     target = tmp_path / "x.bin"
     target.write_bytes(b"old")
-    with pytest.raises(RuntimeError), frf_io.atomic_write(target) as (handle, _):
+    with pytest.raises(RuntimeError), atomic_write(target) as (handle, _):
         handle.write(b"half")
         raise RuntimeError("crash")
     assert target.read_bytes() == b"old"

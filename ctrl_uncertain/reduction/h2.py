@@ -1,15 +1,10 @@
-"""Numerically robust H2 machinery for HDD-scale state-space models.
+"""H2 norms and gramians of HDD-scale state-space models (paper eqs. 28-29).
 
 A lightly damped modal model in physical units has natural frequencies near
 1e5 rad/s and modal constants up to 1e10; a Lyapunov solve on it in raw units
 can return an indefinite gramian (see ``notes/findings.md``, "H2 computations
-at HDD scale"). Every gramian here is therefore computed after
-
-1. **time scaling**: ``A/ω0, B/ω0, C`` realises ``G̃(s) = G(ω0 s)``, so that
-   ``‖G‖₂² = ω0 ‖G̃‖₂²`` and the observability gramian is ``Q = Q̃/ω0``;
-2. **state balancing**: a diagonal similarity from
-   :func:`scipy.linalg.matrix_balance` (no permutation), which keeps every
-   structural zero and is undone exactly by element-wise scaling.
+at HDD scale"). Every gramian here is therefore computed after time scaling and
+state balancing (:mod:`ctrl_uncertain.linalg`).
 
 The module also splits a realization into its marginal/unstable part (for
 example the rigid-body double pole at 0 of an HDD VCM response, ``b0/s²``) and
@@ -37,17 +32,15 @@ import control
 import numpy as np
 import scipy.linalg as sla
 
-from ._validation import check_statespace
+from .._validation import check_statespace
+from ..linalg import balance_states, is_discrete, solve_observability_gramian, time_scale
 
 __all__ = [
     "MarginalSplit",
-    "balance_states",
-    "check_same_timebase",
     "controllability_gramian",
     "h2_norm",
     "marginal_split",
     "observability_gramian",
-    "time_scale",
 ]
 
 #: eigenvalues with ``Re λ >= -MARGINAL_RTOL * ω0`` (discrete: ``|z| >= 1 - MARGINAL_RTOL``)
@@ -55,134 +48,10 @@ __all__ = [
 MARGINAL_RTOL = 1e-6
 
 
-def _is_discrete(sys) -> bool:
-    """True for a discrete-time python-control system (``dt`` > 0 or True)."""
-    return bool(sys.isdtime(strict=True))
-
-
-def check_same_timebase(name: str, sys, ref, ref_name: str) -> None:
-    """Raise if two systems are not both continuous or discrete with the same ``dt``.
-
-    Parameters
-    ----------
-    name : str
-        Argument name of ``sys`` for the message.
-    sys : control.LTI
-        System to check.
-    ref : control.LTI
-        Reference system.
-    ref_name : str
-        Argument name of ``ref``.
-
-    Raises
-    ------
-    ValueError
-        If one is continuous and the other discrete, or their sample times differ.
-
-    Examples
-    --------
-    >>> import control
-    >>> g = control.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]])
-    >>> check_same_timebase("reduced", g, g, "full")
-    """
-
-    def kind(s):
-        return "continuous" if not _is_discrete(s) else f"discrete (dt = {s.dt})"
-
-    if _is_discrete(sys) != _is_discrete(ref) or (
-        _is_discrete(sys) and sys.dt is not True and ref.dt is not True and sys.dt != ref.dt
-    ):
-        raise ValueError(
-            f"{name}: is {kind(sys)} but {ref_name} is {kind(ref)}; mixing continuous and "
-            "discrete models (or different sample times) is not supported"
-        )
-
-
-def time_scale(a) -> float:
-    """Return the time scale ω0 used to normalise a state matrix.
-
-    Parameters
-    ----------
-    a : array_like, shape (n, n)
-        State matrix in physical units (rad/s).
-
-    Returns
-    -------
-    float
-        The largest eigenvalue modulus of ``a`` (1.0 when all are zero or the
-        matrix is empty), so that ``a / ω0`` has spectral radius 1.
-
-    Examples
-    --------
-    >>> round(time_scale([[0.0, 1.0], [-1e10, -2e3]]), 6)
-    100000.0
-    """
-    a = np.asarray(a, dtype=float)
-    if a.size == 0:
-        return 1.0
-    # balance first: the spectral radius of a raw companion block is exact
-    # anyway, but the eigenvalue solver is more accurate on a balanced matrix
-    ab = sla.matrix_balance(a, permute=False)[0]
-    rho = float(np.max(np.abs(np.linalg.eigvals(ab))))
-    return rho if rho > 0 and np.isfinite(rho) else 1.0
-
-
-def balance_states(a) -> np.ndarray:
-    """Diagonal state scaling ``d`` that balances a state matrix.
-
-    Parameters
-    ----------
-    a : array_like, shape (n, n)
-        State matrix.
-
-    Returns
-    -------
-    numpy.ndarray, shape (n,)
-        Scaling vector (powers of 2): with ``T = diag(d)``, ``T⁻¹ a T`` is
-        balanced. Structural zeros of ``a`` (and of ``T⁻¹B``, ``CT``) are kept.
-
-    Examples
-    --------
-    >>> d = balance_states([[0.0, 1.0], [-1e10, -2e3]])
-    >>> bool(d[1] / d[0] > 1e4)
-    True
-    """
-    a = np.asarray(a, dtype=float)
-    if a.size == 0:
-        return np.ones(0)
-    _, (scale, _) = sla.matrix_balance(a, permute=False, separate=True)
-    return np.asarray(scale, dtype=float)
-
-
-def _scaled_lyapunov_q(a: np.ndarray, c: np.ndarray, discrete: bool = False) -> np.ndarray:
-    """Observability gramian ``Aᵀ Q + Q A + Cᵀ C = 0`` via scaling + balancing.
-
-    Returns ``Q`` in the original coordinates and time units. With
-    ``Ã = T⁻¹ (A/ω0) T`` and ``C̃ = C T`` the scaled gramian solves
-    ``Ãᵀ Q̃ + Q̃ Ã + C̃ᵀ C̃ = 0``; then ``Q = T⁻ᵀ Q̃ T⁻¹ / ω0`` (element-wise,
-    exact in floating point up to rounding of each entry). With
-    ``discrete=True`` the Stein equation ``Aᵀ Q A − Q + Cᵀ C = 0`` (balancing only).
-    """
-    if discrete:
-        d = balance_states(a)
-        at = a / d[:, None] * d[None, :]
-        ct = c * d[None, :]
-        qt = sla.solve_discrete_lyapunov(at.T, ct.T @ ct)
-        qt = 0.5 * (qt + qt.T)
-        return qt / np.outer(d, d)
-    w0 = time_scale(a)
-    d = balance_states(a / w0)
-    at = (a / w0) / d[:, None] * d[None, :]
-    ct = c * d[None, :]
-    qt = sla.solve_continuous_lyapunov(at.T, -(ct.T @ ct))
-    qt = 0.5 * (qt + qt.T)
-    return qt / np.outer(d, d) / w0
-
-
 def _check_stable(sys: control.StateSpace, name: str) -> None:
     if sys.nstates == 0:
         return
-    if _is_discrete(sys):
+    if is_discrete(sys):
         eig = np.linalg.eigvals(sla.matrix_balance(np.asarray(sys.A, float), permute=False)[0])
         if np.max(np.abs(eig)) >= 1.0 - MARGINAL_RTOL:
             worst = eig[np.argmax(np.abs(eig))]
@@ -233,8 +102,8 @@ def observability_gramian(sys: control.StateSpace) -> np.ndarray:
     """
     check_statespace(sys, "sys")
     _check_stable(sys, "sys")
-    return _scaled_lyapunov_q(
-        np.asarray(sys.A, float), np.asarray(sys.C, float), _is_discrete(sys)
+    return solve_observability_gramian(
+        np.asarray(sys.A, float), np.asarray(sys.C, float), is_discrete(sys)
     )
 
 
@@ -269,8 +138,8 @@ def controllability_gramian(sys: control.StateSpace) -> np.ndarray:
     """
     check_statespace(sys, "sys")
     _check_stable(sys, "sys")
-    return _scaled_lyapunov_q(
-        np.asarray(sys.A, float).T, np.asarray(sys.B, float).T, _is_discrete(sys)
+    return solve_observability_gramian(
+        np.asarray(sys.A, float).T, np.asarray(sys.B, float).T, is_discrete(sys)
     )
 
 
@@ -306,12 +175,12 @@ def h2_norm(sys: control.StateSpace) -> float:
     0.5
     """
     check_statespace(sys, "sys")
-    if _is_discrete(sys):
+    if is_discrete(sys):
         dd = float(np.sum(np.asarray(sys.D, float) ** 2))
         if sys.nstates == 0:
             return float(np.sqrt(dd))
         _check_stable(sys, "sys")
-        q = _scaled_lyapunov_q(np.asarray(sys.A, float), np.asarray(sys.C, float), True)
+        q = solve_observability_gramian(np.asarray(sys.A, float), np.asarray(sys.C, float), True)
         b = np.asarray(sys.B, float)
         return float(np.sqrt(max(float(np.trace(b.T @ q @ b)) + dd, 0.0)))
     if np.any(np.asarray(sys.D) != 0):

@@ -10,11 +10,13 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from os import PathLike
+from pathlib import Path
 
 import control
 import numpy as np
 
-from ._validation import check_frequencies
+from .._validation import check_frequencies
+from . import formats
 from .measurement import Measurement
 
 __all__ = ["FRFBatch"]
@@ -57,7 +59,7 @@ class FRFBatch:
         Plant names. Default ``plant00, plant01, ...``.
     measurement : Measurement, optional
         How the data were measured (sample time, hold, delay; see
-        :mod:`ctrl_uncertain.measurement`). None (default): unknown / continuous.
+        :mod:`ctrl_uncertain.data.measurement`). None (default): unknown / continuous.
         Kept by the selection helpers and by every file format except UFF.
 
     Raises
@@ -66,7 +68,7 @@ class FRFBatch:
         If ``omega`` is not a valid grid, ``frf`` has the wrong shape, cannot be
         converted to complex numbers or holds NaN/inf (the message names the plant,
         channel and frequency index), names are missing or repeated, or
-        ``measurement`` is not a :class:`~ctrl_uncertain.measurement.Measurement`.
+        ``measurement`` is not a :class:`~ctrl_uncertain.data.measurement.Measurement`.
 
     Examples
     --------
@@ -467,11 +469,9 @@ class FRFBatch:
 
         See Also
         --------
-        ctrl_uncertain.frf_io : the file layouts.
+        ctrl_uncertain.data.formats : the file layouts.
         """
-        from . import frf_io
-
-        frf_io.save(self, path, format=format)
+        formats.write(self, path, format=format)
 
     @classmethod
     def load(cls, path: str | PathLike, *, format: str | None = None) -> FRFBatch:  # noqa: A002
@@ -493,10 +493,16 @@ class FRFBatch:
         ------
         ValueError
             If the file is corrupt, lacks a required field, or holds inconsistent data.
-        """
-        from . import frf_io
 
-        return frf_io.load(path, format=format)
+        See Also
+        --------
+        ctrl_uncertain.data.formats : the file layouts.
+        """
+        fields = formats.read(path, format=format)
+        try:
+            return cls(**fields)
+        except ValueError as exc:
+            raise ValueError(f"{Path(path).name}: {exc}") from exc
 
     def equals(self, other: FRFBatch) -> bool:
         """Exact equality of grid, data and names.

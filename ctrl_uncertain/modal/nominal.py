@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from ._validation import as_finite_array, check_frequencies, check_positive_int
+from .._validation import as_finite_array, check_frequencies, check_positive_int
 
 __all__ = ["NominalFit", "fit_nominal", "vector_fit"]
 
@@ -325,7 +325,7 @@ def fit_nominal(
     Examples
     --------
     >>> import numpy as np
-    >>> from ctrl_uncertain.nominal import fit_nominal
+    >>> from ctrl_uncertain.modal.nominal import fit_nominal
     >>> w = np.linspace(1e3, 1e5, 800)
     >>> g = 1e9 / ((1j * w) ** 2 + 2 * 0.02 * 3e4 * 1j * w + 3e4**2)
     >>> fit = fit_nominal(w, g, n_pairs=1)

@@ -32,7 +32,7 @@ relative to the config file)::
     folder = "ctrl_uncertain_out"
     samples = 100                # random samples in Figs. 9-10
 
-    [compute]                    # see ctrl_uncertain.parallel.executor_from_config
+    [compute]                    # see ctrl_uncertain.app.executors.executor_from_config
     mode = "serial"              # or "processes" (workers = 2) or "dask" (scheduler = ...)
 
 Unknown tables or keys (typos) are errors that name the key and suggest the
@@ -71,7 +71,7 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
     "uncertainty": {"n_params": ((int, str), 3), "auto_fraction": ((int, float), 0.1)},
     "output": {"folder": (str, "ctrl_uncertain_out"), "samples": (int, 100)},
 }
-# [compute] is passed as is to ctrl_uncertain.parallel.executor_from_config, which
+# [compute] is passed as is to ctrl_uncertain.app.executors.executor_from_config, which
 # validates it (and names the key) before any long work starts.
 _SYNTHETIC_KEYS = {"n_plants", "noise", "seed", "sampled", "n_freq"}
 
@@ -247,7 +247,7 @@ def load_config(path) -> RunConfig:
     Examples
     --------
     >>> import ctrl_uncertain as cu
-    >>> from ctrl_uncertain.config import load_config
+    >>> from ctrl_uncertain.app.config import load_config
     >>> cfg = load_config(cu.datasets.DEMO_CONFIG_FILE)
     >>> cfg.reduction["route"]
     'fusion'

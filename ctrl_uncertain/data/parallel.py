@@ -1,8 +1,8 @@
 """Per-plant work in chunks, serially, on local processes or on a Dask cluster.
 
 :func:`map_plants` applies a function ``func(batch, p, *args)`` to every plant of
-an :class:`~ctrl_uncertain.frf.FRFBatch` or an
-:class:`~ctrl_uncertain.store.FRFStore`, through any
+an :class:`~ctrl_uncertain.data.frf.FRFBatch` or an
+:class:`~ctrl_uncertain.data.store.FRFStore`, through any
 :class:`concurrent.futures.Executor`:
 
 - ``executor=None``: in this process, one chunk after the other;
@@ -14,7 +14,7 @@ How the work is cut and sent
 ----------------------------
 The plants are cut into chunks of consecutive plants. Each task receives only its
 chunk: a one-chunk :class:`FRFBatch` slice when the data are in memory, or, for
-an :class:`FRFStore`, a :class:`~ctrl_uncertain.store.StoreSlice` (file names and
+an :class:`FRFStore`, a :class:`~ctrl_uncertain.data.store.StoreSlice` (file names and
 plant ranges, no data) from which the worker reads its plants itself. At most a
 few tasks per worker are in flight at any time, so the memory held for pending
 tasks stays bounded by a few chunks, whatever the batch size. The worker function
@@ -44,8 +44,8 @@ are seen the same way serially and in parallel.
 
 Configuration
 -------------
-:func:`executor_from_config` turns the ``[compute]`` table of a run configuration
-into an executor (``serial``, ``processes``, ``dask``).
+:func:`ctrl_uncertain.app.executors.executor_from_config` turns the ``[compute]``
+table of a run configuration into an executor (``serial``, ``processes``, ``dask``).
 
 Dask workers and ``MALLOC_TRIM_THRESHOLD_``
 -------------------------------------------
@@ -53,8 +53,8 @@ By default the Dask nanny starts workers with ``MALLOC_TRIM_THRESHOLD_=65536``.
 Setting that variable also freezes glibc's mmap threshold, so every NumPy
 temporary above 128 kB is a fresh ``mmap`` (about 27,000 page faults per plant
 here): the per-plant CPU cost roughly doubles. The local cluster started by
-:func:`executor_from_config` unsets it; for a cluster of your own, start the
-workers with the Dask config
+:func:`~ctrl_uncertain.app.executors.executor_from_config` unsets it; for a cluster
+of your own, start the workers with the Dask config
 ``distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_: null``
 (and without the variable in their environment).
 """
@@ -78,7 +78,6 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 from tqdm.auto import tqdm
 
-from ._executors import executor_from_config
 from .frf import FRFBatch
 from .store import FRFStore, StoreSlice
 
@@ -90,7 +89,6 @@ __all__ = [
     "run_chunk",
     "plant_ranges",
     "default_chunk_size",
-    "executor_from_config",
 ]
 
 _ERRORS = ("raise", "collect")
@@ -428,7 +426,7 @@ def map_plants(
     --------
     >>> import numpy as np
     >>> import ctrl_uncertain as cu
-    >>> from ctrl_uncertain.parallel import map_plants
+    >>> from ctrl_uncertain.data.parallel import map_plants
     >>> batch, _ = cu.datasets.dual_stage_hdd(n_plants=5, n_freq=50)
     >>> peak = lambda chunk, p: float(np.abs(chunk.frf[p]).max())  # serial: needn't pickle
     >>> res = map_plants(peak, batch, chunk_size=2, progress=False)

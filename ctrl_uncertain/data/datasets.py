@@ -33,8 +33,8 @@ import control
 import numpy as np
 import scipy.linalg
 
-from ._modal import find_mode, modal_frequency_response, modal_statespace
-from ._validation import check_frequencies, check_positive_int
+from .._validation import check_frequencies, check_positive_int
+from ..modal_sum import find_mode, modal_frequency_response, modal_statespace
 from .frf import FRFBatch
 from .measurement import Measurement
 
@@ -51,9 +51,9 @@ __all__ = [
 _TWO_PI = 2.0 * np.pi
 
 #: Mode table (TOML, Hz) of the bundled batch, for :func:`ctrl_uncertain.load_modes`.
-DUAL_STAGE_MODES_FILE = Path(__file__).resolve().parent / "data" / "dual_stage_hdd_modes.toml"
-#: Run configuration of ``ctrl-uncertain demo`` (see :mod:`ctrl_uncertain.config`).
-DEMO_CONFIG_FILE = Path(__file__).resolve().parent / "data" / "dual_stage_hdd.toml"
+DUAL_STAGE_MODES_FILE = Path(__file__).resolve().parent / "dual_stage_hdd_modes.toml"
+#: Run configuration of ``ctrl-uncertain demo`` (see :mod:`ctrl_uncertain.app.config`).
+DEMO_CONFIG_FILE = Path(__file__).resolve().parent / "dual_stage_hdd.toml"
 
 #: Nominal modes of the synthetic drive: name, frequency (Hz), damping ratio,
 #: modal constants (VCM, PZT), kind, and whether the mode is meant to be identified
@@ -205,7 +205,7 @@ class BatchTruth:
         Pure delay in seconds applied on top of the hold (0 if continuous).
     hold_divisions : int, optional
         DAC updates per sample N of the multirate hold (eq. M2 of
-        :mod:`ctrl_uncertain.measurement`: ZOH at ``sample_time / N``); default 1.
+        :mod:`ctrl_uncertain.data.measurement`: ZOH at ``sample_time / N``); default 1.
     """
 
     plants: tuple[TruePlant, ...]
@@ -313,7 +313,7 @@ def dual_stage_hdd(
         Seed of every random draw (variation and noise).
     sampled : bool, optional
         Measure through a sampled-data loop (ZOH at ``sample_time / hold_divisions``
-        plus ``delay``, eqs. M1, M2 of :mod:`ctrl_uncertain.measurement`).
+        plus ``delay``, eqs. M1, M2 of :mod:`ctrl_uncertain.data.measurement`).
     omega : array_like, optional
         Frequency grid in rad/s; overrides ``n_freq`` and ``f_range``.
     n_freq : int, optional
@@ -335,7 +335,7 @@ def dual_stage_hdd(
     hold_divisions : int, optional
         DAC updates per sample N ≥ 1 for ``sampled=True``: a multirate hold, the
         data are the exact ZOH discretisation at ``sample_time / N`` of the full
-        plant, times the delay (eq. M2 of :mod:`ctrl_uncertain.measurement`),
+        plant, times the delay (eq. M2 of :mod:`ctrl_uncertain.data.measurement`),
         still only below the Nyquist frequency ``π / sample_time``. Default 1.
 
     Returns

@@ -1,16 +1,11 @@
 """Interconnections of an affine uncertain model with certain LTI systems.
 
 An :class:`~ctrl_uncertain.uncertainty.UncertainStateSpace` is affine in δ,
-``[A B; C D](δ) = S₀ + Σ δ_i S_i``.  Connecting it with other systems multiplies
-system matrices; a product ``X(δ) M Y(δ)`` of two affine factors is
-
-    X₀MY₀ + Σ_i δ_i (X_i M Y₀ + X₀ M Y_i) + Σ_{i,j} δ_i δ_j X_i M Y_j,
-
-so it is affine **iff** every symmetric quadratic coefficient vanishes,
-``X_i M Y_j + X_j M Y_i = 0`` for all ``i ≤ j`` (in particular ``X_i M Y_i = 0``).
-Every product below is checked exactly that way (entry-wise, relative to
-``|X| |M| |Y|``), and a non-affine result raises :class:`ValueError` naming the
-product.  What this means for the usual interconnections:
+``[A B; C D](δ) = S₀ + Σ δ_i S_i``. Every product of system matrices below is
+checked to stay affine (:mod:`.affine`: exactly when the symmetric quadratic
+coefficients ``X_i M Y_j + X_j M Y_i`` vanish); a non-affine result raises
+:class:`ValueError` naming the product. What this means for the usual
+interconnections:
 
 * **series / parallel** of an uncertain model with a *certain* system: every
   product has one certain factor, so the result is always affine.  The state
@@ -48,177 +43,23 @@ The functions accept ``UncertainStateSpace``, ``control.StateSpace`` or
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
-import control
 import numpy as np
 
-from ..uncertainty.uss import UncertainStateSpace
+from .affine import (
+    AffineMatrix,
+    AffineSystem,
+    affine_block,
+    affine_eye,
+    affine_zeros,
+    as_operand,
+    check_dt,
+    finish,
+    lift,
+    names_union,
+)
+from .uss import UncertainStateSpace
 
 __all__ = ["append", "feedback", "lft", "parallel", "select", "series"]
-
-#: relative tolerance on the quadratic coefficients of a product
-AFFINE_RTOL = 1e-10
-
-
-class _Aff:
-    """Affine matrix ``M(δ) = M₀ + Σ δ_i M_i`` stored as ``c`` of shape (k + 1, p, q)."""
-
-    __slots__ = ("c",)
-
-    def __init__(self, c: np.ndarray):
-        self.c = np.asarray(c, dtype=float)
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return self.c.shape[1], self.c.shape[2]
-
-    @classmethod
-    def const(cls, m, k: int) -> _Aff:
-        m = np.atleast_2d(np.asarray(m, dtype=float))
-        c = np.zeros((k + 1, *m.shape))
-        c[0] = m
-        return cls(c)
-
-    def is_const(self) -> bool:
-        return not np.any(self.c[1:])
-
-    def __add__(self, other: _Aff) -> _Aff:
-        return _Aff(self.c + other.c)
-
-    def __neg__(self) -> _Aff:
-        return _Aff(-self.c)
-
-    def __getitem__(self, idx) -> _Aff:
-        rows, cols = idx
-        return _Aff(self.c[:, rows, :][:, :, cols])
-
-    def scale(self, s: float) -> _Aff:
-        return _Aff(self.c * s)
-
-    def mul(self, other: _Aff, what: str) -> _Aff:
-        """Product ``self · other``; ValueError if it is not affine in δ."""
-        x, y = self.c, other.c
-        out = np.einsum("ipr,rq->ipq", x, y[0])
-        out[1:] += np.einsum("pr,irq->ipq", x[0], y[1:])
-        xu, yu = x[1:], y[1:]
-        ux = np.flatnonzero(np.any(xu, axis=(1, 2)))
-        uy = np.flatnonzero(np.any(yu, axis=(1, 2)))
-        if ux.size and uy.size:
-            quad = np.einsum("ipr,jrq->ijpq", xu[ux], yu[uy])
-            # symmetric coefficient of δ_i δ_j: X_i Y_j + X_j Y_i
-            full = np.zeros((x.shape[0] - 1, y.shape[0] - 1, *out.shape[1:]))
-            full[np.ix_(ux, uy)] = quad
-            sym = full + full.transpose(1, 0, 2, 3)
-            scale = np.abs(x).sum(axis=0) @ np.abs(y).sum(axis=0)
-            bad = np.abs(sym) > AFFINE_RTOL * scale[None, None] + 1e-300
-            if np.any(bad):
-                i, j, p, q = (int(v) for v in np.argwhere(bad)[0])
-                raise ValueError(
-                    f"{what}: the product is not affine in the uncertain parameters "
-                    f"(coefficient of delta[{i}]*delta[{j}] in entry [{p}, {q}] is "
-                    f"{sym[i, j, p, q]:.3g}); only one factor of each product may depend "
-                    "on delta (see ctrl_uncertain.robust.interconnect)"
-                )
-        return _Aff(out)
-
-
-def _block(rows: Sequence[Sequence[_Aff]]) -> _Aff:
-    return _Aff(np.concatenate([np.concatenate([b.c for b in r], axis=2) for r in rows], axis=1))
-
-
-def _zeros(p: int, q: int, k: int) -> _Aff:
-    return _Aff(np.zeros((k + 1, p, q)))
-
-
-def _eye(p: int, k: int) -> _Aff:
-    return _Aff.const(np.eye(p), k)
-
-
-class _Sys:
-    """Operand as four affine matrices over a common list of parameter names."""
-
-    def __init__(self, A: _Aff, B: _Aff, C: _Aff, D: _Aff, inputs, outputs, dt):
-        self.A, self.B, self.C, self.D = A, B, C, D
-        self.inputs, self.outputs, self.dt = list(inputs), list(outputs), dt
-
-    @property
-    def dims(self) -> tuple[int, int, int]:
-        return self.A.shape[0], self.C.shape[0], self.B.shape[1]
-
-
-def _as_operand(sys, name: str):
-    if isinstance(sys, UncertainStateSpace):
-        return sys
-    if isinstance(sys, (control.StateSpace, control.TransferFunction)):
-        ss = control.ss(sys)
-        for label in ("A", "B", "C", "D"):
-            if not np.all(np.isfinite(getattr(ss, label))):
-                raise ValueError(f"{name}: matrix {label} has non-finite entries")
-        return ss
-    raise ValueError(
-        f"{name}: expected an UncertainStateSpace, control.StateSpace or "
-        f"control.TransferFunction, got {type(sys).__name__}"
-    )
-
-
-def _names_union(*ops) -> tuple[str, ...]:
-    names: list[str] = []
-    for op in ops:
-        if isinstance(op, UncertainStateSpace):
-            names.extend(nm for nm in op.names if nm not in names)
-    return tuple(names)
-
-
-def _lift(op, names: tuple[str, ...]) -> _Sys:
-    k = len(names)
-    if isinstance(op, UncertainStateSpace):
-        nom = op.nominal
-        n = nom.nstates
-        S = np.zeros((k + 1, *op.basis.shape[1:]))
-        S[0] = np.block([[nom.A, nom.B], [nom.C, nom.D]])
-        for i, nm in enumerate(op.names):
-            S[names.index(nm) + 1] = op.basis[i]
-        full = _Aff(S)
-        rows, cols = S.shape[1], S.shape[2]
-        A, B = full[slice(0, n), slice(0, n)], full[slice(0, n), slice(n, cols)]
-        C, D = full[slice(n, rows), slice(0, n)], full[slice(n, rows), slice(n, cols)]
-    else:
-        nom = op
-        A, B, C, D = (_Aff.const(np.asarray(getattr(op, m), float), k) for m in "ABCD")
-        n = op.nstates
-        A.c = A.c.reshape(k + 1, n, n)
-        B.c = B.c.reshape(k + 1, n, op.ninputs)
-        C.c = C.c.reshape(k + 1, op.noutputs, n)
-        D.c = D.c.reshape(k + 1, op.noutputs, op.ninputs)
-    return _Sys(A, B, C, D, nom.input_labels, nom.output_labels, nom.dt)
-
-
-def _check_dt(a: _Sys, b: _Sys, what: str) -> None:
-    if a.dt != b.dt and not (a.dt is None or b.dt is None):
-        raise ValueError(f"{what}: time bases differ (dt = {a.dt} and {b.dt})")
-
-
-def _unique(labels: Sequence[str], prefix: str) -> list[str]:
-    labels = list(labels)
-    if len(set(labels)) == len(labels):
-        return labels
-    return [f"{prefix}[{i}]" for i in range(len(labels))]
-
-
-def _finish(s: _Sys, names: tuple[str, ...]) -> UncertainStateSpace:
-    n, ny, nu = s.dims
-    S = _block([[s.A, s.B], [s.C, s.D]]).c
-    nominal = control.StateSpace(
-        S[0, :n, :n],
-        S[0, :n, n:],
-        S[0, n:, :n],
-        S[0, n:, n:],
-        s.dt if s.dt is not None else 0,
-        inputs=_unique(s.inputs, "u"),
-        outputs=_unique(s.outputs, "y"),
-    )
-    return UncertainStateSpace(nominal, list(S[1:]), names=names)
 
 
 def series(sys1, sys2) -> UncertainStateSpace:
@@ -260,19 +101,19 @@ def series(sys1, sys2) -> UncertainStateSpace:
     >>> series(g, w).nominal.nstates
     2
     """
-    op1, op2 = _as_operand(sys1, "sys1"), _as_operand(sys2, "sys2")
-    names = _names_union(op1, op2)
-    a, b = _lift(op1, names), _lift(op2, names)
-    _check_dt(a, b, "sys2")
+    op1, op2 = as_operand(sys1, "sys1"), as_operand(sys2, "sys2")
+    names = names_union(op1, op2)
+    a, b = lift(op1, names), lift(op2, names)
+    check_dt(a, b, "sys2")
     (n1, p1, _), (n2, _, m2) = a.dims, b.dims
     if m2 != p1:
         raise ValueError(f"sys2: has {m2} inputs but sys1 has {p1} outputs")
     k = len(names)
-    A = _block([[a.A, _zeros(n1, n2, k)], [b.B.mul(a.C, "series B2*C1"), b.A]])
-    B = _block([[a.B], [b.B.mul(a.D, "series B2*D1")]])
-    C = _block([[b.D.mul(a.C, "series D2*C1"), b.C]])
+    A = affine_block([[a.A, affine_zeros(n1, n2, k)], [b.B.mul(a.C, "series B2*C1"), b.A]])
+    B = affine_block([[a.B], [b.B.mul(a.D, "series B2*D1")]])
+    C = affine_block([[b.D.mul(a.C, "series D2*C1"), b.C]])
     D = b.D.mul(a.D, "series D2*D1")
-    return _finish(_Sys(A, B, C, D, a.inputs, b.outputs, a.dt), names)
+    return finish(AffineSystem(A, B, C, D, a.inputs, b.outputs, a.dt), names)
 
 
 def parallel(sys1, sys2, sign: float = 1.0) -> UncertainStateSpace:
@@ -311,19 +152,19 @@ def parallel(sys1, sys2, sign: float = 1.0) -> UncertainStateSpace:
     """
     if sign not in (1, -1):
         raise ValueError(f"sign: must be +1 or -1, got {sign}")
-    op1, op2 = _as_operand(sys1, "sys1"), _as_operand(sys2, "sys2")
-    names = _names_union(op1, op2)
-    a, b = _lift(op1, names), _lift(op2, names)
-    _check_dt(a, b, "sys2")
+    op1, op2 = as_operand(sys1, "sys1"), as_operand(sys2, "sys2")
+    names = names_union(op1, op2)
+    a, b = lift(op1, names), lift(op2, names)
+    check_dt(a, b, "sys2")
     (n1, p1, m1), (n2, p2, m2) = a.dims, b.dims
     if (p1, m1) != (p2, m2):
         raise ValueError(f"sys2: (outputs, inputs) = {(p2, m2)} differ from sys1's {(p1, m1)}")
     k = len(names)
-    A = _block([[a.A, _zeros(n1, n2, k)], [_zeros(n2, n1, k), b.A]])
-    B = _block([[a.B], [b.B]])
-    C = _block([[a.C, b.C.scale(sign)]])
+    A = affine_block([[a.A, affine_zeros(n1, n2, k)], [affine_zeros(n2, n1, k), b.A]])
+    B = affine_block([[a.B], [b.B]])
+    C = affine_block([[a.C, b.C.scale(sign)]])
     D = a.D + b.D.scale(sign)
-    return _finish(_Sys(A, B, C, D, a.inputs, a.outputs, a.dt), names)
+    return finish(AffineSystem(A, B, C, D, a.inputs, a.outputs, a.dt), names)
 
 
 def append(*systems) -> UncertainStateSpace:
@@ -353,23 +194,23 @@ def append(*systems) -> UncertainStateSpace:
     """
     if not systems:
         raise ValueError("systems: give at least one system")
-    ops = [_as_operand(s, f"systems[{i}]") for i, s in enumerate(systems)]
-    names = _names_union(*ops)
-    lifted = [_lift(op, names) for op in ops]
+    ops = [as_operand(s, f"systems[{i}]") for i, s in enumerate(systems)]
+    names = names_union(*ops)
+    lifted = [lift(op, names) for op in ops]
     k = len(names)
     for s in lifted[1:]:
-        _check_dt(lifted[0], s, "systems")
+        check_dt(lifted[0], s, "systems")
 
-    def diag(mats: list[_Aff]) -> _Aff:
+    def diag(mats: list[AffineMatrix]) -> AffineMatrix:
         rows = []
         for i, mi in enumerate(mats):
             rows.append(
                 [
-                    mi if j == i else _zeros(mi.shape[0], mj.shape[1], k)
+                    mi if j == i else affine_zeros(mi.shape[0], mj.shape[1], k)
                     for j, mj in enumerate(mats)
                 ]
             )
-        return _block(rows)
+        return affine_block(rows)
 
     A = diag([s.A for s in lifted])
     B = diag([s.B for s in lifted])
@@ -377,7 +218,7 @@ def append(*systems) -> UncertainStateSpace:
     D = diag([s.D for s in lifted])
     inputs = [lab for s in lifted for lab in s.inputs]
     outputs = [lab for s in lifted for lab in s.outputs]
-    return _finish(_Sys(A, B, C, D, inputs, outputs, lifted[0].dt), names)
+    return finish(AffineSystem(A, B, C, D, inputs, outputs, lifted[0].dt), names)
 
 
 def select(sys, inputs=None, outputs=None) -> UncertainStateSpace:
@@ -409,9 +250,9 @@ def select(sys, inputs=None, outputs=None) -> UncertainStateSpace:
     >>> select(g, inputs=[1], outputs=[0]).shape
     (2, 1, 1)
     """
-    op = _as_operand(sys, "sys")
-    names = _names_union(op)
-    s = _lift(op, names)
+    op = as_operand(sys, "sys")
+    names = names_union(op)
+    s = lift(op, names)
 
     def idx(sel, labels, what):
         if sel is None:
@@ -431,7 +272,7 @@ def select(sys, inputs=None, outputs=None) -> UncertainStateSpace:
     ii, oo = idx(inputs, s.inputs, "inputs"), idx(outputs, s.outputs, "outputs")
     n = s.dims[0]
     allx = list(range(n))
-    out = _Sys(
+    out = AffineSystem(
         s.A,
         s.B[allx, ii],
         s.C[oo, allx],
@@ -440,7 +281,7 @@ def select(sys, inputs=None, outputs=None) -> UncertainStateSpace:
         [s.outputs[o] for o in oo],
         s.dt,
     )
-    return _finish(out, names)
+    return finish(out, names)
 
 
 def lft(P, K, nmeas: int | None = None, ncon: int | None = None) -> UncertainStateSpace:
@@ -485,10 +326,10 @@ def lft(P, K, nmeas: int | None = None, ncon: int | None = None) -> UncertainSta
     >>> float(cl.nominal.A[0, 0]), float(cl([1.0]).A[0, 0])
     (-2.0, -3.0)
     """
-    opP, opK = _as_operand(P, "P"), _as_operand(K, "K")
-    names = _names_union(opP, opK)
-    p, c = _lift(opP, names), _lift(opK, names)
-    _check_dt(p, c, "K")
+    opP, opK = as_operand(P, "P"), as_operand(K, "K")
+    names = names_union(opP, opK)
+    p, c = lift(opP, names), lift(opK, names)
+    check_dt(p, c, "K")
     n, ny_all, nu_all = p.dims
     nk, kout, kin = c.dims
     nmeas = kin if nmeas is None else int(nmeas)
@@ -519,28 +360,28 @@ def lft(P, K, nmeas: int | None = None, ncon: int | None = None) -> UncertainSta
     E = np.eye(nmeas) - loop.c[0]
     if np.linalg.cond(E) > 1e12:
         raise ValueError("K: the algebraic loop I - D22 D_K is singular (ill-posed feedback)")
-    R = _Aff.const(np.linalg.inv(E), k)
-    Rt = _eye(ncon, k) + Dk.mul(R, "lft DK*R").mul(D22, "lft DK*R*D22")
+    R = AffineMatrix.const(np.linalg.inv(E), k)
+    Rt = affine_eye(ncon, k) + Dk.mul(R, "lft DK*R").mul(D22, "lft DK*R*D22")
     RtDk = Rt.mul(Dk, "lft Rt*DK")
     RtCk = Rt.mul(Ck, "lft Rt*CK")
     BkR = Bk.mul(R, "lft BK*R")
-    A = _block(
+    A = affine_block(
         [
             [p.A + B2.mul(RtDk, "lft B2*DK").mul(C2, "lft B2*DK*C2"), B2.mul(RtCk, "lft B2*CK")],
             [BkR.mul(C2, "lft BK*C2"), Ak + BkR.mul(D22, "lft BK*D22").mul(Ck, "lft BK*D22*CK")],
         ]
     )
-    B = _block(
+    B = affine_block(
         [
             [B1 + B2.mul(RtDk, "lft B2*DK").mul(D21, "lft B2*DK*D21")],
             [BkR.mul(D21, "lft BK*D21")],
         ]
     )
-    C = _block(
+    C = affine_block(
         [[C1 + D12.mul(RtDk, "lft D12*DK").mul(C2, "lft D12*DK*C2"), D12.mul(RtCk, "lft D12*CK")]]
     )
     D = D11 + D12.mul(RtDk, "lft D12*DK").mul(D21, "lft D12*DK*D21")
-    return _finish(_Sys(A, B, C, D, p.inputs[:nw], p.outputs[:nz], p.dt), names)
+    return finish(AffineSystem(A, B, C, D, p.inputs[:nw], p.outputs[:nz], p.dt), names)
 
 
 def feedback(sys1, sys2, sign: float = -1.0) -> UncertainStateSpace:
@@ -582,25 +423,25 @@ def feedback(sys1, sys2, sign: float = -1.0) -> UncertainStateSpace:
     """
     if sign not in (1, -1):
         raise ValueError(f"sign: must be +1 or -1, got {sign}")
-    op1, op2 = _as_operand(sys1, "sys1"), _as_operand(sys2, "sys2")
-    names = _names_union(op1, op2)
-    g = _lift(op1, names)
+    op1, op2 = as_operand(sys1, "sys1"), as_operand(sys2, "sys2")
+    names = names_union(op1, op2)
+    g = lift(op1, names)
     n, ny, nu = g.dims
     k2_in = op2.shape[2] if isinstance(op2, UncertainStateSpace) else op2.ninputs
     k2_out = op2.shape[1] if isinstance(op2, UncertainStateSpace) else op2.noutputs
     if (k2_in, k2_out) != (ny, nu):
         raise ValueError(f"sys2: has {k2_in} inputs and {k2_out} outputs, expected {ny} and {nu}")
-    aug = _Sys(
+    aug = AffineSystem(
         g.A,
-        _block([[g.B, g.B.scale(sign)]]),
-        _block([[g.C], [g.C]]),
-        _block([[g.D, g.D.scale(sign)], [g.D, g.D.scale(sign)]]),
+        affine_block([[g.B, g.B.scale(sign)]]),
+        affine_block([[g.C], [g.C]]),
+        affine_block([[g.D, g.D.scale(sign)], [g.D, g.D.scale(sign)]]),
         list(g.inputs) + [f"v[{i}]" for i in range(nu)],
         list(g.outputs) + [f"m[{i}]" for i in range(ny)],
         g.dt,
     )
     try:
-        return lft(_finish(aug, names), op2, nmeas=ny, ncon=nu)
+        return lft(finish(aug, names), op2, nmeas=ny, ncon=nu)
     except ValueError as exc:  # name the argument of this function, not lft's
         msg = str(exc)
         raise ValueError("sys2:" + msg[2:] if msg.startswith("K:") else msg) from exc

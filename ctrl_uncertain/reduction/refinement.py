@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from ._validation import as_finite_array, check_positive_int
+from .._validation import as_finite_array, check_positive_int
 
 __all__ = ["RefinementResult"]
 

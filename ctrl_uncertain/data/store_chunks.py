@@ -1,24 +1,21 @@
-"""File-level helpers of :mod:`ctrl_uncertain.store`: headers without FRF data, chunk writing.
+"""The chunked layout of an :class:`~ctrl_uncertain.data.store.FRFStore` on disk.
 
-Kept apart from :class:`~ctrl_uncertain.store.FRFStore` so that the store module
-holds the lazy reader only.  Writes go to a temporary folder that replaces the
-destination in one rename (:func:`replace_folder`).
+How a store is laid out in files: the JSON manifest, ``.npz`` chunks of plants, and
+reading a chunk's header (grid, names, measurement) without its FRF data. The store
+module holds the lazy reader; writes go to a temporary folder that replaces the
+destination (:func:`ctrl_uncertain.atomic.replace_folder`).
 """
 
 from __future__ import annotations
 
-import contextlib
-import os
-import shutil
-import tempfile
 import zipfile
 from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 
+from .formats import FORMAT_TAG as _BATCH_TAG
 from .frf import FRFBatch
-from .frf_io import FORMAT_TAG as _BATCH_TAG
 from .measurement import Measurement
 
 STORE_TAG = "ctrl_uncertain.FRFStore/1"
@@ -116,24 +113,3 @@ def write_chunks(batches: Iterable[FRFBatch], folder: Path, size: int | None) ->
         "chunk_size": size if size is not None else max(c["stop"] - c["start"] for c in chunks),
         "chunks": chunks,
     }
-
-
-def replace_folder(tmp: Path, dest: Path) -> None:
-    """Move the finished folder ``tmp`` onto ``dest`` (replacing an old store)."""
-    if not dest.exists():
-        os.replace(tmp, dest)
-        return
-    if dest.is_dir() and not any(dest.iterdir()):
-        dest.rmdir()
-        os.replace(tmp, dest)
-        return
-    old = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".old", dir=dest.parent))
-    old.rmdir()
-    os.replace(dest, old)
-    try:
-        os.replace(tmp, dest)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.replace(old, dest)
-        raise
-    shutil.rmtree(old, ignore_errors=True)

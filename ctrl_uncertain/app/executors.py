@@ -1,6 +1,8 @@
-"""Executors for :func:`ctrl_uncertain.parallel.map_plants` from a run configuration.
+"""Executors for :func:`ctrl_uncertain.data.parallel.map_plants` from a run configuration.
 
-Re-exported as :func:`ctrl_uncertain.parallel.executor_from_config`.
+The ``[compute]`` table of a run configuration (serial, local processes, Dask) as a
+:class:`concurrent.futures.Executor`; re-exported as
+:func:`ctrl_uncertain.executor_from_config`.
 """
 
 from __future__ import annotations
@@ -63,7 +65,7 @@ def executor_from_config(table: dict | None) -> Iterator[cf.Executor | None]:
 
     Examples
     --------
-    >>> from ctrl_uncertain.parallel import executor_from_config
+    >>> from ctrl_uncertain.data.parallel import executor_from_config
     >>> with executor_from_config({"mode": "serial"}) as ex:
     ...     print(ex)
     None

@@ -1,7 +1,7 @@
 """The whole method on one batch: data → modes → models → uncertain model.
 
 :func:`run_pipeline` runs every stage of the paper on a validated
-:class:`~ctrl_uncertain.config.RunConfig` and returns a :class:`PipelineResult`;
+:class:`~ctrl_uncertain.app.config.RunConfig` and returns a :class:`PipelineResult`;
 it computes only (no figures, no files): :mod:`ctrl_uncertain.report` writes
 them. Every check that can fail is done before the long work starts.
 """
@@ -14,15 +14,15 @@ from dataclasses import dataclass, field
 import control
 import numpy as np
 
-from . import datasets
-from .frf import FRFBatch
-from .modal.fit import ModalFit, fit_modal
-from .modal.spec import ModeSpec, check_modes, load_modes
-from .modal.suggest import suggest_modes
-from .parallel import executor_from_config
-from .reduce import balanced_truncation, modal_form
-from .refine import RefinementResult, h2_cost, refine_h2, refine_pointwise
-from .uncertainty import UncertainStateSpace
+from ..data import datasets
+from ..data.frf import FRFBatch
+from ..modal.fit import ModalFit, fit_modal
+from ..modal.spec import ModeSpec, check_modes, load_modes
+from ..modal.suggest import suggest_modes
+from ..reduction import RefinementResult, h2_cost, refine_h2, refine_pointwise
+from ..reduction.truncation import balanced_truncation, modal_form
+from ..uncertainty import UncertainStateSpace
+from .executors import executor_from_config
 
 __all__ = ["PipelineResult", "run_pipeline", "load_batch"]
 
@@ -146,7 +146,7 @@ def run_pipeline(config, *, progress: bool = True) -> PipelineResult:
     Parameters
     ----------
     config : RunConfig
-        Validated configuration (:func:`ctrl_uncertain.config.load_config`).
+        Validated configuration (:func:`ctrl_uncertain.app.config.load_config`).
     progress : bool, optional
         Show progress bars.
 

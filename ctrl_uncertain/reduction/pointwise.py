@@ -1,17 +1,17 @@
-"""Refinement of B and C with A fixed: pointwise (eqs. 11-21) and H2 (eqs. 22-31).
+"""Pointwise refinement of B and C with A fixed, against FRF data (paper eqs. 11-21).
 
-Both algorithms keep the state matrix fixed (the identified eigenvalues) and
-alternate between the input matrix and the output matrix, each half-step being
-an exact minimisation of a quadratic cost, so the cost history is
+The state matrix stays fixed (the identified eigenvalues); the algorithm
+alternates between the input matrix and the output matrix, each half-step being
+an exact weighted least-squares minimisation (eq. 21), so the cost history is
 non-increasing. Entries of B and C that are structural zeros can be held at
 zero so that the number of uncertain parameters does not grow (paper §III.B).
+The H2 counterpart (eqs. 22-31) is :mod:`ctrl_uncertain.reduction.h2_refinement`.
 
 Discrete-time models (``dt`` set; the paper's future work, Fig. 5 discussion)
 are accepted too: the pointwise cost evaluates the model on the unit circle,
 ``G(e^{jωT})`` (data measured through a sampled loop are then matched without
-the spurious zeros a continuous model needs near Nyquist), and the H2 steps use
-the Stein gramians and the discrete H2 norm (:mod:`ctrl_uncertain.h2`, eq. H2d).
-Mixing continuous and discrete models, or different sample times, is an error.
+the spurious zeros a continuous model needs near Nyquist). Mixing continuous
+and discrete models, or different sample times, is an error.
 """
 
 from __future__ import annotations
@@ -21,17 +21,11 @@ from collections.abc import Callable
 import control
 import numpy as np
 
-from ._discrete import check_sampled_data
-from ._refine_common import RefinementResult, _check_tol_iter, _free_masks
-from ._refine_h2 import h2_cost, refine_h2
-from ._validation import as_finite_array, check_frequencies, check_statespace
-from .h2 import (
-    _is_discrete,
-    balance_states,
-    time_scale,
-)
+from .._validation import as_finite_array, check_frequencies, check_statespace
+from ..linalg import balance_states, is_discrete, time_scale
+from .refinement import RefinementResult, _check_tol_iter, _free_masks
 
-__all__ = ["RefinementResult", "h2_cost", "refine_h2", "refine_pointwise"]
+__all__ = ["check_sampled_data", "refine_pointwise"]
 
 
 def _as_frf(data) -> tuple[np.ndarray, np.ndarray]:
@@ -119,7 +113,7 @@ def refine_pointwise(
         FRF of one plant: an FRD (``frdata`` (ny, nu, L), ``omega`` rad/s) or
         any object with ``.omega`` (L,) and ``.frf`` (ny, nu, L) or (1, ny, nu, L).
         If it carries a ``.measurement`` with a sample time (an
-        :class:`~ctrl_uncertain.frf.FRFBatch`), a discrete ``sys`` must have
+        :class:`~ctrl_uncertain.data.frf.FRFBatch`), a discrete ``sys`` must have
         that ``dt``.
     weight : {"inverse"}, None, array_like or callable, optional
         ``W`` of eq. 11. ``"inverse"``: ``1/|F|`` (the paper's choice, Fig. 5);
@@ -161,7 +155,7 @@ def refine_pointwise(
     """
     check_statespace(sys, "sys")
     omega, frf = _as_frf(data)
-    discrete = _is_discrete(sys)
+    discrete = is_discrete(sys)
     dt = check_sampled_data(sys, data, omega) if discrete else 0.0
     ny, nu = sys.noutputs, sys.ninputs
     if frf.shape[:2] != (ny, nu):
@@ -239,3 +233,41 @@ def refine_pointwise(
 
 
 # ------------------------------------------------------------------- H2
+
+
+def check_sampled_data(sys: control.StateSpace, data, omega: np.ndarray) -> float:
+    """Check FRF data against a discrete model; return its sample time.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Discrete-time model (``dt`` > 0, or True for an unspecified sample time 1).
+    data : object
+        The data object; if it has a ``.measurement`` with a ``sample_time``
+        (an :class:`~ctrl_uncertain.data.frf.FRFBatch`) it must equal ``sys.dt``.
+    omega : ndarray, shape (L,)
+        The data's frequencies, rad/s.
+
+    Returns
+    -------
+    float
+        The sample time (1.0 when ``sys.dt`` is True).
+
+    Raises
+    ------
+    ValueError
+        If the data reach the Nyquist frequency π/dt or were measured with
+        another sample time.
+    """
+    dt = 1.0 if sys.dt is True else float(sys.dt)
+    mts = getattr(getattr(data, "measurement", None), "sample_time", None)
+    if mts is not None and sys.dt is not True and not np.isclose(mts, dt, rtol=1e-12):
+        raise ValueError(
+            f"sys: dt = {dt:g} s differs from the data's measurement sample time {mts:g} s"
+        )
+    if omega[-1] >= np.pi / dt:
+        raise ValueError(
+            f"data.omega: reaches {omega[-1]:g} rad/s, not below the Nyquist frequency "
+            f"{np.pi / dt:g} rad/s of sys (dt = {dt:g})"
+        )
+    return dt

@@ -232,7 +232,7 @@ def zoh_response(sys, omega, measurement: Measurement) -> np.ndarray:
     """
     import scipy.linalg
 
-    from ._validation import check_statespace
+    from .._validation import check_statespace
 
     check_statespace(sys, "sys")
     if not sys.isctime():

@@ -1,4 +1,4 @@
-"""File formats for :class:`~ctrl_uncertain.frf.FRFBatch`.
+"""File formats of :class:`~ctrl_uncertain.data.frf.FRFBatch`.
 
 Every writer goes to a temporary file in the destination folder and renames it
 into place (:func:`os.replace`), so a crash never leaves half a file.
@@ -9,7 +9,7 @@ Layouts
     Keys ``omega`` (L,) rad/s, ``frf`` (P, ny, nu, L) complex, ``inputs``,
     ``outputs``, ``plants`` (string arrays) and ``format`` =
     ``"ctrl_uncertain.FRFBatch/1"``. Read without pickle. Optional key
-    ``measurement``: the batch's :class:`~ctrl_uncertain.measurement.Measurement`
+    ``measurement``: the batch's :class:`~ctrl_uncertain.data.measurement.Measurement`
     as a JSON string (absent when the batch has none; older files load as before).
 ``.mat`` (MATLAB, via :mod:`scipy.io`)
     The same names; strings are cell arrays of char, ``measurement`` a char
@@ -33,22 +33,24 @@ Layouts
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import io
 import os
-import tempfile
 import warnings
 import zipfile
 from os import PathLike
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .frf import FRFBatch
+from ..atomic import atomic_path, atomic_write
 from .measurement import Measurement
 
-__all__ = ["load", "save", "atomic_write"]
+if TYPE_CHECKING:
+    from .frf import FRFBatch
+
+__all__ = ["FORMAT_TAG", "read", "write"]
 
 FORMAT_TAG = "ctrl_uncertain.FRFBatch/1"
 _SUFFIXES = {".npz": "npz", ".mat": "mat", ".csv": "csv", ".uff": "uff", ".unv": "uff"}
@@ -70,42 +72,10 @@ def _format_of(path: Path, format: str | None) -> str:  # noqa: A002
         ) from None
 
 
-@contextlib.contextmanager
-def atomic_write(path: str | PathLike, mode: str = "wb"):
-    """Open a temporary file beside ``path``; rename it onto ``path`` on success.
-
-    Parameters
-    ----------
-    path : str or path-like
-        Final destination.
-    mode : str, optional
-        File mode, ``"wb"`` or ``"w"``.
-
-    Yields
-    ------
-    tuple
-        ``(file_object, temp_path)``; the file is closed before the rename.
-    """
-    path = Path(path)
-    if not path.parent.exists():
-        raise ValueError(f"path: folder {str(path.parent)!r} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        newline = "" if "b" not in mode else None
-        with os.fdopen(fd, mode, newline=newline) as handle:
-            yield handle, tmp
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)  # mkstemp makes 0600; give the file normal permissions
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-
-
-def save(batch: FRFBatch, path: str | PathLike, *, format: str | None = None) -> None:  # noqa: A002
+def write(batch: FRFBatch, path: str | PathLike, *, format: str | None = None) -> None:  # noqa: A002
     """Write ``batch`` to ``path`` (see the module docstring for layouts).
+
+    :meth:`FRFBatch.save <ctrl_uncertain.data.frf.FRFBatch.save>` calls this.
 
     Parameters
     ----------
@@ -122,8 +92,11 @@ def save(batch: FRFBatch, path: str | PathLike, *, format: str | None = None) ->
     writer(batch, path)
 
 
-def load(path: str | PathLike, *, format: str | None = None) -> FRFBatch:  # noqa: A002
-    """Read an :class:`FRFBatch` from ``path``.
+def read(path: str | PathLike, *, format: str | None = None) -> dict:  # noqa: A002
+    """Read the fields of a batch from ``path``.
+
+    :meth:`FRFBatch.load <ctrl_uncertain.data.frf.FRFBatch.load>` builds the batch
+    from them (and validates it).
 
     Parameters
     ----------
@@ -134,13 +107,14 @@ def load(path: str | PathLike, *, format: str | None = None) -> FRFBatch:  # noq
 
     Returns
     -------
-    FRFBatch
-        The batch.
+    dict
+        Keyword arguments of :class:`~ctrl_uncertain.data.frf.FRFBatch`: ``omega``,
+        ``frf``, ``inputs``, ``outputs``, ``plants``, ``measurement``.
 
     Raises
     ------
     ValueError
-        If the file does not exist, is corrupt, or its content is inconsistent.
+        If the file does not exist, is corrupt or lacks a required field.
     """
     path = Path(path)
     fmt = _format_of(path, format)
@@ -185,11 +159,23 @@ def _save_npz(batch: FRFBatch, path: Path) -> None:
         np.savez(handle, format=np.array(FORMAT_TAG), **_payload(batch))
 
 
-def _from_fields(fields: dict, source: str) -> FRFBatch:
+def _batch_fields(omega, frf, *, inputs, outputs, plants, measurement=None) -> dict:
+    """The keyword arguments of ``FRFBatch`` (the class validates them)."""
+    return {
+        "omega": omega,
+        "frf": frf,
+        "inputs": inputs,
+        "outputs": outputs,
+        "plants": plants,
+        "measurement": measurement,
+    }
+
+
+def _from_fields(fields: dict, source: str) -> dict:
     missing = [k for k in _REQUIRED if k not in fields]
     if missing:
         raise ValueError(f"not an FRFBatch {source} file: missing field(s) {missing}")
-    return FRFBatch(
+    return _batch_fields(
         np.ravel(fields["omega"]),
         fields["frf"],
         inputs=list(fields["inputs"]),
@@ -199,7 +185,7 @@ def _from_fields(fields: dict, source: str) -> FRFBatch:
     )
 
 
-def _load_npz(path: Path) -> FRFBatch:
+def _load_npz(path: Path) -> dict:
     try:
         with np.load(path, allow_pickle=False) as data:
             fields = {k: data[k] for k in data.files}
@@ -233,7 +219,7 @@ def _cell_strings(value) -> list[str]:
     return [str(np.asarray(v).ravel()[0]) if np.size(v) else "" for v in flat]
 
 
-def _load_mat(path: Path) -> FRFBatch:
+def _load_mat(path: Path) -> dict:
     import scipy.io
 
     try:
@@ -286,7 +272,7 @@ def _save_csv(batch: FRFBatch, path: Path) -> None:
         handle.write(buffer.getvalue())
 
 
-def _load_csv(path: Path) -> FRFBatch:
+def _load_csv(path: Path) -> dict:
     with open(path, newline="") as handle:
         text = handle.read()
     measurement = None
@@ -333,7 +319,7 @@ def _load_csv(path: Path) -> FRFBatch:
     if not (filled["re"].all() and filled["im"].all()):
         raise ValueError("CSV file lacks some re/im columns (every plant/output/input needs both)")
     frf = parts["re"] + 1j * parts["im"]
-    return FRFBatch(
+    return _batch_fields(
         table[:, 0] * scale,
         frf,
         inputs=inputs,
@@ -391,13 +377,12 @@ def _save_uff(batch: FRFBatch, path: Path) -> None:
                         z_axis_spec_data_type=0,
                     )
                 )
-    with atomic_write(path) as (handle, tmp):
-        handle.close()
+    with atomic_path(path, ".uff") as tmp:
         os.unlink(tmp)  # pyuff refuses to overwrite; it writes the temp name itself
-        pyuff.UFF(tmp).write_sets(records, mode="add")
+        pyuff.UFF(str(tmp)).write_sets(records, mode="add")
 
 
-def _load_uff(path: Path) -> FRFBatch:
+def _load_uff(path: Path) -> dict:
     pyuff = _pyuff()
     try:
         sets = pyuff.UFF(str(path)).read_sets()
@@ -431,4 +416,4 @@ def _load_uff(path: Path) -> FRFBatch:
         frf[plants.index(plant), outputs.index(out), inputs.index(inp)] = s["data"]
     if np.isnan(frf.real).any():
         raise ValueError("UFF file lacks some plant/output/input records")
-    return FRFBatch(2.0 * np.pi * freq, frf, inputs=inputs, outputs=outputs, plants=plants)
+    return _batch_fields(2.0 * np.pi * freq, frf, inputs=inputs, outputs=outputs, plants=plants)

@@ -1,4 +1,11 @@
-"""H2 refinement of B and C with A fixed (eqs. 22-31); see :mod:`ctrl_uncertain.refine`."""
+"""H2 refinement of B and C with A fixed, against a full-order model (paper eqs. 22-31).
+
+Like the pointwise refinement (:mod:`ctrl_uncertain.reduction.pointwise`, eqs.
+11-21) it alternates between B̂ and Ĉ, each half-step an exact minimisation (the
+closed form of eq. 30 from the gramians of eqs. 28 and 31), so the cost history
+is non-increasing. Discrete-time models use the Stein gramians and the discrete
+H2 norm (:mod:`ctrl_uncertain.reduction.h2`, eq. H2d).
+"""
 
 from __future__ import annotations
 
@@ -6,17 +13,10 @@ import control
 import numpy as np
 import scipy.linalg as sla
 
-from ._refine_common import RefinementResult, _check_tol_iter, _free_masks
-from ._validation import check_statespace
-from .h2 import (
-    MARGINAL_RTOL,
-    _is_discrete,
-    _scaled_lyapunov_q,
-    check_same_timebase,
-    h2_norm,
-    marginal_split,
-    time_scale,
-)
+from .._validation import check_statespace
+from ..linalg import check_same_timebase, is_discrete, solve_observability_gramian, time_scale
+from .h2 import MARGINAL_RTOL, h2_norm, marginal_split
+from .refinement import RefinementResult, _check_tol_iter, _free_masks
 
 __all__ = ["h2_cost", "refine_h2"]
 
@@ -40,7 +40,7 @@ def _as_weight(w, name: str, ref=None) -> control.StateSpace:
         np.all(np.isfinite(w.B)) and np.all(np.isfinite(w.C)) and np.all(np.isfinite(w.D))
     ):
         raise ValueError(f"{name}: weight has non-finite entries")
-    if w.nstates and _is_discrete(w):
+    if w.nstates and is_discrete(w):
         if np.max(np.abs(np.linalg.eigvals(w.A))) >= 1.0 - MARGINAL_RTOL:
             raise ValueError(f"{name}: weight is not stable (eq. 23 needs a stable W)")
     elif w.nstates and np.max(np.linalg.eigvals(w.A / time_scale(w.A)).real) >= -MARGINAL_RTOL:
@@ -84,7 +84,7 @@ def _prepare(full, reduced, weights):
             f"full has {full.noutputs}x{full.ninputs}"
         )
     check_same_timebase("reduced", reduced, full, "full")
-    discrete = _is_discrete(full)
+    discrete = is_discrete(full)
     ny, nu = full.noutputs, full.ninputs
     wts = _parse_weights(weights, ny, nu, full)
     sf = marginal_split(full.A, discrete=discrete)
@@ -170,10 +170,12 @@ def _b_step(fs, a_hat, b_hat, c_hat, split, wts, free_b) -> np.ndarray:
     ny, nu = c_hat.shape[0], b_hat.shape[1]
     b_new = b_hat.copy()
     q_all = None
-    discrete = _is_discrete(fs)
+    discrete = is_discrete(fs)
     if wts is None:
         # Σ_i Q_ij (eq. 31) without weights is the gramian for all outputs at once
-        q_all = _scaled_lyapunov_q(sla.block_diag(fs.A, a_s), np.hstack([fs.C, -c_s]), discrete)
+        q_all = solve_observability_gramian(
+            sla.block_diag(fs.A, a_s), np.hstack([fs.C, -c_s]), discrete
+        )
     for j in range(nu):
         if q_all is not None:
             q23, q33 = q_all[:ns, ns:], q_all[ns:, ns:]
@@ -181,7 +183,7 @@ def _b_step(fs, a_hat, b_hat, c_hat, split, wts, free_b) -> np.ndarray:
             q23, q33 = np.zeros((ns, nr)), np.zeros((nr, nr))
             for i in range(ny):
                 h = _error_channel(fs, a_s, np.zeros((nr, nu)), c_s, wts[i][j], i, j)
-                q = _scaled_lyapunov_q(h.A, h.C, discrete)  # eq. 28 (Stein if discrete)
+                q = solve_observability_gramian(h.A, h.C, discrete)  # eq. 28 (Stein if discrete)
                 nw = h.nstates - ns - nr
                 q23 += q[nw : nw + ns, nw + ns :]
                 q33 += q[nw + ns :, nw + ns :]

@@ -4,7 +4,7 @@ An :class:`FRFStore` describes a batch of plants on disk and loads only the
 plants asked for. It reads either of two layouts:
 
 Folder of files
-    Any files :meth:`FRFBatch.load <ctrl_uncertain.frf.FRFBatch.load>` reads
+    Any files :meth:`FRFBatch.load <ctrl_uncertain.data.frf.FRFBatch.load>` reads
     (``.npz``, ``.mat``, ``.csv``, ``.uff``/``.unv``), one or a few plants per
     file, in the order of the sorted file names (hidden files, starting with
     ``.``, are skipped). Opening the store reads every file once to learn its
@@ -16,7 +16,7 @@ Chunked store (written by :meth:`FRFStore.write`)
     (``chunk-000000.npz``, ...), plus a small JSON manifest ``frfstore.json``
     holding the format tag, ``omega`` (rad/s, written with :func:`repr` digits so
     it round-trips exactly), the channel names, the plant names, the measurement
-    settings (:class:`~ctrl_uncertain.measurement.Measurement` JSON, or null) and
+    settings (:class:`~ctrl_uncertain.data.measurement.Measurement` JSON, or null) and
     the chunk boundaries. Opening reads only the manifest.
 
 Why ``.npz`` chunks and not zarr
@@ -38,7 +38,7 @@ temporary folder beside the destination, which is renamed into place
 (:func:`os.replace`) only when complete.
 
 Memory use is bounded by the chunk: :meth:`FRFStore.chunks` yields one
-:class:`FRFBatch` at a time, and :func:`ctrl_uncertain.parallel.map_plants`
+:class:`FRFBatch` at a time, and :func:`ctrl_uncertain.data.parallel.map_plants`
 (hence :func:`ctrl_uncertain.fit_modal`) sends workers only the file names and
 plant ranges of their chunk, which they read themselves.
 """
@@ -55,18 +55,17 @@ from pathlib import Path
 
 import numpy as np
 
-from ._store_files import (
+from ..atomic import atomic_write, replace_folder
+from .frf import FRFBatch
+from .measurement import Measurement
+from .store_chunks import (
     STORE_TAG,
     check_chunk_size,
     concatenate,
     measurement_from_text,
     npz_header,
-    replace_folder,
     write_chunks,
 )
-from .frf import FRFBatch
-from .frf_io import atomic_write
-from .measurement import Measurement
 
 __all__ = ["FRFStore", "StoreSlice", "MANIFEST_NAME"]
 
@@ -165,7 +164,7 @@ class FRFStore:
     --------
     >>> import tempfile, pathlib
     >>> import ctrl_uncertain as cu
-    >>> from ctrl_uncertain.store import FRFStore
+    >>> from ctrl_uncertain.data import FRFStore
     >>> batch, _ = cu.datasets.dual_stage_hdd(n_plants=5, n_freq=50)
     >>> folder = pathlib.Path(tempfile.mkdtemp()) / "drives"
     >>> store = FRFStore.write(batch, folder, chunk_size=2)

@@ -26,8 +26,8 @@ def _say(args, text: str) -> None:
 
 
 def _run_config(config, args) -> int:
+    from ..report import write_outputs
     from .pipeline import run_pipeline
-    from .report import write_outputs
 
     start = time.perf_counter()
     result = run_pipeline(config, progress=not args.quiet)
@@ -56,8 +56,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_demo(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
+    from ..data.datasets import DEMO_CONFIG_FILE
     from .config import load_config
-    from .datasets import DEMO_CONFIG_FILE
 
     config = load_config(DEMO_CONFIG_FILE)
     config = replace(config, output={**config.output, "folder": str(Path(args.out).resolve())})
@@ -66,9 +66,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_suggest(args: argparse.Namespace) -> int:
-    from .frf import FRFBatch
-    from .modal.spec import modes_table, save_modes
-    from .modal.suggest import suggest_modes
+    from ..data.frf import FRFBatch
+    from ..modal.spec import modes_table, save_modes
+    from ..modal.suggest import suggest_modes
 
     batch = FRFBatch.load(args.file)
     modes = suggest_modes(batch)
@@ -82,7 +82,7 @@ def _cmd_suggest(args: argparse.Namespace) -> int:
 def _cmd_sample(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from .uncertainty import UncertainStateSpace
+    from ..uncertainty import UncertainStateSpace
 
     uss = UncertainStateSpace.load(args.file)
     deltas = uss.sample_delta(args.n, seed=args.seed)
@@ -131,7 +131,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="run the method on the files a config names",
         description="Run every stage on the data a TOML config names and write model.json, "
         "uncertain.json, lft.mat, figures/ and report.html into its output folder. "
-        "See ctrl_uncertain.config for the keys.",
+        "See ctrl_uncertain.app.config for the keys.",
         epilog="example:\n  ctrl-uncertain run my_config.toml --out results",
         formatter_class=raw,
     )

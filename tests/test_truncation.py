@@ -4,8 +4,12 @@ import control
 import numpy as np
 import pytest
 
-from ctrl_uncertain.h2 import controllability_gramian, observability_gramian
-from ctrl_uncertain.reduce import balanced_truncation, hankel_singular_values, modal_form
+from ctrl_uncertain.reduction.h2 import controllability_gramian, observability_gramian
+from ctrl_uncertain.reduction.truncation import (
+    balanced_truncation,
+    hankel_singular_values,
+    modal_form,
+)
 
 WV = np.array([3.3e4, 5.6e4, 9.4e4, 1.45e5])
 ZV = np.array([0.02, 0.015, 0.03, 0.01])
@@ -167,7 +171,7 @@ def test_modal_form_real_poles_and_errors():
 
 def test_plot_reduction_draws_three_models():
     from ctrl_uncertain.plotting.reduction import plot_reduction
-    from ctrl_uncertain.refine import refine_h2
+    from ctrl_uncertain.reduction import refine_h2
 
     g = unfused_model()
     red = balanced_truncation(g, 10)
