@@ -18,6 +18,8 @@ from pathlib import Path
 
 import pytest
 
+from ctrl_uncertain._moved import MOVED
+
 PACKAGE = Path(__file__).resolve().parents[1] / "ctrl_uncertain"
 
 #: rank of each top-level part of the package: an import may only go to a rank <= its own
@@ -171,3 +173,34 @@ def test_rank_check_sees_a_violation(tmp_path):
     )
     found = list(_imports(src, "ctrl_uncertain.data.x", set()))
     assert found == [("ctrl_uncertain.robust", 1, False), ("ctrl_uncertain.plotting", 3, True)]
+
+
+@pytest.mark.parametrize("old", sorted(MOVED))
+def test_old_module_paths_warn_and_alias(old):
+    import importlib
+    import sys
+
+    sys.modules.pop(old, None)
+    with pytest.warns(DeprecationWarning, match=MOVED[old].replace(".", r"\.")):
+        alias = importlib.import_module(old)
+    new = importlib.import_module(MOVED[old])
+    public = [n for n in vars(new) if not n.startswith("_")]
+    assert public and all(getattr(alias, n) is getattr(new, n) for n in public)
+
+
+def test_old_names_that_moved_elsewhere():
+    import warnings
+
+    import ctrl_uncertain as cu
+    from ctrl_uncertain import linalg, reduction
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        from ctrl_uncertain.frf_io import load
+        from ctrl_uncertain.h2 import balance_states
+        from ctrl_uncertain.parallel import executor_from_config
+        from ctrl_uncertain.refine import refine_h2
+
+    assert balance_states is linalg.balance_states and refine_h2 is reduction.refine_h2
+    assert executor_from_config is cu.executor_from_config
+    assert callable(load) and cu.refine is not None  # attribute access to an old path
