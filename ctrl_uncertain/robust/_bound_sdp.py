@@ -19,6 +19,11 @@ import scipy.linalg as sla
 
 from ..uncertainty.lft import factor_basis
 
+#: largest accepted enlargement X -> c X when repairing a slightly infeasible certificate
+_MAX_INFLATION = 4.0
+#: exact vertex enumeration of the convex quadratic up to this many parameters
+_MAX_ENUM_PARAMS = 20
+
 
 def corners(k: int) -> np.ndarray:
     """The ``2^k`` vertices of the box ``[-1, 1]^k``, shape (2^k, k)."""
@@ -176,6 +181,88 @@ def scaling_sdp(As, Bs, Cs, margin: float) -> tuple[cp.Problem, Callable]:
         return {"X": X.value, "Z": Z.value}
 
     return cp.Problem(cp.Minimize(cp.trace(Z)), cons), read
+
+
+def _quad_box_max(Cs: np.ndarray, X: np.ndarray) -> float:
+    """``max_{δ ∈ box} tr(C(δ) X C(δ)ᵀ)``, ``C(δ) = Cs[0] + Σ δ_i Cs[i]``, at the vertices."""
+    k = Cs.shape[0] - 1
+    G = np.einsum("iab,bc,jac->ij", Cs, X, Cs)  # Gram matrix of the C_i in the X inner product
+    if k == 0:
+        return float(G[0, 0])
+    if k > _MAX_ENUM_PARAMS:
+        # Cauchy–Schwarz: tr(C X Cᵀ) ≤ (Σ |δ_i| ‖C_i‖_X)² on the box
+        return float(np.sum(np.sqrt(np.clip(np.diag(G), 0, None))) ** 2)
+    best = -np.inf
+    for chunk in np.array_split(corners(k), max(1, 2 ** max(k - 14, 0))):
+        e = np.hstack([np.ones((chunk.shape[0], 1)), chunk])
+        best = max(best, float(np.max(np.einsum("ni,ij,nj->n", e, G, e))))
+    return best
+
+
+def _neg_part(M: np.ndarray) -> np.ndarray:
+    """The positive semidefinite ``N`` of least norm with ``M + N ⪰ 0``."""
+    lam, V = np.linalg.eigh(0.5 * (M + M.T))
+    return (V * np.clip(-lam, 0.0, None)) @ V.T
+
+
+def _inflation(Ys, Bvs) -> float:
+    """Least ``c ≥ 1`` with ``c Y_v + B_v B_vᵀ ⪯ 0`` (sufficient test); inf if impossible."""
+    c = 1.0
+    for Y, Bv in zip(Ys, Bvs, strict=True):
+        Y = 0.5 * (Y + Y.T)
+        ymax = np.linalg.eigvalsh(Y)[-1]
+        eta = np.linalg.eigvalsh(Y + Bv @ Bv.T)[-1]
+        if eta <= 0:
+            continue
+        if ymax >= 0:
+            return np.inf
+        # c Y + B Bᵀ = (c − 1) Y + (Y + B Bᵀ) ⪯ ((c − 1) ymax + η) I
+        c = max(c, 1.0 + eta / -ymax)
+    return c
+
+
+def verify_common(As, Bs, Cs, X, method, discrete):
+    """Common ``X``: check (L1) at vertices (or samples for ``scaling``); bound² or None."""
+    k = As.shape[0] - 1
+    X = 0.5 * (X + X.T)
+    if np.linalg.eigvalsh(X)[0] <= 0:
+        return None, X, np.inf
+    if method == "vertex" or k <= 12:
+        test = corners(k)
+    else:  # the scaled LMI was solved with a margin; check a set of random vertices
+        test = np.random.default_rng(0).choice([-1.0, 1.0], (4096, k))
+    Ys = [lyapunov_term(at(As, d), X, discrete) for d in test]
+    c = _inflation(Ys, [at(Bs, d) for d in test])
+    if c > _MAX_INFLATION:
+        return None, X, c
+    return c * _quad_box_max(Cs, X), c * X, c
+
+
+def verify_pdlf(As, Bs, Cs, cert):
+    """Check and repair (P1), (P2) of :mod:`.bound`; bound², ``X`` stack, inflation."""
+    if cert.get("X") is None:
+        return None, None, np.inf
+    k = As.shape[0] - 1
+    Xs = 0.5 * (cert["X"] + cert["X"].transpose(0, 2, 1))
+    M = 0.5 * (cert["M"] + cert["M"].transpose(0, 2, 1))
+    for i in range(k):  # (P2): add the violated directions to M_i, then keep M_i ⪰ 0
+        M[i] += _neg_part(As[i + 1] @ Xs[i + 1] + Xs[i + 1] @ As[i + 1].T + M[i])
+        M[i] += _neg_part(M[i])
+    m_sum = M.sum(axis=0) if k else 0.0
+    V = corners(k)
+    Xv = [at(Xs, d) for d in V]
+    if min(np.linalg.eigvalsh(x)[0] for x in Xv) <= 0:
+        return None, None, np.inf
+    Ys = [lyapunov_term(at(As, d), x, False) + m_sum for d, x in zip(V, Xv, strict=True)]
+    c = _inflation(Ys, [at(Bs, d) for d in V])
+    if c > _MAX_INFLATION:
+        return None, None, c
+
+    def p(deltas):  # tr(C(δ) X(δ) C(δ)ᵀ) at many δ
+        Cd = at(Cs, deltas)
+        return np.einsum("nab,nbc,nac->n", Cd, at(Xs, deltas), Cd)
+
+    return c * cubic_box_max(p, k), c * Xs, c
 
 
 #: Bernstein collocation on the nodes 0, 1/3, 2/3, 1 of [0, 1], degree 3, inverted

@@ -1,5 +1,20 @@
 """Guaranteed H2 cost over the whole box from Lyapunov certificates.
 
+Piecewise Taylor certificate (``method="taylor"``, the default in continuous time)
+---------------------------------------------------------------------------------
+On each sub-box of an adaptive partition, ``X(δ) = X₀ + Σ δ_i X_i`` is the
+first-order Taylor expansion of the gramian about the sub-box centre (``k + 1``
+Lyapunov equations), with a margin ``Q`` added to the source term that provably
+dominates the second-order remainder of ``A X + X Aᵀ + B Bᵀ`` (matrix absolute
+values of its δ_iδ_j coefficients); the cost ``tr(C(δ) X(δ) C(δ)ᵀ)`` is bounded by
+its Bernstein coefficients, and sub-boxes are bisected until the bound is within
+``rtol`` of the largest H2 norm met.  No SDP is solved; every leaf certificate is
+re-checked in numpy.  Derivation, conditions (V1), (V2) and cost in
+:mod:`ctrl_uncertain.robust._bound_taylor`.  The certificate's excess over the
+true norm shrinks like the square of the sub-box width, which is why it reaches
+the lightly damped HDD loop's whole box in seconds, where the single affine SDP
+certificates below need minutes per sub-box.
+
 Guaranteed cost with a common Lyapunov matrix (quadratic H2 performance)
 ------------------------------------------------------------------------
 If a common ``X ≻ 0`` satisfies, for every δ of the box,
@@ -18,8 +33,8 @@ and Control Theory*, SIAM 1994, §6.2 and §10.2; Paganini & Feron, "Linear
 matrix inequality methods for robust H2 analysis: a survey with comparisons",
 in *Advances in LMI Methods in Control*, SIAM 2000).  ``method="vertex"``.
 
-Affine parameter-dependent Lyapunov matrix (``method="pdlf"``, the default)
----------------------------------------------------------------------------
+Affine parameter-dependent Lyapunov matrix (``method="pdlf"``)
+--------------------------------------------------------------
 One common ``X`` must dominate the gramian at every δ; for lightly damped modes
 whose frequencies move by a few per cent against a fixed controller the gramian
 changes by orders of magnitude across the box and no common ``X`` exists (the
@@ -89,24 +104,23 @@ import control
 import cvxpy as cp
 import numpy as np
 import scipy.linalg as sla
+from threadpoolctl import threadpool_limits
 from tqdm.auto import tqdm
 
 from .._validation import check_positive_int
 from ..uncertainty.uss import UncertainStateSpace
-from ._bound_sdp import at, cubic_box_max, lyapunov_term, pdlf_sdp, scaling_sdp, vertex_sdp
+from ._bound_sdp import at, pdlf_sdp, scaling_sdp, verify_common, verify_pdlf, vertex_sdp
 from ._bound_sdp import corners as _corners
+from ._bound_taylor import adaptive_bound, vertex_h2
 from .closedloop import ClosedLoopScaling, _h2_scaled, _is_discrete
 
 __all__ = ["GuaranteedBound", "guaranteed_h2_bound"]
 
 MAX_SDP_VERTICES = 64
-#: largest accepted enlargement X -> c X when repairing a slightly infeasible certificate
-_MAX_INFLATION = 4.0
-#: exact vertex enumeration of the convex quadratic up to this many parameters
-_MAX_ENUM_PARAMS = 20
 #: pdlf: X(δ) varies in every direction up to this many states, else in _PDLF_RANK
 _PDLF_IPM_STATES = 20
 _PDLF_RANK = 24
+_TAYLOR_MAX_PARAMS = 8
 
 
 @dataclass(frozen=True)
@@ -127,17 +141,20 @@ class GuaranteedBound:
         shape (n, n) for a common matrix, (k + 1, n, n) for ``pdlf``
         (``X(δ) = X[0] + Σ δ_i X[i]``); see :meth:`lyapunov_matrix`.
     solve_time : float
-        Seconds spent in the SDP solver.
+        Seconds spent in the SDP solver (``taylor``: in the whole computation).
     status : str
         Solver status.
     inflation : float
         Factor ``c ≥ 1`` by which the solver's ``X`` was enlarged to pass the
         numerical check (1 when it passed as is).
     pieces : tuple of GuaranteedBound
-        With ``split > 1``: the certificate of every sub-box (in its own
-        coordinates ``δ' = (δ − centre) · split``), else empty.
+        With ``split > 1`` or ``method="taylor"``: the certificate of every
+        sub-box, in its own coordinates ``δ' = (δ − centre) / half_width``, else
+        empty.
     centres : numpy.ndarray or None
-        With ``split > 1``: the sub-box centres, shape (split^k, k).
+        The sub-box centres, shape (number of pieces, k).
+    half_widths : numpy.ndarray or None
+        The sub-box half widths, shape (number of pieces, k).
 
     Examples
     --------
@@ -154,6 +171,7 @@ class GuaranteedBound:
     inflation: float = 1.0
     pieces: tuple = ()
     centres: np.ndarray | None = None
+    half_widths: np.ndarray | None = None
 
     def lyapunov_matrix(self, delta) -> np.ndarray:
         """The certificate ``X(δ)``: ``A(δ)X(δ) + X(δ)A(δ)ᵀ + B(δ)B(δ)ᵀ ⪯ 0`` on the box.
@@ -185,9 +203,9 @@ class GuaranteedBound:
                 raise ValueError(
                     f"delta: expected {self.centres.shape[1]} values, got {d.shape[0]}"
                 )
-            split = round(len(self.pieces) ** (1.0 / d.shape[0])) if d.shape[0] else 1
-            j = int(np.argmin(np.max(np.abs(self.centres - d), axis=1)))
-            return self.pieces[j].lyapunov_matrix((d - self.centres[j]) * split)
+            # the piece holding δ (the one nearest in its own scaled coordinates)
+            j = int(np.argmin(np.max(np.abs(self.centres - d) / self.half_widths, axis=1)))
+            return self.pieces[j].lyapunov_matrix((d - self.centres[j]) / self.half_widths[j])
         if self.X is None:
             raise ValueError("delta: there is no certificate (the bound is not certified)")
         if self.X.ndim == 2:
@@ -196,22 +214,6 @@ class GuaranteedBound:
         if d.shape[0] != self.X.shape[0] - 1:
             raise ValueError(f"delta: expected {self.X.shape[0] - 1} values, got {d.shape[0]}")
         return at(self.X, d)
-
-
-def _quad_box_max(Cs: np.ndarray, X: np.ndarray) -> float:
-    """``max_{δ ∈ box} tr(C(δ) X C(δ)ᵀ)``, ``C(δ) = Cs[0] + Σ δ_i Cs[i]``, at the vertices."""
-    k = Cs.shape[0] - 1
-    G = np.einsum("iab,bc,jac->ij", Cs, X, Cs)  # Gram matrix of the C_i in the X inner product
-    if k == 0:
-        return float(G[0, 0])
-    if k > _MAX_ENUM_PARAMS:
-        # Cauchy–Schwarz: tr(C X Cᵀ) ≤ (Σ |δ_i| ‖C_i‖_X)² on the box
-        return float(np.sum(np.sqrt(np.clip(np.diag(G), 0, None))) ** 2)
-    best = -np.inf
-    for chunk in np.array_split(_corners(k), max(1, 2 ** max(k - 14, 0))):
-        e = np.hstack([np.ones((chunk.shape[0], 1)), chunk])
-        best = max(best, float(np.max(np.einsum("ni,ij,nj->n", e, G, e))))
-    return best
 
 
 def _whitened(cl: UncertainStateSpace, scaling: ClosedLoopScaling, discrete: bool):
@@ -242,72 +244,6 @@ def _whitened(cl: UncertainStateSpace, scaling: ClosedLoopScaling, discrete: boo
     Sh[:, :n, n:] = Li @ basis[:, :n, n:]
     Sh[:, n:, :n] = basis[:, n:, :n] @ Lm / hn
     return Sh[:, :n, :n], Sh[:, :n, n:], Sh[:, n:, :n], hn, scaling.d[:, None] * Lm
-
-
-def _neg_part(M: np.ndarray) -> np.ndarray:
-    """The positive semidefinite ``N`` of least norm with ``M + N ⪰ 0``."""
-    lam, V = np.linalg.eigh(0.5 * (M + M.T))
-    return (V * np.clip(-lam, 0.0, None)) @ V.T
-
-
-def _inflation(Ys, Bvs) -> float:
-    """Least ``c ≥ 1`` with ``c Y_v + B_v B_vᵀ ⪯ 0`` (sufficient test); inf if impossible."""
-    c = 1.0
-    for Y, Bv in zip(Ys, Bvs, strict=True):
-        Y = 0.5 * (Y + Y.T)
-        ymax = np.linalg.eigvalsh(Y)[-1]
-        eta = np.linalg.eigvalsh(Y + Bv @ Bv.T)[-1]
-        if eta <= 0:
-            continue
-        if ymax >= 0:
-            return np.inf
-        # c Y + B Bᵀ = (c − 1) Y + (Y + B Bᵀ) ⪯ ((c − 1) ymax + η) I
-        c = max(c, 1.0 + eta / -ymax)
-    return c
-
-
-def _verify_common(As, Bs, Cs, X, method, discrete):
-    """Common ``X``: check (L1) at vertices (or samples for ``scaling``); bound² or None."""
-    k = As.shape[0] - 1
-    X = 0.5 * (X + X.T)
-    if np.linalg.eigvalsh(X)[0] <= 0:
-        return None, X, np.inf
-    if method == "vertex" or k <= 12:
-        test = _corners(k)
-    else:  # the scaled LMI was solved with a margin; check a set of random vertices
-        test = np.random.default_rng(0).choice([-1.0, 1.0], (4096, k))
-    Ys = [lyapunov_term(at(As, d), X, discrete) for d in test]
-    c = _inflation(Ys, [at(Bs, d) for d in test])
-    if c > _MAX_INFLATION:
-        return None, X, c
-    return c * _quad_box_max(Cs, X), c * X, c
-
-
-def _verify_pdlf(As, Bs, Cs, cert):
-    """Check and repair (P1), (P2) of the module docstring; bound², ``X`` stack, inflation."""
-    if cert.get("X") is None:
-        return None, None, np.inf
-    k = As.shape[0] - 1
-    Xs = 0.5 * (cert["X"] + cert["X"].transpose(0, 2, 1))
-    M = 0.5 * (cert["M"] + cert["M"].transpose(0, 2, 1))
-    for i in range(k):  # (P2): add the violated directions to M_i, then keep M_i ⪰ 0
-        M[i] += _neg_part(As[i + 1] @ Xs[i + 1] + Xs[i + 1] @ As[i + 1].T + M[i])
-        M[i] += _neg_part(M[i])
-    m_sum = M.sum(axis=0) if k else 0.0
-    V = _corners(k)
-    Xv = [at(Xs, d) for d in V]
-    if min(np.linalg.eigvalsh(x)[0] for x in Xv) <= 0:
-        return None, None, np.inf
-    Ys = [lyapunov_term(at(As, d), x, False) + m_sum for d, x in zip(V, Xv, strict=True)]
-    c = _inflation(Ys, [at(Bs, d) for d in V])
-    if c > _MAX_INFLATION:
-        return None, None, c
-
-    def p(deltas):  # tr(C(δ) X(δ) C(δ)ᵀ) at many δ
-        Cd = at(Cs, deltas)
-        return np.einsum("nab,nbc,nac->n", Cd, at(Xs, deltas), Cd)
-
-    return c * cubic_box_max(p, k), c * Xs, c
 
 
 def _sub_box_bound(packed, dt, basis, options) -> GuaranteedBound:
@@ -364,6 +300,7 @@ def _piecewise(cl, split, options, progress, executor) -> GuaranteedBound:
         max(p.inflation for p in pieces),
         pieces=tuple(pieces),
         centres=centres,
+        half_widths=np.full(centres.shape, h),
     )
 
 
@@ -392,10 +329,21 @@ def guaranteed_h2_bound(
     split: int = 1,
     progress: bool = False,
     executor=None,
+    rtol: float = 2e-3,
+    max_cells: int = 2000,
 ) -> GuaranteedBound:
     """Guaranteed H2 cost of an affine closed loop over the whole box ‖δ‖∞ ≤ 1.
 
-    Solves the SDP of the chosen certificate (module docstring): an affine
+    ``"taylor"`` (the default in continuous time) builds a piecewise affine
+    parameter-dependent Lyapunov certificate in closed form, without an SDP: on
+    each sub-box of an adaptive partition, the centre's gramian and its first
+    derivatives (``k + 1`` Lyapunov equations) plus a margin that provably
+    dominates the second-order remainder
+    (:mod:`ctrl_uncertain.robust._bound_taylor`); sub-boxes are bisected until the
+    bound is within ``rtol`` of the largest H2 norm met.  On the 38-state HDD loop
+    (k = 3) this takes seconds and comes within 0.1 % of the worst vertex.
+
+    The other methods solve the SDP of their certificate (module docstring): an affine
     parameter-dependent Lyapunov matrix (``"pdlf"``), a common one at every
     vertex (``"vertex"``) or with full-block scalings (``"scaling"``), on the
     time-scaled, balanced closed loop with the output normalised by the nominal
@@ -412,10 +360,11 @@ def guaranteed_h2_bound(
     ----------
     cl : UncertainStateSpace
         Closed loop with ``D = 0`` (see :func:`closed_loop`).
-    method : {"auto", "pdlf", "vertex", "scaling"}, optional
-        ``"auto"``: ``pdlf`` if ``2^k ≤ 64``, else ``scaling``; discrete-time
+    method : {"auto", "taylor", "pdlf", "vertex", "scaling"}, optional
+        ``"auto"``: ``taylor`` if ``2^k ≤ 64``, else ``scaling``; discrete-time
         loops (``cl.dt > 0``) support ``"vertex"`` only (the Stein-inequality
-        form of :func:`vertex_sdp`), which ``"auto"`` selects.
+        form of :func:`vertex_sdp`), which ``"auto"`` selects.  ``taylor``
+        accepts up to 8 parameters.
     scaling : ClosedLoopScaling, optional
         Default: from the nominal ``A``.
     margin : float, optional
@@ -439,36 +388,50 @@ def guaranteed_h2_bound(
         around its centre); the bound is the largest sub-box bound and holds on
         the whole box.  A piecewise certificate reaches boxes that no single one
         covers, at ``split^k`` times the cost (``scaling`` is then recomputed
-        per sub-box).
+        per sub-box).  ``taylor``: the initial partition of its adaptive search.
     progress : bool, optional
-        Show a progress bar over the sub-boxes (``split > 1``).
+        Show a progress bar over the sub-boxes (``split > 1`` or ``taylor``).
     executor : concurrent.futures.Executor, optional
         Solve the sub-boxes in parallel (e.g. a ``ProcessPoolExecutor``; each
         job carries plain arrays); default serially, stopping at the first
-        sub-box without a certificate.
+        sub-box without a certificate.  Not used by ``taylor``.
+    rtol : float, optional
+        ``taylor`` only: refine the partition until the bound is within
+        ``1 + rtol`` of the largest H2 norm met at vertices and sub-box centres
+        (or ``max_cells`` is reached; the bound is rigorous either way).
+    max_cells : int, optional
+        ``taylor`` only: largest number of sub-box certificates computed.
 
     Returns
     -------
     GuaranteedBound
         The bound and certificate; ``bound = inf``, ``certified = False`` (with a
-        warning) if the SDP is infeasible or its solution does not verify.
+        warning) if the SDP is infeasible or its solution does not verify, or
+        (``taylor``) if a sub-box centre is unstable or ``max_cells`` sub-boxes
+        leave one without a certificate.
 
     Raises
     ------
     ValueError
-        If ``method`` or ``solver`` is unknown, ``margin`` or ``eps`` is not
-        positive, or the nominal closed loop is unstable.
+        If ``method`` or ``solver`` is unknown, ``margin``, ``eps`` or ``rtol`` is
+        not positive, ``max_cells`` is not a positive integer, or the nominal
+        closed loop is unstable.
 
     Examples
     --------
     >>> import control
     >>> cl = UncertainStateSpace(control.ss(-2.0, 1.0, 1.0, 0.0), [np.diag([1.0, 0.0])])
-    >>> res = guaranteed_h2_bound(cl)
-    >>> res.certified, bool(abs(res.bound - 1 / np.sqrt(2)) < 1e-3)
-    (True, True)
+    >>> res = guaranteed_h2_bound(cl)  # worst at δ = 1: ‖1/(s + 1)‖₂ = 1/√2
+    >>> res.method, res.certified, bool(1 / np.sqrt(2) <= res.bound <= 1.002 / np.sqrt(2))
+    ('taylor', True, True)
     """
-    if method not in ("auto", "pdlf", "vertex", "scaling"):
-        raise ValueError(f"method: expected 'auto', 'pdlf', 'vertex' or 'scaling', got {method!r}")
+    if method not in ("auto", "taylor", "pdlf", "vertex", "scaling"):
+        raise ValueError(
+            f"method: expected 'auto', 'taylor', 'pdlf', 'vertex' or 'scaling', got {method!r}"
+        )
+    if not (np.isfinite(rtol) and rtol > 0):
+        raise ValueError(f"rtol: must be a positive number, got {rtol}")
+    max_cells = check_positive_int(max_cells, "max_cells")
     if not (np.isfinite(margin) and margin > 0):
         raise ValueError(f"margin: must be a positive number, got {margin}")
     if solver not in ("auto", "CLARABEL", "SCS"):
@@ -479,17 +442,23 @@ def guaranteed_h2_bound(
     split = check_positive_int(split, "split")
     n = cl.shape[0]
     k = cl.n_params
+    discrete = _is_discrete(cl.dt)
+    if method == "auto":
+        method = "vertex" if discrete else "taylor" if 2**k <= MAX_SDP_VERTICES else "scaling"
+    if discrete and method != "vertex":
+        raise ValueError(f"method: discrete-time loops support 'vertex' only, got {method!r}")
+    if split > 1 and k and split**k > 4096:
+        raise ValueError(f"split: {split}**{k} sub-boxes is too many (at most 4096)")
+    if method == "taylor":
+        if k > _TAYLOR_MAX_PARAMS:
+            raise ValueError(f"method: 'taylor' supports at most 8 parameters, got {k}")
+        if scaling is None:
+            scaling = ClosedLoopScaling.from_matrix(cl.nominal.A)
+        return _taylor_bound(cl, scaling, rtol, max_cells, split, progress)
     if split > 1 and k:
-        if split**k > 4096:
-            raise ValueError(f"split: {split}**{k} sub-boxes is too many (at most 4096)")
         options = dict(method=method, margin=margin, solver=solver, eps=eps)
         options.update(max_iters=max_iters, rank=rank)
         return _piecewise(cl, split, options, progress, executor)
-    discrete = _is_discrete(cl.dt)
-    if method == "auto":
-        method = "vertex" if discrete else "pdlf" if 2**k <= MAX_SDP_VERTICES else "scaling"
-    if discrete and method != "vertex":
-        raise ValueError(f"method: discrete-time loops support 'vertex' only, got {method!r}")
     if solver == "auto":
         solver = "SCS" if method == "scaling" and n > 16 else "CLARABEL"
     if scaling is None:
@@ -527,9 +496,9 @@ def guaranteed_h2_bound(
         if cert.get("X") is None:
             continue
         if method == "pdlf":
-            val, Xw, infl = _verify_pdlf(As, Bs, Cs, cert)
+            val, Xw, infl = verify_pdlf(As, Bs, Cs, cert)
         else:
-            val, Xw, infl = _verify_common(As, Bs, Cs, cert["X"], method, discrete)
+            val, Xw, infl = verify_common(As, Bs, Cs, cert["X"], method, discrete)
             if val is not None and cert.get("Z") is not None:
                 val = min(val, infl * float(np.trace(cert["Z"])))
         if val is not None:
@@ -544,7 +513,75 @@ def guaranteed_h2_bound(
         )
         return GuaranteedBound(np.inf, False, method, None, solve_time, status, infl)
     bound = np.sqrt(scaling.w0) * hn * np.sqrt(max(val, 0.0))
-    # back to the closed loop's coordinates: x = T x̃, time unit 1/ω₀:
-    # A X + X Aᵀ + B Bᵀ = ω₀ T (Ã X̃ + X̃ Ãᵀ + B̃ B̃ᵀ) Tᵀ
-    Xorig = T @ Xw @ T.T if Xw.ndim == 2 else np.einsum("ab,ibc,dc->iad", T, Xw, T)
-    return GuaranteedBound(float(bound), True, method, Xorig, solve_time, status, infl)
+    return GuaranteedBound(
+        float(bound), True, method, _to_original(Xw, T), solve_time, status, infl
+    )
+
+
+def _to_original(Xw: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """A whitened certificate (one matrix or a stack) in the closed loop's coordinates.
+
+    ``x = T x̃`` and time unit 1/ω₀: ``A X + X Aᵀ + B Bᵀ = ω₀ T (Ã X̃ + X̃ Ãᵀ + B̃ B̃ᵀ) Tᵀ``.
+    """
+    return T @ Xw @ T.T if Xw.ndim == 2 else np.einsum("ab,ibc,dc->iad", T, Xw, T)
+
+
+def _taylor_bound(cl, scaling, rtol, max_cells, split=1, progress=False) -> GuaranteedBound:
+    """Whole-box bound of a continuous closed loop by adaptive Taylor certificates.
+
+    Parameters
+    ----------
+    cl : UncertainStateSpace
+        Continuous-time closed loop with ``D = 0``.
+    scaling : ClosedLoopScaling
+        Time and state scaling.
+    rtol, max_cells, split, progress
+        See :func:`adaptive_bound`.
+
+    Returns
+    -------
+    GuaranteedBound
+        ``method="taylor"``, one piece per leaf of the partition (certificates
+        in the closed loop's coordinates); uncertified (with a warning) if a
+        vertex or a sub-box centre is unstable or a leaf has no certificate.
+    """
+    As, Bs, Cs, hn, T = _whitened(cl, scaling, False)
+    unit = np.sqrt(scaling.w0) * hn  # whitened squared norm -> H2 norm: unit * sqrt(·)
+    t0 = time.perf_counter()
+    # 38-state eigendecompositions: threaded BLAS only adds overhead (10-100x on a busy machine)
+    with threadpool_limits(limits=1, user_api="blas"):
+        h2v = vertex_h2(As, Bs, Cs)
+        if not np.all(np.isfinite(h2v)):
+            warnings.warn(
+                "guaranteed_h2_bound: a vertex is unstable; no certificate exists", stacklevel=3
+            )
+            return GuaranteedBound(np.inf, False, "taylor", None, 0.0, "unstable vertex")
+        leaves, _, status = adaptive_bound(
+            As, Bs, Cs, float(np.max(h2v)), rtol, max_cells, split, progress
+        )
+    elapsed = time.perf_counter() - t0
+    worst = max(c.bound2 for c in leaves)
+    if not np.isfinite(worst):
+        warnings.warn(
+            f"guaranteed_h2_bound: no verified taylor certificate ({status}, {len(leaves)} "
+            "sub-boxes); the closed loop may not be robustly stable on the box",
+            stacklevel=3,
+        )
+        return GuaranteedBound(np.inf, False, "taylor", None, elapsed, status)
+    pieces = tuple(
+        GuaranteedBound(
+            float(unit * np.sqrt(c.bound2)), True, "taylor", _to_original(c.X, T), 0.0, status
+        )
+        for c in leaves
+    )
+    return GuaranteedBound(
+        float(unit * np.sqrt(worst)),
+        True,
+        "taylor",
+        None,
+        elapsed,
+        f"{status} ({len(leaves)} sub-boxes)",
+        pieces=pieces,
+        centres=np.array([c.centre for c in leaves]),
+        half_widths=np.array([c.half for c in leaves]),
+    )
