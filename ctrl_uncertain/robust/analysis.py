@@ -178,10 +178,10 @@ def robust_h2_analysis(
     ncon : int, optional
         Number of controls (default ``K.noutputs``).
     bound : bool, optional
-        Compute the guaranteed bound (an SDP).
-    method : {"auto", "pdlf", "vertex", "scaling"}, optional
-        Certificate (see :func:`guaranteed_h2_bound`; ``"auto"``: the affine
-        parameter-dependent ``"pdlf"``, or ``"vertex"`` in discrete time).
+        Compute the guaranteed bound.
+    method : {"auto", "taylor", "pdlf", "vertex", "scaling"}, optional
+        Certificate (see :func:`guaranteed_h2_bound`; ``"auto"``: the piecewise
+        Taylor certificate ``"taylor"``, or ``"vertex"`` in discrete time).
     vertices : bool, optional
         Evaluate every vertex (refused above 16 parameters).
 
