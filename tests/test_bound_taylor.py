@@ -182,3 +182,31 @@ def test_cell_budget_keeps_a_rigorous_bound():
     assert not b.certified or b.bound >= worst
     if b.certified:
         assert b.status.startswith("max_cells")
+
+
+@pytest.mark.slow
+def test_hdd_robust_loop_whole_box_bound_within_one_percent_of_dense_sampling():
+    """The 38-state HDD loop of benchmarks/robust_h2.py (k = 3), whole box."""
+    import ctrl_uncertain as cu
+    from ctrl_uncertain.robust import closed_loop_h2, robust_h2syn, track_following_problem
+
+    batch, _ = cu.datasets.dual_stage_hdd(n_plants=15, seed=0)
+    fit = cu.fit_modal(batch, cu.load_modes(cu.datasets.DUAL_STAGE_MODES_FILE))
+    uss = cu.UncertainStateSpace.from_models(fit.statespaces(), n_params=3)
+    P, nm, nc = track_following_problem(uss)
+    res = robust_h2syn(P, nm, nc, max_iter=30, n_samples=100, analysis_samples=200, bound=False)
+    cl = res.analysis.closed_loop
+    b = guaranteed_h2_bound(cl)
+    assert b.method == "taylor" and b.certified
+    axes = np.linspace(-1.0, 1.0, 13)
+    pts = np.stack(np.meshgrid(axes, axes, axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    pts = np.vstack([pts, np.random.default_rng(0).uniform(-1, 1, (3000, 3))])
+    h, _ = closed_loop_h2(cl, pts)
+    assert np.all(np.isfinite(h))
+    assert h.max() <= b.bound <= 1.01 * h.max()
+    for delta in pts[np.random.default_rng(1).choice(len(pts), 30, replace=False)]:
+        S, X = cl(delta), b.lyapunov_matrix(delta)
+        L = S.A @ X + X @ S.A.T + S.B @ S.B.T
+        # raw HDD units (entries up to 1e10): rounding of the product, not of the certificate
+        assert np.linalg.eigvalsh(0.5 * (L + L.T))[-1] <= 1e-12 * np.abs(L).max()
+        assert np.trace(S.C @ X @ S.C.T) <= b.bound**2 * (1 + 1e-12)
