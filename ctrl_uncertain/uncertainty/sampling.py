@@ -3,13 +3,20 @@
 Batched frequency response
 --------------------------
 :func:`batch_frequency_response` evaluates ``C (sI − A)⁻¹ B + D`` for thousands of
-sampled realisations at once.  In the canonical modal form each 1×1 or 2×2 block
-of ``A`` has a closed-form resolvent, evaluated in real arithmetic with two
-``matmul`` per chunk of 16 samples so that the work arrays stay in cache
-(``notes/findings.md``, "Sampling Bodes fast"); in discrete time the same
-blocks are evaluated on the unit circle ``z = e^{jω dt}`` in complex arithmetic
-(``1/det(zI − A_k)`` and one ``matmul`` per numerator part); other structures use
-batched :func:`numpy.linalg.solve` in bounded chunks.
+sampled realisations at once.  When ``A`` is block diagonal with 1×1 and 2×2 blocks in
+every sample (the canonical modal form; the structural pattern of the nominal and of
+every basis term is checked) each block's resolvent is closed form.  In continuous
+time it is evaluated in real arithmetic: per block one reciprocal ``r = 1/|det(jωI −
+A_k)|²`` and one product ``x r`` per sample and frequency (outer products by BLAS),
+then one batched ``matmul`` of the numerator coefficients with the basis
+``[r; x r; 1]`` gives ``Re G`` and ``Im G / ω`` directly (derivation in
+:func:`_frf_modal`); blocks whose ``A_k`` is certain are evaluated once.  Chunks of
+samples sized to a core's L2 cache run on threads (numpy releases the GIL), so the
+memory is bounded by the chunk size times the number of threads, plus the output.
+In discrete time the same blocks are evaluated on the unit circle ``z = e^{jω dt}``
+in complex arithmetic (``1/det(zI − A_k)`` and one ``matmul`` per numerator part);
+other structures use batched :func:`numpy.linalg.solve` in bounded chunks, also on
+threads.
 
 Methods of ``UncertainStateSpace``
 ----------------------------------
@@ -20,15 +27,22 @@ here on the model (their first argument) and bound in :mod:`.uss` as methods.
 from __future__ import annotations
 
 import itertools
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import control
 import numpy as np
+from scipy.linalg.blas import dger
+from threadpoolctl import threadpool_limits
 
 from .._validation import as_finite_array, check_frequencies, check_positive_int
 
 __all__ = ["batch_frequency_response"]
 
-_CHUNK = 16  # samples per chunk: keeps the (chunk, K, L) work arrays in cache (findings.md)
+_CHUNK = 16  # discrete modal path: samples per chunk (findings.md, "Sampling Bodes fast")
+#: continuous modal path: doubles in one chunk's basis array (~0.7 MB, inside a core's L2)
+_CACHE_DOUBLES = 360000
+_MAX_THREADS = 8
 _MAX_VERTEX_PARAMS = 16
 
 
@@ -51,7 +65,12 @@ def _modal_blocks(pattern: np.ndarray):
 
 
 def _modal_coefficients(S, n, blocks):
-    """Per-sample, per-block ``α, β, γ`` and numerators ``[Q; P]`` (see below)."""
+    """Per-sample, per-block ``α, β, γ`` and numerators ``Q, P`` of shape (N, ny nu, K).
+
+    ``det(sI − A_k) = −γ s² − β s + α`` (2×2: ``α = det A_k``, ``β = tr A_k``,
+    ``γ = −1``; 1×1: ``α = −a``, ``β = −1``, ``γ = 0``) and
+    ``C_k adj(sI − A_k) B_k = Q_k + s P_k`` (``P_k = 0`` for 1×1 blocks).
+    """
     one, two = blocks
     i1 = np.array([g[0] for g in one], dtype=int)
     i2 = np.array(two, dtype=int).reshape(-1, 2)
@@ -69,59 +88,145 @@ def _modal_coefficients(S, n, blocks):
     P2 = Ck @ Bk
     Q2 = Ck @ (Ak - tr[..., None, None] * np.eye(2)) @ Bk
     Q1 = C[:, :, i1].transpose(0, 2, 1)[..., None] * B[:, i1, None, :]  # c_k b_k
-    # det(jωI - A_k) = x - j y, x = α + γ ω², y = β ω
-    # 2x2: α = det A_k, γ = -1, β = tr A_k;   1x1: α = -a, γ = 0, β = -1
     alpha = np.concatenate([-A[:, i1, i1], a * d - b * cc], axis=1)
     beta = np.concatenate([-np.ones((N, i1.size)), tr], axis=1)
     gamma = np.concatenate([np.zeros(i1.size), -np.ones(i2.shape[0])])
     K = alpha.shape[1]
     Q = np.concatenate([Q1, Q2], axis=1).reshape(N, K, ny * nu).transpose(0, 2, 1)
     P = np.concatenate([np.zeros_like(Q1), P2], axis=1).reshape(N, K, ny * nu)
-    P = P.transpose(0, 2, 1)
-    # (Q + jωP)(x + jy)/den with y = βω and inv = 1/den = 1/(x² + β²ω²):
-    #   Re = Σ_k Q_k x_k inv_k − ω² Σ_k (β_k P_k) inv_k
-    #   Im = ω [Σ_k P_k x_k inv_k + Σ_k (β_k Q_k) inv_k]
-    # so two matmuls, [Q; P] @ (x inv) and [βP; βQ] @ inv, give everything
-    coef_r = np.ascontiguousarray(np.concatenate([Q, P], axis=1))  # (N, 2 ny nu, K)
-    beta_row = beta[:, None, :]
-    coef_i = np.ascontiguousarray(np.concatenate([beta_row * P, beta_row * Q], axis=1))
-    return alpha, beta, gamma, coef_r, coef_i, D
+    return alpha, beta, gamma, Q, P.transpose(0, 2, 1), D
+
+
+def _chunk_size(rows: int, L: int) -> int:
+    """Samples per chunk so that the (chunk, rows, L) basis stays in a core's L2 cache."""
+    return max(1, min(64, _CACHE_DOUBLES // max(1, rows * L)))
+
+
+def _n_threads(n_chunks: int) -> int:
+    """Worker threads: the cores this process may use, at most one per two chunks."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(cores, _MAX_THREADS, n_chunks // 2))
+
+
+def _run_chunks(work, N: int, chunk: int) -> None:
+    """``work(lo, hi)`` over contiguous ranges of samples, one range per thread.
+
+    numpy releases the GIL in its ufunc loops and in 2-D ``matmul``, so the threads
+    run on separate cores; BLAS itself is held to one thread meanwhile (its matrices
+    are small: threaded BLAS only adds synchronisation).
+    """
+    threads = _n_threads(-(-N // chunk))
+    edges = np.linspace(0, N, threads + 1).astype(int)
+    with threadpool_limits(limits=1, user_api="blas"):
+        if threads == 1:
+            work(0, N)
+            return
+        with ThreadPoolExecutor(threads) as pool:
+            futures = [
+                pool.submit(work, lo, hi) for lo, hi in zip(edges[:-1], edges[1:], strict=False)
+            ]
+            for f in futures:
+                f.result()
 
 
 def _frf_modal(S, n, omega, blocks, out) -> None:
-    alpha, beta, gamma, coef_r, coef_i, D = _modal_coefficients(S, n, blocks)
+    """Continuous-time modal blocks in real arithmetic (see :func:`batch_frequency_response`)."""
+    alpha, beta, gamma, Q, P, D = _modal_coefficients(S, n, blocks)
     N, K = alpha.shape
-    p, L = out.shape[1] * out.shape[2], omega.size
-    w2 = omega**2
-    gw2 = gamma[:, None] * w2  # (K, L)
-    beta2 = beta**2
-    c = min(_CHUNK, N)
-    x, inv, tmp = (np.empty((c, K, L)) for _ in range(3))
-    a_r, a_i = np.empty((c, 2 * p, L)), np.empty((c, 2 * p, L))
-    for s0 in range(0, N, c):
-        m = min(c, N - s0)
-        sl = slice(s0, s0 + m)
-        xs, vs, ts = x[:m], inv[:m], tmp[:m]
-        np.add(alpha[sl, :, None], gw2, out=xs)  # x = α + γω²
+    p, L = Q.shape[1], omega.size
+    # blocks whose A_k is the same in every sample (e.g. the rigid-body mode) go last:
+    # their basis rows are computed once per thread, not once per chunk
+    varies = np.ptp(alpha, axis=0) + np.ptp(beta, axis=0) > 0
+    order = np.concatenate([np.flatnonzero(varies), np.flatnonzero(~varies)])
+    alpha, beta, gamma, Q, P = (
+        alpha[:, order],
+        beta[:, order],
+        gamma[order],
+        Q[..., order],
+        P[..., order],
+    )
+    kv = int(np.count_nonzero(varies))
+    # G(jω) = Σ_k (Q_k + jωP_k)(x_k + jy_k) r_k + D, x = α + γω², y = βω, r = 1/(x² + y²):
+    #   Re G = Σ_k (Q_k + β_k P_k)(x_k r_k) − α_k β_k P_k r_k + D    (ω² = α − x when γ = −1;
+    #   Im G = ω Σ_k P_k (x_k r_k) + β_k Q_k r_k                       P_k = 0 when γ = 0)
+    # so both parts are one matmul of coefficients with the basis [r; x r; 1], without
+    # cancellation between large terms (x is formed first); Im needs one product with ω.
+    # The canonical modal form (C picks position, B drives velocity) has P = C_k B_k = 0:
+    # then Re uses only [x r; 1] and Im only r, and the matmul halves.
+    sparse = not np.any(P)
+    if sparse:
+        c_re = np.concatenate([Q, D.reshape(N, p, 1)], axis=2)  # on [x r; 1]
+        c_im = beta[:, None] * Q  # on r
+    else:
+        coef = np.zeros((N, p, 2, 2 * K + 1))  # [sample, channel, (Re, Im / ω), basis row]
+        coef[:, :, 0, :K] = -(alpha * beta)[:, None] * P
+        coef[:, :, 0, K : 2 * K] = Q + beta[:, None] * P
+        coef[:, :, 0, 2 * K] = D.reshape(N, p)
+        coef[:, :, 1, :K] = beta[:, None] * Q
+        coef[:, :, 1, K : 2 * K] = P
+        coef = coef.reshape(N, 2 * p, 2 * K + 1)
+    # x = α + γω² and β²ω² are outer products: BLAS (dgemm, dger) forms them at the speed of
+    # a contiguous pass, where numpy's broadcasting loops are 3-4x slower
+    ag = np.ascontiguousarray(np.stack([alpha, np.broadcast_to(gamma, alpha.shape)], axis=-1))
+    b2 = np.ascontiguousarray(beta**2)
+    w12 = np.stack([np.ones(L), omega**2])  # (2, L)
+    w2 = np.ascontiguousarray(omega**2)
+    chunk = _chunk_size(2 * K + 1, L)
+    flat = out.view(float).reshape(N, p, L, 2)  # out is C-contiguous complex: (Re, Im) pairs
+
+    def basis(F, x, v, ag_, b2_):
+        """Rows ``r`` (F[:, :k]) and ``x r`` (F[:, K:K + k]) of k blocks of m samples."""
+        m, k = ag_.shape[:2]
+        xs, vs = x[:m, :k], v[:m, :k]  # contiguous (m, k, L)
+        np.matmul(ag_.reshape(m * k, 2), w12, out=xs.reshape(m * k, L))  # x = α + γω²
         np.multiply(xs, xs, out=vs)
-        np.multiply(beta2[sl, :, None], w2, out=ts)
-        vs += ts  # |det(jωI − A_k)|² = x² + β²ω²
+        # vᵀ += ω² (β²)ᵀ in place (vᵀ is Fortran-contiguous): |det(jωI − A_k)|² = x² + β²ω²
+        dger(1.0, w2, b2_.reshape(m * k), a=vs.reshape(m * k, L).T, overwrite_a=True)
+        rs = F[:m, :k]
         with np.errstate(divide="raise", invalid="raise"):
             try:
-                np.divide(1.0, vs, out=vs)
+                np.divide(1.0, vs, out=rs)
             except FloatingPointError as exc:
                 raise ValueError("omega: a frequency hits an undamped pole of a sample") from exc
-        np.multiply(xs, vs, out=xs)  # x inv
-        np.matmul(coef_r[sl], xs, out=a_r[:m])  # [Σ Q x inv; Σ P x inv]
-        np.matmul(coef_i[sl], vs, out=a_i[:m])  # [Σ βP inv; Σ βQ inv]
-        blk = out[sl].reshape(m, p, L)
-        blk.real = a_r[:m, :p] - a_i[:m, :p] * w2 + D[sl].reshape(m, p, 1)
-        blk.imag = (a_r[:m, p:] + a_i[:m, p:]) * omega
+        np.multiply(xs, rs, out=F[:m, K : K + k])  # x r
+
+    def work(lo, hi):
+        m0 = min(chunk, hi - lo)
+        F = np.empty((m0, 2 * K + 1, L))
+        x, v = np.empty((m0, max(kv, K - kv), L)), np.empty((m0, max(kv, K - kv), L))
+        M = np.empty((m0, 2 * p, L))
+        F[:, 2 * K] = 1.0
+        if kv < K:  # certain blocks: the same rows for every chunk
+            fixed = np.empty((1, 2 * K + 1, L))
+            basis(fixed[:, kv:], x, v, ag[:1, kv:], b2[:1, kv:])
+            F[:, kv:K] = fixed[:, kv:K]
+            F[:, K + kv : 2 * K] = fixed[:, K + kv : 2 * K]
+        agv, b2v = np.ascontiguousarray(ag[:, :kv]), np.ascontiguousarray(b2[:, :kv])
+        for s0 in range(lo, hi, chunk):
+            m = min(chunk, hi - s0)
+            sl = slice(s0, s0 + m)
+            if kv:
+                basis(F, x, v, agv[sl], b2v[sl])
+            if sparse:
+                re, im = M[:m, :p], M[:m, p:]
+                np.matmul(c_re[sl], F[:m, K:], out=re)  # (m, p, K + 1) @ (m, K + 1, L)
+                np.matmul(c_im[sl], F[:m, :K], out=im)  # (m, p, K) @ (m, K, L): Im / ω
+            else:
+                parts = M[:m].reshape(m, p, 2, L)
+                np.matmul(coef[sl], F[:m], out=M[:m])  # (m, 2p, J) @ (m, J, L)
+                re, im = parts[:, :, 0], parts[:, :, 1]
+            np.copyto(flat[sl, :, :, 0], re)
+            np.multiply(im, omega, out=flat[sl, :, :, 1])
+
+    _run_chunks(work, N, chunk)
 
 
 def _frf_modal_discrete(S, n, omega, dt, blocks, out) -> None:
     """Modal blocks on the unit circle: Σ_k (Q_k + z P_k) / (−γ_k z² − β_k z + α_k) + D."""
-    alpha, beta, gamma, coef_r, _, D = _modal_coefficients(S, n, blocks)
+    alpha, beta, gamma, Q, P, D = _modal_coefficients(S, n, blocks)
     N, K = alpha.shape
     p = out.shape[1] * out.shape[2]
     z = np.exp(1j * omega * (1.0 if dt is True else float(dt)))
@@ -135,32 +240,40 @@ def _frf_modal_discrete(S, n, omega, dt, blocks, out) -> None:
                 inv = 1.0 / den
             except FloatingPointError as exc:
                 raise ValueError("omega: a frequency hits a pole of a sample") from exc
-        g = coef_r[sl, :p] @ inv + (coef_r[sl, p:] @ inv) * z + D[sl].reshape(-1, p, 1)
+        g = Q[sl] @ inv + (P[sl] @ inv) * z + D[sl].reshape(-1, p, 1)
         out[sl] = g.reshape(out[sl].shape)
 
 
 def _frf_general(S, n, omega, dt, out) -> None:
+    """Any structure: batched ``numpy.linalg.solve`` of ``(sI − A) X = B``, threads over chunks."""
     N, ny, nu, L = S.shape[0], S.shape[1] - n, S.shape[2] - n, omega.size
     if dt == 0:
         s = 1j * omega
     else:
         s = np.exp(1j * omega * (1.0 if dt is True else float(dt)))
-    # chunk so the (c, L, n, n) complex work array stays below ~32 MB
-    chunk = max(1, int(32e6 // max(1, L * n * (n + nu) * 16)))
+    # chunk so the (c, L, n, n) complex work array stays below ~16 MB per thread
+    chunk = max(1, int(16e6 // max(1, L * n * (n + nu) * 16)))
     eye = np.eye(n)
-    for s0 in range(0, N, chunk):
-        Sc = S[s0 : s0 + chunk]
-        A, B, C, D = Sc[:, :n, :n], Sc[:, :n, n:], Sc[:, n:, :n], Sc[:, n:, n:]
-        if n:
-            lhs = s[None, :, None, None] * eye - A[:, None]
-            try:
-                X = np.linalg.solve(lhs, np.broadcast_to(B[:, None], lhs.shape[:2] + (n, nu)))
-            except np.linalg.LinAlgError as exc:
-                raise ValueError(f"omega: a frequency hits a pole of a sample ({exc})") from exc
-            G = C[:, None] @ X + D[:, None]
-        else:
-            G = np.broadcast_to(D[:, None], (Sc.shape[0], L, ny, nu))
-        out[s0 : s0 + chunk] = np.moveaxis(G, 1, 3)
+
+    def work(lo, hi):
+        for s0 in range(lo, hi, chunk):
+            Sc = S[s0 : min(s0 + chunk, hi)]
+            A, B, C, D = Sc[:, :n, :n], Sc[:, :n, n:], Sc[:, n:, :n], Sc[:, n:, n:]
+            if n:
+                lhs = s[None, :, None, None] * eye - A[:, None]
+                rhs = np.broadcast_to(B[:, None], lhs.shape[:2] + (n, nu))
+                try:
+                    X = np.linalg.solve(lhs, rhs)
+                except np.linalg.LinAlgError as exc:
+                    raise ValueError(
+                        f"omega: a frequency hits a pole of a sample ({exc})"
+                    ) from exc
+                G = C[:, None] @ X + D[:, None]
+            else:
+                G = np.broadcast_to(D[:, None], (Sc.shape[0], L, ny, nu))
+            out[s0 : s0 + Sc.shape[0]] = np.moveaxis(G, 1, 3)
+
+    _run_chunks(work, N, chunk)
 
 
 def batch_frequency_response(S, n: int, omega, dt=0, pattern=None) -> np.ndarray:
@@ -170,12 +283,20 @@ def batch_frequency_response(S, n: int, omega, dt=0, pattern=None) -> np.ndarray
     form; detected from the structural pattern) each block's resolvent is closed
     form: ``adj(sI − A_k) = sI + A_k − tr(A_k) I``, so
     ``C_k (sI − A_k)⁻¹ B_k = (Q_k + s P_k) / (s² − tr(A_k) s + det A_k)`` with
-    ``P_k = C_k B_k``, ``Q_k = C_k (A_k − tr(A_k) I) B_k`` (eq. 6 per mode).  It
-    is evaluated in real arithmetic, ``1/(x − jy) = (x + jy)/(x² + y²)``, with two
-    ``matmul`` per chunk of 16 samples so that the work arrays stay in cache
-    (``notes/findings.md``, "Sampling Bodes fast").  Discrete time uses the same
-    blocks at ``z = e^{jω dt}`` (complex arithmetic).  Other structures use
-    batched :func:`numpy.linalg.solve` in bounded chunks.
+    ``P_k = C_k B_k``, ``Q_k = C_k (A_k − tr(A_k) I) B_k`` (eq. 6 per mode).  In
+    continuous time, with ``det(jωI − A_k) = x − jy``, ``x = det A_k − ω²``,
+    ``y = ω tr A_k`` and ``r = 1/(x² + y²)``,
+
+        Re G = Σ_k (Q_k + β_k P_k) x_k r_k − α_k β_k P_k r_k + D,
+        Im G = ω Σ_k P_k x_k r_k + β_k Q_k r_k          (α = det A_k, β = tr A_k),
+
+    one batched ``matmul`` of per-sample coefficients with the basis
+    ``[r; x r; 1]`` (half of it when every ``P_k = 0``, as in the canonical modal
+    form), in chunks that fit a core's L2 cache, on threads.  Cost per sample and
+    frequency: one division and a few products per uncertain block, plus
+    ``2 ny nu (2K + 1)`` multiply-adds.  Discrete time uses the same blocks at
+    ``z = e^{jω dt}`` (complex arithmetic).  Other structures use batched
+    :func:`numpy.linalg.solve` in bounded chunks.
 
     Parameters
     ----------
@@ -348,8 +469,10 @@ def _frequency_response(uss, omega, n: int | None = None, delta=None, seed=0) ->
 
     Vectorised over samples and frequencies by
     :func:`batch_frequency_response`: closed-form
-    2×2 resolvents of the modal blocks in real arithmetic, ``matmul`` in chunks
-    of 16 samples (batched :func:`numpy.linalg.solve` for other structures).
+    2×2 resolvents of the modal blocks in real arithmetic when the nominal and
+    every basis term keep ``A`` block diagonal, one batched ``matmul`` per chunk of
+    samples, chunks on threads (batched :func:`numpy.linalg.solve` for other
+    structures).
 
     Parameters
     ----------
