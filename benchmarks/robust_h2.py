@@ -6,13 +6,18 @@ Run ``python benchmarks/robust_h2.py`` (``--quick`` for a short run).  Steps:
 2. ``UncertainStateSpace.from_models`` with 3 parameters and with all of them;
 3. for each: the track-following problem, the nominal ``h2syn`` controller and
    the robust design; worst-case closed-loop H2 over the vertices, over 1,000
-   samples and over every identified plant, the guaranteed bound of the robust
-   design (k = 3 only: affine parameter-dependent Lyapunov certificate, rank-24
-   variation subspace, on 2^k sub-boxes of half width 1/2, ``--bound full``; or on
-   the centred half box only, ``--bound half``), and times;
+   samples and over every identified plant, the guaranteed whole-box bound of the
+   robust design (k = 3 only; ``--bound none`` skips it), and times;
 4. the effect of k: each controller is also evaluated on the other model's box.
 
-Prints one table with the ratios robust / nominal.  Not a test; no timing gates.
+The bound is the piecewise Taylor certificate (``method="taylor"``, the default),
+printed beside its baseline, the ``split=2`` route of affine parameter-dependent SDP
+certificates (``method="pdlf"``, rank 24, 2^k sub-boxes of half width 1/2, two
+processes).  The baseline takes 20-40 minutes, so it runs only with ``--baseline``;
+otherwise its figures recorded on this 2-core machine (issue 18) are printed and
+marked as recorded.  Prints one table with the ratios robust / nominal, and
+bound / worst point found and time and bound ratios to the baseline.  Not a test;
+no timing gates.
 """
 
 from __future__ import annotations
@@ -33,6 +38,9 @@ from ctrl_uncertain.robust import (
     robust_h2syn,
     track_following_problem,
 )
+
+#: split=2 pdlf route on the k=3 robust loop, measured on this 2-core machine (issue 18)
+RECORDED_BASELINE = {"bound": 65.18, "wall": 1278.0, "worst_sample": 62.59}
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
@@ -71,15 +79,51 @@ def _ratio(a: float, b: float) -> str:
     return f"{a / b:6.3f}"
 
 
+def _bound_beside_baseline(label, res, run_baseline: bool):
+    """Taylor bound of the robust closed loop, printed beside the split=2 pdlf baseline."""
+    cl = res.analysis.closed_loop
+    worst = max(res.analysis.worst_vertex[0], res.analysis.worst_sample[0])
+    t = time.perf_counter()
+    gb = guaranteed_h2_bound(cl, progress=True)
+    t_new = time.perf_counter() - t
+    print(
+        f"{label}: guaranteed whole-box bound (taylor, {gb.status}): {_fmt(gb.bound)} "
+        f"certified {gb.certified} in {t_new:.1f} s; worst vertex/sample {worst:.3f}, "
+        f"bound / worst = {gb.bound / worst:.4f}"
+    )
+    if run_baseline:
+        t = time.perf_counter()
+        with cf.ProcessPoolExecutor(2) as pool:  # the sub-box SDPs in parallel
+            base = guaranteed_h2_bound(cl, method="pdlf", split=2, progress=True, executor=pool)
+        b_bound, b_wall, tag = base.bound, time.perf_counter() - t, "run now"
+    else:
+        b_bound, b_wall = RECORDED_BASELINE["bound"], RECORDED_BASELINE["wall"]
+        tag = "recorded on this machine (issue 18), not run: --baseline runs it"
+    print(
+        f"{label}: baseline split=2 pdlf ({tag}): bound {b_bound:.3f}, {b_wall:.0f} s wall, "
+        f"bound / worst = {b_bound / worst:.4f}"
+    )
+    print(
+        f"{label}: taylor vs baseline: {b_wall / t_new:.0f}x faster, "
+        f"bound ratio {gb.bound / b_bound:.4f}"
+    )
+    return gb
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer iterations and samples")
     ap.add_argument(
         "--bound",
-        choices=("full", "half", "none"),
+        choices=("full", "none"),
         default="full",
-        help="guaranteed bound of the robust k=3 design: whole box (2^k sub-box SDPs, "
-        "~25 min), centred half box (one SDP, ~4 min) or none",
+        help="guaranteed whole-box bound of the robust k=3 design (taylor, seconds) or none",
+    )
+    ap.add_argument(
+        "--baseline",
+        action="store_true",
+        help="also run the split=2 pdlf SDP route (~20-40 min) instead of printing its "
+        "recorded figures",
     )
     args = ap.parse_args(argv)
     n_an = 200 if args.quick else 1000
@@ -112,28 +156,13 @@ def main(argv=None) -> None:
         designs[label] = (P, res)
         gb = None
         if kk <= 6 and args.bound != "none":
-            cl = res.analysis.closed_loop
-            if args.bound == "half":
-                cl = cu.UncertainStateSpace(cl.nominal, [0.5 * b for b in cl.basis])
-            with cf.ProcessPoolExecutor(2) as pool:  # the sub-box SDPs in parallel
-                gb = guaranteed_h2_bound(
-                    cl,
-                    method="pdlf",
-                    split=2 if args.bound == "full" else 1,
-                    progress=True,
-                    executor=pool,
-                )
-            where = "whole box" if args.bound == "full" else "centred half box |δ| <= 1/2"
-            print(
-                f"{label}: guaranteed bound of the robust design on the {where}: "
-                f"{_fmt(gb.bound)} (certified {gb.certified}, {gb.solve_time:.0f} s)"
-            )
+            gb = _bound_beside_baseline(label, res, args.baseline)
         for name, K, an in (
             ("nominal h2syn", res.K_nominal, res.analysis_nominal),
             ("robust", res.K, res.analysis),
         ):
             ph = _plant_h2(models, K)
-            full = name == "robust" and gb is not None and args.bound == "full"
+            full = name == "robust" and gb is not None
             b = gb.bound if full and gb.certified else np.nan
             bt = gb.solve_time if full else np.nan
             rows.append(
@@ -156,7 +185,7 @@ def main(argv=None) -> None:
     hdr = (
         f"{'model':18s} {'design':14s} {'H2 nominal':>10s} {'worst vtx':>10s} "
         f"{'worst smp':>10s} {'worst plant':>11s} {'bound':>9s} {'t_syn s':>8s} "
-        f"{'t_sdp s':>8s}  all stable"
+        f"{'t_bnd s':>8s}  all stable"
     )
     print(hdr)
     print("-" * len(hdr))

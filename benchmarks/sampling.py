@@ -1,16 +1,18 @@
 """Benchmark: Bode responses of many samples of an uncertain modal model.
 
 10,000 samples x 1,000 frequencies of a 10-state, 2-input modal model (rigid body +
-4 flexible modes) through ``UncertainStateSpace.frequency_response`` (vectorised,
-closed-form 2x2 resolvents, real arithmetic, matmul in cache-sized chunks) against a
-loop of ``control.frequency_response`` over ``sample()`` in the same run (the loop is
-timed on a subset and extrapolated).  Prints both times and the ratio; never gates on
+4 flexible modes) through ``UncertainStateSpace.frequency_response`` (closed-form 2x2
+resolvents in real arithmetic, one matmul per L2-sized chunk, chunks on threads)
+against the baseline, a loop of ``control.frequency_response`` over ``sample()`` in
+the same run (the loop is timed on a subset and extrapolated).  Prints both times,
+the ratio and the largest relative difference on the common samples; never gates on
 time.  Run: ``python benchmarks/sampling.py [--samples N] [--loop M]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import control
@@ -48,7 +50,7 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=10_000)
     parser.add_argument("--freqs", type=int, default=1_000)
     parser.add_argument("--loop", type=int, default=200, help="samples timed in the loop")
-    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args()
 
     uss = UncertainStateSpace.from_models(hdd_batch())
@@ -57,14 +59,17 @@ def main() -> None:
     print(f"model: {uss}")
     print(f"grid: {args.freqs} frequencies, {args.samples} samples")
 
-    best = np.inf
+    best, cpu, frf = np.inf, np.inf, None
     for _ in range(args.repeat):
-        t0 = time.perf_counter()
+        del frf  # each call writes a fresh output array, as a user's call does
+        t0, c0 = time.perf_counter(), time.process_time()
         frf = uss.frequency_response(omega, n=args.samples, seed=0)
-        best = min(best, time.perf_counter() - t0)
+        wall = time.perf_counter() - t0
+        if wall < best:
+            best, cpu = wall, time.process_time() - c0
     print(
-        f"vectorised frequency_response: {best:.3f} s  (best of {args.repeat}), "
-        f"output {frf.nbytes / 1e6:.0f} MB"
+        f"vectorised frequency_response: {best:.3f} s wall, {cpu:.3f} s CPU (best of "
+        f"{args.repeat}, {len(os.sched_getaffinity(0))} cores), output {frf.nbytes / 1e6:.0f} MB"
     )
 
     systems = uss.sample(args.loop, seed=0)
@@ -79,7 +84,7 @@ def main() -> None:
     )
     err = np.max(np.abs(frf[: args.loop] - ref) / np.abs(ref))
     print(f"max relative difference on the common samples: {err:.2e}")
-    print(f"speed-up: {full / best:.0f}x  (target >= 200x)")
+    print(f"speed-up: {full / best:.0f}x  (target >= 600x)")
 
 
 if __name__ == "__main__":

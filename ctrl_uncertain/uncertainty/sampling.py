@@ -26,6 +26,7 @@ here on the model (their first argument) and bound in :mod:`.uss` as methods.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import os
 from concurrent.futures import ThreadPoolExecutor
@@ -40,9 +41,11 @@ from .._validation import as_finite_array, check_frequencies, check_positive_int
 __all__ = ["batch_frequency_response"]
 
 _CHUNK = 16  # discrete modal path: samples per chunk (findings.md, "Sampling Bodes fast")
-#: continuous modal path: doubles in one chunk's basis array (~0.7 MB, inside a core's L2)
-_CACHE_DOUBLES = 360000
+#: continuous modal path: doubles in one chunk's basis array (~1.4 MB, inside a 2 MB L2)
+_CACHE_DOUBLES = 180_000
 _MAX_THREADS = 8
+#: responses (samples x channels x frequencies) from which BLAS is held to one thread
+_MIN_LIMITED = 200_000
 _MAX_VERTEX_PARAMS = 16
 
 
@@ -115,21 +118,30 @@ def _run_chunks(work, N: int, chunk: int) -> None:
     """``work(lo, hi)`` over contiguous ranges of samples, one range per thread.
 
     numpy releases the GIL in its ufunc loops and in 2-D ``matmul``, so the threads
-    run on separate cores; BLAS itself is held to one thread meanwhile (its matrices
-    are small: threaded BLAS only adds synchronisation).
+    run on separate cores (BLAS is held to one thread by the caller, see
+    :func:`_single_threaded_blas`).
     """
     threads = _n_threads(-(-N // chunk))
+    if threads == 1:
+        work(0, N)
+        return
     edges = np.linspace(0, N, threads + 1).astype(int)
-    with threadpool_limits(limits=1, user_api="blas"):
-        if threads == 1:
-            work(0, N)
-            return
-        with ThreadPoolExecutor(threads) as pool:
-            futures = [
-                pool.submit(work, lo, hi) for lo, hi in zip(edges[:-1], edges[1:], strict=False)
-            ]
-            for f in futures:
-                f.result()
+    with ThreadPoolExecutor(threads) as pool:
+        futures = [pool.submit(work, lo, hi) for lo, hi in zip(edges[:-1], edges[1:], strict=True)]
+        for f in futures:
+            f.result()
+
+
+def _single_threaded_blas(size: int):
+    """BLAS held to one thread for a large batch.
+
+    Its matrices are small, so threaded BLAS only adds synchronisation, and its
+    spinning threads take the cores from ours; the limit itself costs about half a
+    millisecond, so small batches go without.
+    """
+    if size < _MIN_LIMITED:
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 def _frf_modal(S, n, omega, blocks, out) -> None:
@@ -341,12 +353,13 @@ def batch_frequency_response(S, n: int, omega, dt=0, pattern=None) -> np.ndarray
         raise ValueError(f"pattern: expected shape ({n}, {n}), got {pattern.shape}")
     out = np.empty((S.shape[0], S.shape[1] - n, S.shape[2] - n, omega.size), dtype=complex)
     blocks = _modal_blocks(pattern)
-    if blocks is not None and dt == 0:
-        _frf_modal(S, n, omega, blocks, out)
-    elif blocks is not None:
-        _frf_modal_discrete(S, n, omega, dt, blocks, out)
-    else:
-        _frf_general(S, n, omega, dt, out)
+    with _single_threaded_blas(out.size):
+        if blocks is not None and dt == 0:
+            _frf_modal(S, n, omega, blocks, out)
+        elif blocks is not None:
+            _frf_modal_discrete(S, n, omega, dt, blocks, out)
+        else:
+            _frf_general(S, n, omega, dt, out)
     return out
 
 
