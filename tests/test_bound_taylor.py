@@ -171,6 +171,9 @@ def test_certain_loop_unstable_box_and_errors():
     d = UncertainStateSpace(control.ss(0.5, 1.0, 1.0, 0.0, 0.1), [np.zeros((2, 2))])
     with pytest.raises(ValueError, match="discrete"):
         guaranteed_h2_bound(d, method="taylor")
+    fed = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.5), [np.zeros((2, 2))])
+    with pytest.raises(ValueError, match="feedthrough"):
+        guaranteed_h2_bound(fed)
 
 
 def test_cell_budget_keeps_a_rigorous_bound():

@@ -192,7 +192,8 @@ def verify_cell(A, B, C, X) -> float | None:
     S, _, _, _, scale = residual_majorant(A, B, X)
     if np.linalg.eigvalsh(S)[-1] >= -_SLACK * scale:
         return None
-    if np.linalg.eigvalsh(at(X, corners(k)))[:, 0].min() <= 0:
+    lam = np.linalg.eigvalsh(at(X, corners(k)))
+    if lam[:, 0].min() <= _SLACK * lam[:, -1].max():
         return None
 
     def p(deltas):  # tr(C(δ') X(δ') C(δ')ᵀ) at many δ'
@@ -352,7 +353,7 @@ def adaptive_bound(As, Bs, Cs, lower2, rtol, max_cells, split=1, progress=False)
     else:
         grid = np.zeros((1, 0))
     heap, count = [], 0
-    bar = tqdm(total=max_cells, desc="sub-box certificates", disable=not progress, unit="box")
+    bar = tqdm(desc="sub-box certificates", disable=not progress, unit="box")
 
     def push(centre, half):
         nonlocal count, lower2

@@ -414,8 +414,8 @@ def guaranteed_h2_bound(
     ------
     ValueError
         If ``method`` or ``solver`` is unknown, ``margin``, ``eps`` or ``rtol`` is
-        not positive, ``max_cells`` is not a positive integer, or the nominal
-        closed loop is unstable.
+        not positive, ``max_cells`` is not a positive integer, a continuous loop
+        has a feedthrough, or the nominal closed loop is unstable.
 
     Examples
     --------
@@ -443,6 +443,10 @@ def guaranteed_h2_bound(
     n = cl.shape[0]
     k = cl.n_params
     discrete = _is_discrete(cl.dt)
+    if not discrete and (np.any(cl.nominal.D != 0) or np.any(cl.basis[:, n:, n:] != 0)):
+        raise ValueError(
+            "cl: the continuous closed loop has a feedthrough D, so its H2 norm is infinite"
+        )
     if method == "auto":
         method = "vertex" if discrete else "taylor" if 2**k <= MAX_SDP_VERTICES else "scaling"
     if discrete and method != "vertex":
