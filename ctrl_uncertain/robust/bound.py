@@ -1,7 +1,7 @@
 """Guaranteed H2 cost over the whole box from Lyapunov certificates.
 
 Piecewise Taylor certificate (``method="taylor"``, the default in continuous time)
----------------------------------------------------------------------------------
+----------------------------------------------------------------------------------
 On each sub-box of an adaptive partition, ``X(δ) = X₀ + Σ δ_i X_i`` is the
 first-order Taylor expansion of the gramian about the sub-box centre (``k + 1``
 Lyapunov equations), with a margin ``Q`` added to the source term that provably
