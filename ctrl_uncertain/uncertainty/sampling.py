@@ -41,8 +41,8 @@ from .._validation import as_finite_array, check_frequencies, check_positive_int
 __all__ = ["batch_frequency_response"]
 
 _CHUNK = 16  # discrete modal path: samples per chunk (findings.md, "Sampling Bodes fast")
-#: continuous modal path: doubles in one chunk's basis array (~1.4 MB, inside a 2 MB L2)
-_CACHE_DOUBLES = 180_000
+#: continuous modal path: doubles in one chunk's basis array (~0.7 MB, inside a 2 MB L2)
+_CACHE_DOUBLES = 90_000
 _MAX_THREADS = 8
 #: responses (samples x channels x frequencies) from which BLAS is held to one thread
 _MIN_LIMITED = 200_000
