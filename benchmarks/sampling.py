@@ -2,7 +2,8 @@
 
 10,000 samples x 1,000 frequencies of a 10-state, 2-input modal model (rigid body +
 4 flexible modes) through ``UncertainStateSpace.frequency_response`` (closed-form 2x2
-resolvents in real arithmetic, one matmul per L2-sized chunk, chunks on threads)
+resolvents in real arithmetic: the numpy path, one matmul per L2-sized chunk, chunks on
+threads; and, with numba installed, the compiled kernel, one fused pass per sample)
 against the baseline, a loop of ``control.frequency_response`` over ``sample()`` in
 the same run (the loop is timed on a subset and extrapolated).  Prints both times,
 the ratio and the largest relative difference on the common samples; never gates on
@@ -18,7 +19,7 @@ import time
 import control
 import numpy as np
 
-from ctrl_uncertain.uncertainty import UncertainStateSpace
+from ctrl_uncertain.uncertainty import UncertainStateSpace, modal_kernel
 
 F_HZ = np.array([4.4e3, 6.1e3, 10.3e3, 14.8e3])
 ZETA = np.array([0.03, 0.015, 0.008, 0.02])
@@ -59,18 +60,30 @@ def main() -> None:
     print(f"model: {uss}")
     print(f"grid: {args.freqs} frequencies, {args.samples} samples")
 
-    best, cpu, frf = np.inf, np.inf, None
-    for _ in range(args.repeat):
-        del frf  # each call writes a fresh output array, as a user's call does
-        t0, c0 = time.perf_counter(), time.process_time()
-        frf = uss.frequency_response(omega, n=args.samples, seed=0)
-        wall = time.perf_counter() - t0
-        if wall < best:
-            best, cpu = wall, time.process_time() - c0
-    print(
-        f"vectorised frequency_response: {best:.3f} s wall, {cpu:.3f} s CPU (best of "
-        f"{args.repeat}, {len(os.sched_getaffinity(0))} cores), output {frf.nbytes / 1e6:.0f} MB"
-    )
+    cores = len(os.sched_getaffinity(0))
+    timings = {}
+    for path in ("numpy", "compiled"):
+        if path == "compiled" and not modal_kernel.available():
+            print("compiled kernel: numba not installed (pip install numba), not measured")
+            continue
+        os.environ["CTRL_UNCERTAIN_NUMBA"] = "1" if path == "compiled" else "0"
+        t0 = time.perf_counter()
+        frf = uss.frequency_response(omega, n=args.samples, seed=0)  # first call (compiles)
+        first = time.perf_counter() - t0
+        best, cpu = np.inf, np.inf
+        for _ in range(args.repeat):
+            del frf  # each call writes a fresh output array, as a user's call does
+            t0, c0 = time.perf_counter(), time.process_time()
+            frf = uss.frequency_response(omega, n=args.samples, seed=0)
+            wall = time.perf_counter() - t0
+            if wall < best:
+                best, cpu = wall, time.process_time() - c0
+        timings[path] = best
+        print(
+            f"{path} path: {best:.3f} s wall, {cpu:.3f} s CPU (best of {args.repeat}, {cores} "
+            f"cores; first call {first:.2f} s), output {frf.nbytes / 1e6:.0f} MB"
+        )
+    os.environ.pop("CTRL_UNCERTAIN_NUMBA")
 
     systems = uss.sample(args.loop, seed=0)
     t0 = time.perf_counter()
@@ -84,7 +97,8 @@ def main() -> None:
     )
     err = np.max(np.abs(frf[: args.loop] - ref) / np.abs(ref))
     print(f"max relative difference on the common samples: {err:.2e}")
-    print(f"speed-up: {full / best:.0f}x  (target >= 600x)")
+    for path, best in timings.items():
+        print(f"speed-up, {path} path: {full / best:.0f}x  (target >= 600x)")
 
 
 if __name__ == "__main__":

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from ctrl_uncertain.uncertainty import UncertainStateSpace, sampling
+from ctrl_uncertain.uncertainty import UncertainStateSpace, modal_kernel, sampling
 
 OMEGA = np.linspace(2 * np.pi * 100, 2 * np.pi * 25e3, 300)
 
@@ -26,6 +26,18 @@ def _small_chunks(monkeypatch):
     """Chunks of a few samples, so that few samples exercise many chunks on two threads."""
     monkeypatch.setattr(sampling, "_CACHE_DOUBLES", 3 * 11 * OMEGA.size)
     monkeypatch.setattr(sampling, "_n_threads", lambda n_chunks: min(2, n_chunks))
+
+
+@pytest.fixture(autouse=True, params=["numpy", "compiled"])
+def kernel_path(request, monkeypatch):
+    """Every test on the numpy path and on the compiled (numba) kernel, from any size."""
+    if request.param == "compiled":
+        if not modal_kernel.available():
+            pytest.skip("numba is not installed: the compiled kernel is not used")
+        monkeypatch.setattr(sampling, "_MIN_COMPILED", 0)
+    else:
+        monkeypatch.setattr(sampling, "_MIN_COMPILED", 10**18)
+    return request.param
 
 
 def _modal(rng, n_modes, rigid=True, position_output=True, real_poles=0, ny=1, nu=2):
@@ -133,3 +145,32 @@ def test_undamped_pole_on_the_grid_is_a_clear_error():
     uss = UncertainStateSpace(control.ss(A, [[0.0], [1.0]], [[1.0, 0.0]], [[0.0]]), [basis])
     with pytest.raises(ValueError, match="omega"):
         uss.frequency_response([1.0, 2.0, 3.0], delta=np.zeros((8, 1)))
+
+
+def test_compiled_kernel_equals_numpy_path(monkeypatch):
+    """The fused kernel and the matmul path compute the same sums (both P = 0 and P != 0)."""
+    if not modal_kernel.available():
+        pytest.skip("numba is not installed")
+    rng = np.random.default_rng(8)
+    for position_output in (True, False):
+        uss = _uncertain(*_modal(rng, 5, position_output=position_output, real_poles=1), rng)
+        delta = uss.sample_delta(25, seed=2)
+        monkeypatch.setattr(sampling, "_MIN_COMPILED", 0)
+        compiled = uss.frequency_response(OMEGA, delta=delta)
+        monkeypatch.setattr(sampling, "_MIN_COMPILED", 10**18)
+        numpy_path = uss.frequency_response(OMEGA, delta=delta)
+        assert _rel(compiled, numpy_path) < 1e-13
+
+
+def test_environment_variable_switches_the_kernel_off(monkeypatch):
+    monkeypatch.setenv("CTRL_UNCERTAIN_NUMBA", "0")
+    assert not modal_kernel.available()
+    with pytest.raises(RuntimeError, match="numba"):
+        modal_kernel.modal_response(
+            *(np.zeros((1, 1)),) * 2,
+            np.zeros(1),
+            *(np.zeros((1, 1, 1)),) * 2,
+            np.zeros((1, 1)),
+            np.ones(1),
+            np.zeros((1, 1, 1), complex),
+        )

@@ -13,6 +13,8 @@ then one batched ``matmul`` of the numerator coefficients with the basis
 :func:`_frf_modal`); blocks whose ``A_k`` is certain are evaluated once.  Chunks of
 samples sized to a core's L2 cache run on threads (numpy releases the GIL), so the
 memory is bounded by the chunk size times the number of threads, plus the output.
+With numba installed, large batches go through one compiled pass per sample
+instead (:mod:`.modal_kernel`, the same expression; about 2.5x less CPU).
 In discrete time the same blocks are evaluated on the unit circle ``z = e^{jω dt}``
 in complex arithmetic (``1/det(zI − A_k)`` and one ``matmul`` per numerator part);
 other structures use batched :func:`numpy.linalg.solve` in bounded chunks, also on
@@ -37,6 +39,7 @@ from scipy.linalg.blas import dger
 from threadpoolctl import threadpool_limits
 
 from .._validation import as_finite_array, check_frequencies, check_positive_int
+from . import modal_kernel
 
 __all__ = ["batch_frequency_response"]
 
@@ -47,6 +50,8 @@ _MAX_THREADS = 8
 #: responses (samples x channels x frequencies) from which BLAS is held to one thread
 _MIN_LIMITED = 200_000
 _MAX_VERTEX_PARAMS = 16
+#: responses from which the compiled kernel (numba, when installed) takes the modal path
+_MIN_COMPILED = 200_000
 
 
 # --------------------------------------------------------------------------------------
@@ -149,6 +154,12 @@ def _frf_modal(S, n, omega, blocks, out) -> None:
     alpha, beta, gamma, Q, P, D = _modal_coefficients(S, n, blocks)
     N, K = alpha.shape
     p, L = Q.shape[1], omega.size
+    if out.size >= _MIN_COMPILED and modal_kernel.available():
+        # one fused pass per sample (same expression term by term; see modal_kernel)
+        modal_kernel.modal_response(
+            alpha, beta, gamma, Q, P, D.reshape(N, p), omega, out.reshape(N, p, L)
+        )
+        return
     # blocks whose A_k is the same in every sample (e.g. the rigid-body mode) go last:
     # their basis rows are computed once per thread, not once per chunk
     varies = np.ptp(alpha, axis=0) + np.ptp(beta, axis=0) > 0
