@@ -2,27 +2,27 @@
 
 :func:`write_outputs` reads a :class:`~ctrl_uncertain.app.pipeline.PipelineResult`
 and writes everything into a temporary folder beside the destination, which is
-renamed into place at the end, so a failed run never leaves a half-written
-output folder.
+swapped into place at the end, so a failed run never leaves a half-written
+output folder, and a folder the package did not write is never replaced.
 """
 
 from __future__ import annotations
 
 import base64
-import contextlib
 import html
 import json
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import matplotlib
 import numpy as np
 
-from .atomic import atomic_write
+from .atomic import atomic_write, check_folder_destination, staged_folder, write_manifest
 
-__all__ = ["write_outputs", "FIGURES"]
+__all__ = ["write_outputs", "check_output_folder", "FIGURES", "MANIFEST_NAME"]
+
+#: File in every output folder listing what the run wrote: only such a folder is replaced.
+MANIFEST_NAME = "ctrl_uncertain_manifest.json"
+MANIFEST_TAG = "ctrl_uncertain.output/1"
 
 #: File names of the figures, in the paper's order.
 FIGURES = (
@@ -178,13 +178,18 @@ def _entry(sys, label: str) -> float:
 
 def _embed(path: Path) -> str:
     data = base64.b64encode(path.read_bytes()).decode("ascii")
-    return f'<img alt="{path.name}" src="data:image/png;base64,{data}">'
+    return f'<img alt="{_esc(path.name)}" src="data:image/png;base64,{data}">'
+
+
+def _esc(text) -> str:
+    """HTML-escape a string (quotes too, so it is safe in attributes as well)."""
+    return html.escape(str(text), quote=True)
 
 
 def _table(rows, header) -> str:
-    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    head = "".join(f"<th>{_esc(h)}</th>" for h in header)
     body = "".join(
-        "<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in row) + "</tr>" for row in rows
+        "<tr>" + "".join(f"<td>{_esc(c)}</td>" for c in row) + "</tr>" for row in rows
     )
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
@@ -256,10 +261,12 @@ def _report_html(result, folder: Path) -> str:
         f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>ctrl_uncertain report</title>"
         f"<style>{style}</style></head><body>",
         "<h1>Uncertain model of a batch of plants</h1>",
-        f"<p>{batch.n_plants} plants, inputs {', '.join(batch.inputs)}, outputs "
-        f"{', '.join(batch.outputs)}, {batch.n_freq} frequencies from {f_lo:.4g} to "
-        f"{f_hi:.4g} Hz. Route: <b>{result.config.reduction['route']}</b>. "
-        f"Run time: {timing}.</p>",
+        # every user string (names, config values) is escaped: a channel named
+        # "<img src=x onerror=...>" must show as text, never run
+        f"<p>{batch.n_plants} plants, inputs {_esc(', '.join(batch.inputs))}, outputs "
+        f"{_esc(', '.join(batch.outputs))}, {batch.n_freq} frequencies from {f_lo:.4g} to "
+        f"{f_hi:.4g} Hz. Route: <b>{_esc(result.config.reduction['route'])}</b>. "
+        f"Run time: {_esc(timing)}.</p>",
         "<h2>1. Data</h2>",
         figs.get("fig01_frf.png", ""),
         "<h2>2. Mode table</h2>",
@@ -272,7 +279,7 @@ def _report_html(result, folder: Path) -> str:
         figs.get("fig02_circle_fit.png", ""),
         figs.get("fig04_sweep_rate.png", ""),
         "<h2>4. Model order: fusion vs truncation</h2>",
-        "<p>Plant " + html.escape(batch.plants[0]) + ": H2 error J<sub>mr</sub> (eq. 24) to "
+        "<p>Plant " + _esc(batch.plants[0]) + ": H2 error J<sub>mr</sub> (eq. 24) to "
         "the unfused model and RMS relative error against the data.</p>",
         _table(comp_rows, ["model", "states", "J_mr to full model", "fit error vs data"]),
         figs.get("fig03_fusion.png", ""),
@@ -316,34 +323,62 @@ def _report_html(result, folder: Path) -> str:
     return "\n".join(parts)
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+def check_output_folder(folder) -> Path:
+    """Check, before any compute, that the outputs of a run may go to ``folder``.
+
+    The outputs replace ``folder`` only if it is absent, empty, or was written by
+    an earlier run (its ``ctrl_uncertain_manifest.json`` lists every file in it):
+    a user's folder, the working folder, ``/`` or an existing file are refused.
+    The parent must be writable.
+
+    Parameters
+    ----------
+    folder : str or path-like
+        The output folder.
+
+    Returns
+    -------
+    Path
+        The folder, absolute.
+
+    Raises
+    ------
+    ValueError
+        If the outputs may not be written there (the message names the path).
+    """
+    return check_folder_destination(folder, MANIFEST_NAME, MANIFEST_TAG)
 
 
 def write_outputs(result, folder) -> Path:
     """Write every file of a run into ``folder`` (replaced atomically).
+
+    The files are written into a staging folder beside ``folder`` and swapped in
+    when complete (:func:`ctrl_uncertain.atomic.staged_folder`): a failed or
+    killed run leaves the previous outputs in place, and a folder this package
+    did not write is never replaced (see :func:`check_output_folder`).
 
     Parameters
     ----------
     result : PipelineResult
         What :func:`~ctrl_uncertain.app.pipeline.run_pipeline` returned.
     folder : str or path-like
-        Output folder; created, or replaced as a whole if it exists.
+        Output folder; created, or replaced as a whole if an earlier run wrote it.
 
     Returns
     -------
     Path
         The output folder, holding ``model.json``, ``uncertain.json``, ``lft.mat``,
-        ``figures/fig01…fig10*.png`` and ``report.html``.
+        ``figures/fig01…fig10*.png``, ``report.html`` and the manifest
+        ``ctrl_uncertain_manifest.json`` (the list of files the run wrote).
+
+    Raises
+    ------
+    ValueError
+        If ``folder`` may not be written (see :func:`check_output_folder`).
     """
     matplotlib.use("Agg")
-    folder = Path(folder).resolve()
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
-    try:
-        tmp.chmod(0o777 & ~_umask())
+    dest = check_output_folder(folder)
+    with staged_folder(dest, MANIFEST_NAME, MANIFEST_TAG) as tmp:
         figures = tmp / "figures"
         figures.mkdir()
         with atomic_write(tmp / "model.json", "w") as (handle, _):
@@ -354,15 +389,5 @@ def write_outputs(result, folder) -> Path:
         report = _report_html(result, figures)
         with atomic_write(tmp / "report.html", "w") as (handle, _):
             handle.write(report)
-        old = None
-        if folder.exists():
-            old = folder.with_name(f".{folder.name}.old-{os.getpid()}")
-            os.replace(folder, old)
-        os.replace(tmp, folder)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            shutil.rmtree(tmp)
-        raise
-    return folder
+        write_manifest(tmp, MANIFEST_NAME, MANIFEST_TAG, written_by="ctrl_uncertain")
+    return dest

@@ -71,10 +71,15 @@ def test_run_writes_every_file(tmp_path):
     assert uss.n_params == 2 and uss.nominal.nstates == 10
     # no temp folders left beside the output
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "run.toml"]
-    # running again replaces the folder as a whole
-    (out / "stale.txt").write_text("x")
+    # running again replaces the folder it wrote as a whole
+    (out / "figures" / "fig01_frf.png").unlink()
     assert main(["run", str(config), "--quiet"]) == 0
-    assert not (out / "stale.txt").exists()
+    assert (out / "figures" / "fig01_frf.png").stat().st_size > 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "run.toml"]
+    # but not once the user put a file of their own in it: refused before any compute
+    (out / "notes.txt").write_text("mine")
+    assert main(["run", str(config), "--quiet"]) == 2
+    assert (out / "notes.txt").read_text() == "mine"
 
 
 def test_truncation_route(tmp_path):
