@@ -266,3 +266,88 @@ def test_measurement_is_kept(tmp_path, batch):
     with pytest.raises(ValueError, match=r"batches\[1\]: measurement settings differ"):
         FRFStore.write([sampled[:2], batch[2:]], tmp_path / "t")
     assert FRFStore.write(batch, tmp_path / "u").measurement is None
+
+
+# ---------------------------------------------------------------------------- issue 16
+def _tamper(folder, **changes):
+    doc = json.loads((folder / MANIFEST_NAME).read_text(encoding="utf-8"))
+    for key, change in changes.items():
+        doc[key] = change(doc[key])
+    (folder / MANIFEST_NAME).write_text(json.dumps(doc), encoding="utf-8")
+
+
+@pytest.mark.parametrize(
+    ("key", "change", "match"),
+    [
+        ("omega", lambda w: [2 * v for v in w], "omega differs from that of chunk chunk-000000"),
+        ("inputs", lambda v: ["pzt", "vcm"], r"channels .* differ from chunk chunk-000000"),
+        ("plants", lambda v: v[1:] + v[:1], r"plants 0:4 differ from those of chunk chunk-000000"),
+        ("plants", lambda v: "abc", "plants is not a list of strings"),
+        ("omega", lambda v: {"a": 1}, "omega is not a list of numbers"),
+        ("chunks", lambda v: [{**v[0], "file": "../outside.npz"}, *v[1:]], "not a file name"),
+        ("chunks", lambda v: [{**v[0], "file": "/etc/passwd"}, *v[1:]], "not a file name"),
+        ("chunks", lambda v: 5, "chunks is not a list"),
+        ("chunks", lambda v: [{**v[0], "start": 0.5}, *v[1:]], "must be integers"),
+    ],
+)
+def test_manifest_is_cross_checked_and_confined(tmp_path, batch, key, change, match):
+    """A manifest that disagrees with the chunks, or points outside, is refused (item 11)."""
+    FRFStore.write(batch, tmp_path / "s", chunk_size=4)
+    _tamper(tmp_path / "s", **{key: change})
+    with pytest.raises(ValueError, match=match):
+        FRFStore(tmp_path / "s")
+
+
+def test_chunk_symlink_outside_the_store_is_refused(tmp_path, batch):
+    FRFStore.write(batch, tmp_path / "s", chunk_size=5)
+    outside = tmp_path / "elsewhere.npz"
+    (tmp_path / "s" / "chunk-000001.npz").rename(outside)
+    (tmp_path / "s" / "chunk-000001.npz").symlink_to(outside)
+    with pytest.raises(ValueError, match="chunk-000001.npz' points outside the store folder"):
+        FRFStore(tmp_path / "s")
+
+
+def test_stray_file_in_a_folder_is_named(tmp_path, batch):
+    """A stray file that is not an FRF batch: one line naming it (item 12, FRFStore)."""
+    folder = tmp_path / "drives"
+    folder.mkdir()
+    batch[0].save(folder / "a.npz")
+    np.save(folder / "b.npy", np.zeros(3))
+    (folder / "b.npy").rename(folder / "b.npz")
+    with pytest.raises(ValueError, match=r"b.npz: is a single NumPy array"):
+        FRFStore(folder)
+    (folder / "b.npz").unlink()
+    (folder / "c.mat").write_bytes(b"MATLAB 5.0 MAT-file" + b"\x00" * 10)
+    with pytest.raises(ValueError, match=r"c.mat: corrupt or unreadable mat file"):
+        FRFStore(folder)
+
+
+def test_overwrite_replaces_only_a_store(tmp_path, batch):
+    """overwrite=True never replaces a folder that is not a store (item 1, FRFStore)."""
+    user = tmp_path / "results"
+    user.mkdir()
+    (user / "thesis.tex").write_text("years of work")
+    with pytest.raises(ValueError, match=r"results'.*'thesis.tex' and no valid frfstore.json"):
+        FRFStore.write(batch, user, overwrite=True)
+    assert (user / "thesis.tex").read_text() == "years of work"
+    FRFStore.write(batch, tmp_path / "s", chunk_size=5)
+    (tmp_path / "s" / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match=r"'notes.txt', which no run of ctrl_uncertain wrote"):
+        FRFStore.write(batch, tmp_path / "s", chunk_size=2, overwrite=True)
+    assert FRFStore(tmp_path / "s").n_chunks == 2
+    (tmp_path / "s" / "notes.txt").unlink()
+    assert FRFStore.write(batch, tmp_path / "s", chunk_size=2, overwrite=True).n_chunks == 5
+
+
+def test_store_folder_follows_the_umask(tmp_path, batch):
+    """The store folder was left 0700 by mkdtemp (item 21)."""
+    import os
+
+    old = os.umask(0o022)
+    try:
+        FRFStore.write(batch, tmp_path / "s", chunk_size=5)
+    finally:
+        os.umask(old)
+    modes = {p.name: p.stat().st_mode & 0o777 for p in [tmp_path / "s", *(tmp_path / "s").iterdir()]}
+    assert modes == {"s": 0o755, "chunk-000000.npz": 0o644, "chunk-000001.npz": 0o644,
+                     MANIFEST_NAME: 0o644}

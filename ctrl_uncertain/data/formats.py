@@ -1,61 +1,69 @@
 """File formats of :class:`~ctrl_uncertain.data.frf.FRFBatch`.
 
 Every writer goes to a temporary file in the destination folder and renames it
-into place (:func:`os.replace`), so a crash never leaves half a file.
+into place (:func:`os.replace`), so a crash never leaves half a file. Every reader
+refuses a file it cannot read completely, with a one-line message naming the file
+and the problem, before it allocates more memory than is available.
 
 Layouts
 -------
 ``.npz`` (NumPy)
-    Keys ``omega`` (L,) rad/s, ``frf`` (P, ny, nu, L) complex, ``inputs``,
-    ``outputs``, ``plants`` (string arrays) and ``format`` =
-    ``"ctrl_uncertain.FRFBatch/1"``. Read without pickle. Optional key
-    ``measurement``: the batch's :class:`~ctrl_uncertain.data.measurement.Measurement`
-    as a JSON string (absent when the batch has none; older files load as before).
-``.mat`` (MATLAB, via :mod:`scipy.io`)
+    Keys ``omega`` (L,), ``omega_unit`` (``"rad/s"``; ``"Hz"`` is also read),
+    ``frf`` (P, ny, nu, L) complex, ``inputs``, ``outputs``, ``plants`` (string
+    arrays) and ``format`` = ``"ctrl_uncertain.FRFBatch/1"``. Read without pickle.
+    Optional key ``measurement``: the batch's
+    :class:`~ctrl_uncertain.data.measurement.Measurement` as a JSON string (absent
+    when the batch has none; older files load as before).
+``.mat`` (MATLAB v7 or older, via :mod:`scipy.io`; v7.3 is HDF5 and refused)
     The same names; strings are cell arrays of char, ``measurement`` a char
-    array of JSON.
+    array of JSON. ``frf`` must have the (P, ny, nu, L) layout; singleton axes
+    dropped by MATLAB are restored when that is unambiguous.
 ``.csv``
-    An optional first line ``# measurement: {JSON}`` (written only when the
-    batch has a measurement), one header line, then one row per frequency. The first column is the
-    frequency with its unit in the header, ``omega [rad/s]`` or ``frequency [Hz]``;
-    then two columns per plant/output/input, named ``PLANT|OUTPUT|INPUT|re`` and
-    ``PLANT|OUTPUT|INPUT|im``. Numbers are written with 17 significant digits
-    (exact round trip in rad/s). Names must not contain ``|`` or ``,``.
+    See :mod:`.formats_csv`: a header with the frequency unit, two columns per
+    plant/output/input.
 ``.uff`` / ``.unv`` (Universal File Format type 58, needs :mod:`pyuff`)
-    One binary double-precision record per plant/output/input, abscissa in Hz;
-    ``id1`` = ``ctrl_uncertain FRFBatch``, ``id2``..``id4`` = plant, output and
-    input names, ``load_case_id`` = plant number, ``rsp_node`` / ``ref_node`` =
-    output / input number (1-based). Frequencies come back as ``2*pi*f``, which
-    can differ from the saved rad/s values in the last bit. Type 58 has no
-    natural field for the measurement settings: :func:`save` drops them with a
-    warning, and a UFF file always loads with ``measurement=None``.
+    See :mod:`.formats_uff`: one record per plant/output/input, abscissa in Hz.
+    Frequencies come back as ``2*pi*f``, which can differ from the saved rad/s
+    values in the last bit; the measurement settings are not stored.
+
+Frequency units
+---------------
+Files the package writes store their unit. A ``.npz`` or ``.mat`` file without
+``omega_unit`` (written by hand or by an older version) is read in the unit given
+by ``frequency_unit``; without it, as rad/s with a warning when the grid looks like
+Hz (:func:`looks_like_hz`), or refused with ``require_unit=True`` (the command line).
 """
 
 from __future__ import annotations
 
-import csv
-import io
-import os
+import math
 import warnings
 import zipfile
+import zlib
 from os import PathLike
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..atomic import atomic_path, atomic_write
+from .._resources import check_memory
+from ..atomic import atomic_write
 from .measurement import Measurement
 
 if TYPE_CHECKING:
     from .frf import FRFBatch
 
-__all__ = ["FORMAT_TAG", "read", "write"]
+__all__ = ["FORMAT_TAG", "UNIT_KEY", "read", "write"]
 
 FORMAT_TAG = "ctrl_uncertain.FRFBatch/1"
+#: key of the stored frequency unit in .npz and .mat files ("rad/s", or "Hz")
+UNIT_KEY = "omega_unit"
 _SUFFIXES = {".npz": "npz", ".mat": "mat", ".csv": "csv", ".uff": "uff", ".unv": "uff"}
 _REQUIRED = ("omega", "frf", "inputs", "outputs", "plants")
-_CSV_MEASUREMENT = "# measurement:"
+_UNITS = {"rad/s": 1.0, "hz": 2.0 * math.pi}
+_ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")
+_NPY_MAGIC = b"\x93NUMPY"
+_HDF5_MAGIC = b"\x89HDF\r\n\x1a\n"
 
 
 def _format_of(path: Path, format: str | None) -> str:  # noqa: A002
@@ -88,11 +96,24 @@ def write(batch: FRFBatch, path: str | PathLike, *, format: str | None = None) -
     """
     path = Path(path)
     fmt = _format_of(path, format)
-    writer = {"npz": _save_npz, "mat": _save_mat, "csv": _save_csv, "uff": _save_uff}[fmt]
+    from . import formats_csv, formats_uff
+
+    writer = {
+        "npz": _save_npz,
+        "mat": _save_mat,
+        "csv": formats_csv.save_csv,
+        "uff": formats_uff.save_uff,
+    }[fmt]
     writer(batch, path)
 
 
-def read(path: str | PathLike, *, format: str | None = None) -> dict:  # noqa: A002
+def read(
+    path: str | PathLike,
+    *,
+    format: str | None = None,  # noqa: A002
+    frequency_unit: str | None = None,
+    require_unit: bool = False,
+) -> dict:
     """Read the fields of a batch from ``path``.
 
     :meth:`FRFBatch.load <ctrl_uncertain.data.frf.FRFBatch.load>` builds the batch
@@ -104,33 +125,144 @@ def read(path: str | PathLike, *, format: str | None = None) -> dict:  # noqa: A
         Source file.
     format : {"npz", "mat", "csv", "uff"}, optional
         Force a format instead of using the suffix.
+    frequency_unit : {"Hz", "rad/s"}, optional
+        Unit of the frequencies of a file that does not store it (``.npz`` or
+        ``.mat`` written by hand or by an older version); it must agree with the
+        file's own unit where it has one.
+    require_unit : bool, optional
+        Refuse a file without a stored unit when ``frequency_unit`` is not given
+        (the command line does). Otherwise such a file is read as rad/s, with a
+        warning if its grid looks like Hz (round numbers in Hz, not in rad/s).
 
     Returns
     -------
     dict
-        Keyword arguments of :class:`~ctrl_uncertain.data.frf.FRFBatch`: ``omega``,
-        ``frf``, ``inputs``, ``outputs``, ``plants``, ``measurement``.
+        Keyword arguments of :class:`~ctrl_uncertain.data.frf.FRFBatch`: ``omega``
+        (rad/s), ``frf``, ``inputs``, ``outputs``, ``plants``, ``measurement``.
 
     Raises
     ------
     ValueError
-        If the file does not exist, is corrupt or lacks a required field.
+        If the file does not exist, is corrupt, lacks a required field, holds
+        arrays that do not fit in memory, or its unit is unknown or disagrees with
+        ``frequency_unit`` (the message names the file).
     """
     path = Path(path)
     fmt = _format_of(path, format)
+    if frequency_unit is not None and (
+        not isinstance(frequency_unit, str) or frequency_unit.lower() not in _UNITS
+    ):
+        raise ValueError(f"frequency_unit: expected 'Hz' or 'rad/s', got {frequency_unit!r}")
     if not path.is_file():
         raise ValueError(f"path: no such file {str(path)!r}")
-    reader = {"npz": _load_npz, "mat": _load_mat, "csv": _load_csv, "uff": _load_uff}[fmt]
+    from . import formats_csv, formats_uff
+
+    reader = {
+        "npz": _load_npz,
+        "mat": _load_mat,
+        "csv": formats_csv.load_csv,
+        "uff": formats_uff.load_uff,
+    }[fmt]
     try:
-        return reader(path)
+        if path.stat().st_size == 0:
+            raise ValueError("the file is empty")
+        fields, stored = reader(path)
+        fields["omega"] = to_rad_s(fields["omega"], stored, frequency_unit, require_unit)
     except ValueError as exc:
         raise ValueError(f"{path.name}: {exc}") from exc
+    except OSError as exc:
+        raise ValueError(f"{path.name}: cannot read ({exc.strerror or exc})") from exc
+    return fields
+
+
+# ---------------------------------------------------------------------------- units
+def _round(value: float, digits: int = 3) -> bool:
+    """``value`` has at most ``digits`` significant digits."""
+    return value > 0 and abs(value - float(f"{value:.{digits - 1}e}")) <= 1e-9 * value
+
+
+def looks_like_hz(omega) -> bool:
+    """A grid whose ends are round numbers, while the ends of ``omega / 2π`` are not.
+
+    Frequency grids are set up in Hz (analyser lines, sweep limits): a grid in
+    rad/s then has ``omega / 2π`` round, one stored in Hz has ``omega`` round.
+
+    Parameters
+    ----------
+    omega : array_like
+        Stored frequencies (unit unknown).
+
+    Returns
+    -------
+    bool
+        True when the grid is more likely in Hz than in rad/s.
+    """
+    ends = np.asarray(omega, dtype=float).ravel()[[0, -1]]
+    return all(_round(v) for v in ends) and not all(_round(v / (2 * math.pi)) for v in ends)
+
+
+def to_rad_s(omega, stored: str | None, unit: str | None, require: bool):
+    omega = _frequency_vector(omega)
+    if stored is not None and unit is not None and stored.lower() != unit.lower():
+        raise ValueError(
+            f"the file stores its frequencies in {stored}, but frequency_unit = {unit!r}"
+        )
+    unit = stored or unit
+    if unit is None:
+        if require:
+            raise ValueError(
+                "the file does not store the unit of its frequencies; say it with "
+                "frequency_unit = 'Hz' or 'rad/s' (command line: --frequency-unit)"
+            )
+        if omega.size and np.all(omega > 0) and looks_like_hz(omega):
+            warnings.warn(
+                f"frequencies without a stored unit are read as rad/s, but their grid "
+                f"({omega[0]:g} to {omega[-1]:g}) looks like Hz; pass frequency_unit='Hz' "
+                "(or 'rad/s' to confirm)",
+                stacklevel=4,
+            )
+        unit = "rad/s"
+    return omega * _UNITS[unit.lower()]
+
+
+def _frequency_vector(omega) -> np.ndarray:
+    """The stored frequencies as a 1-d real array: a row or column vector is fine."""
+    arr = np.asarray(omega)
+    if np.iscomplexobj(arr):
+        raise ValueError("omega is complex; frequencies must be real")
+    if arr.ndim > 1 and sum(d > 1 for d in arr.shape) > 1:
+        raise ValueError(f"omega has shape {arr.shape}; expected a vector of frequencies")
+    try:
+        return np.array(arr, dtype=float).ravel()
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"omega is not numeric ({exc})") from exc
+
+
+def stored_unit(fields: dict) -> str | None:
+    if UNIT_KEY not in fields:
+        return None
+    unit = text_of(fields.pop(UNIT_KEY))
+    if unit.lower() not in _UNITS:
+        raise ValueError(f"{UNIT_KEY} = {unit!r}; expected 'rad/s' or 'Hz'")
+    return unit
+
+
+def text_of(value) -> str:
+    """A stored string: a 0-d str array, a MATLAB char array or a cell of one."""
+    flat = np.asarray(value, dtype=object).ravel()
+    if flat.size == 0:
+        return ""
+    item = flat[0]
+    if isinstance(item, np.ndarray):
+        return text_of(item)
+    return str(item)
 
 
 # ---------------------------------------------------------------------------- npz
 def _payload(batch: FRFBatch) -> dict:
     payload = {
         "omega": np.asarray(batch.omega),
+        UNIT_KEY: np.array("rad/s"),
         "frf": np.asarray(batch.frf),
         "inputs": np.array(batch.inputs, dtype=str),
         "outputs": np.array(batch.outputs, dtype=str),
@@ -141,7 +273,7 @@ def _payload(batch: FRFBatch) -> dict:
     return payload
 
 
-def _measurement_of(text) -> Measurement | None:
+def measurement_of(text) -> Measurement | None:
     """Parse a stored measurement JSON string (None / empty: no measurement)."""
     if text is None:
         return None
@@ -159,7 +291,7 @@ def _save_npz(batch: FRFBatch, path: Path) -> None:
         np.savez(handle, format=np.array(FORMAT_TAG), **_payload(batch))
 
 
-def _batch_fields(omega, frf, *, inputs, outputs, plants, measurement=None) -> dict:
+def batch_fields(omega, frf, *, inputs, outputs, plants, measurement=None) -> dict:
     """The keyword arguments of ``FRFBatch`` (the class validates them)."""
     return {
         "omega": omega,
@@ -175,29 +307,92 @@ def _from_fields(fields: dict, source: str) -> dict:
     missing = [k for k in _REQUIRED if k not in fields]
     if missing:
         raise ValueError(f"not an FRFBatch {source} file: missing field(s) {missing}")
-    return _batch_fields(
-        np.ravel(fields["omega"]),
+    return batch_fields(
+        fields["omega"],
         fields["frf"],
         inputs=list(fields["inputs"]),
         outputs=list(fields["outputs"]),
         plants=list(fields["plants"]),
-        measurement=_measurement_of(fields.get("measurement")),
+        measurement=measurement_of(fields.get("measurement")),
     )
 
 
-def _load_npz(path: Path) -> dict:
+def check_npz(path: Path) -> None:
+    """Refuse what is not a zip of ``.npy`` arrays, or would not fit in memory.
+
+    Reads only the zip directory and the ``.npy`` headers: the shape and type of
+    every array say what loading allocates (a small compressed file can expand to
+    gigabytes).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+
+    Raises
+    ------
+    ValueError
+        If the file is not an npz archive (a single ``.npy`` array, random bytes,
+        a truncated zip) or its arrays need more memory than is available.
+    """
+    with open(path, "rb") as handle:
+        magic = handle.read(8)
+    if magic.startswith(_NPY_MAGIC):
+        raise ValueError(
+            "is a single NumPy array (.npy), not an npz archive of named arrays "
+            "(omega, frf, inputs, outputs, plants)"
+        )
+    if not magic.startswith(_ZIP_MAGIC):
+        raise ValueError("is not an npz archive (a zip of .npy arrays): corrupt or another format")
+    nbytes = 0
+    try:
+        with zipfile.ZipFile(path) as archive:
+            for info in archive.infolist():
+                with archive.open(info) as member:
+                    nbytes += _npy_bytes(member, info)
+    except (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError, OSError) as exc:
+        raise ValueError(f"corrupt or unreadable npz file ({exc})") from exc
+    check_memory(nbytes, "the arrays of the file")
+
+
+def _npy_bytes(member, info: zipfile.ZipInfo) -> int:
+    fmt = np.lib.format
+    try:
+        version = fmt.read_magic(member)
+        reader = {(1, 0): fmt.read_array_header_1_0, (2, 0): fmt.read_array_header_2_0}
+        if version not in reader:
+            return info.file_size
+        shape, _, dtype = reader[version](member)
+    except ValueError as exc:
+        raise ValueError(f"member {info.filename!r} is not a .npy array ({exc})") from exc
+    return int(np.prod(shape, dtype=float)) * dtype.itemsize
+
+
+def _load_npz(path: Path) -> tuple[dict, str | None]:
+    check_npz(path)
+    fields = {}
     try:
         with np.load(path, allow_pickle=False) as data:
-            fields = {k: data[k] for k in data.files}
-    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+            for key in data.files:
+                try:
+                    fields[key] = data[key]
+                except ValueError as exc:
+                    if "allow_pickle" not in str(exc):
+                        raise
+                    raise ValueError(
+                        f"field {key!r} holds Python objects (pickle), which are never "
+                        "loaded: store plain numeric and string arrays"
+                    ) from None
+    except (zipfile.BadZipFile, OSError, EOFError, zlib.error, NotImplementedError) as exc:
         raise ValueError(f"corrupt or unreadable npz file ({exc})") from exc
-    tag = str(fields.pop("format", FORMAT_TAG))
+    tag = text_of(fields.pop("format", FORMAT_TAG))
     if tag != FORMAT_TAG:
         raise ValueError(f"unexpected format tag {tag!r}, expected {FORMAT_TAG!r}")
+    stored = stored_unit(fields)
     for key in ("inputs", "outputs", "plants"):
         if key in fields:
             fields[key] = [str(v) for v in np.atleast_1d(fields[key])]
-    return _from_fields(fields, "npz")
+    return _from_fields(fields, "npz"), stored
 
 
 # ---------------------------------------------------------------------------- mat
@@ -210,210 +405,89 @@ def _save_mat(batch: FRFBatch, path: Path) -> None:
         cell[:] = list(payload[key])
         payload[key] = cell
     payload["format"] = FORMAT_TAG
+    payload[UNIT_KEY] = "rad/s"
     with atomic_write(path) as (handle, _):
         scipy.io.savemat(handle, payload, do_compression=True)
 
 
 def _cell_strings(value) -> list[str]:
     flat = np.asarray(value, dtype=object).ravel()
-    return [str(np.asarray(v).ravel()[0]) if np.size(v) else "" for v in flat]
+    return [text_of(v) for v in flat]
 
 
-def _load_mat(path: Path) -> dict:
+def _check_mat(path: Path) -> None:
+    """MATLAB v7.3 is HDF5; otherwise refuse what does not fit in memory (before reading)."""
     import scipy.io
 
+    with open(path, "rb") as handle:
+        head = handle.read(128)
+        handle.seek(512)
+        hdf5 = handle.read(8) == _HDF5_MAGIC
+    if hdf5 or b"MATLAB 7.3" in head:
+        raise ValueError(
+            "MATLAB v7.3 (HDF5) files are not supported: save with -v7 "
+            "(save('file.mat', ..., '-v7'))"
+        )
+    try:
+        variables = scipy.io.whosmat(path)
+    except Exception as exc:  # noqa: BLE001 - scipy raises many types on corrupt files
+        raise ValueError(f"corrupt or unreadable mat file ({type(exc).__name__}: {exc})") from exc
+    # complex double at most: 16 bytes per element
+    nbytes = sum(16.0 * math.prod(shape) for _, shape, _ in variables)
+    check_memory(nbytes, "the variables of the file")
+
+
+def _load_mat(path: Path) -> tuple[dict, str | None]:
+    import scipy.io
+
+    _check_mat(path)
     try:
         data = scipy.io.loadmat(path, squeeze_me=False)
-    except (OSError, ValueError, TypeError, zipfile.BadZipFile) as exc:
-        raise ValueError(f"corrupt or unreadable mat file ({exc})") from exc
+    except Exception as exc:  # noqa: BLE001 - scipy raises many types on corrupt files
+        raise ValueError(f"corrupt or unreadable mat file ({type(exc).__name__}: {exc})") from exc
     fields = {k: v for k, v in data.items() if not k.startswith("__")}
-    if "format" in fields and _cell_strings(fields["format"])[0] != FORMAT_TAG:
-        raise ValueError(f"unexpected format tag, expected {FORMAT_TAG!r}")
+    if "format" in fields:
+        tag = text_of(fields["format"])
+        if tag != FORMAT_TAG:
+            raise ValueError(f"unexpected format tag {tag!r}, expected {FORMAT_TAG!r}")
+    stored = stored_unit(fields)
     for key in ("inputs", "outputs", "plants"):
         if key in fields:
             fields[key] = _cell_strings(fields[key])
     if "measurement" in fields:
-        fields["measurement"] = _cell_strings(fields["measurement"])[0]
-    if "frf" in fields:
-        frf = np.asarray(fields["frf"])
-        n = len(fields.get("plants", [])), len(fields.get("outputs", []))
-        # MATLAB drops trailing singleton dimensions: restore (P, ny, nu, L)
-        shape = (n[0], n[1], len(fields.get("inputs", [])), np.size(fields.get("omega", [])))
-        if frf.size == int(np.prod(shape)) and frf.shape != shape:
-            frf = frf.reshape(shape)
-        fields["frf"] = frf
-    return _from_fields(fields, "mat")
+        fields["measurement"] = text_of(fields["measurement"])
+    if "frf" in fields and all(k in fields for k in _REQUIRED):
+        fields["frf"] = _mat_frf(fields)
+    return _from_fields(fields, "mat"), stored
 
 
-# ---------------------------------------------------------------------------- csv
-def _check_csv_name(name: str) -> str:
-    if "|" in name or "," in name or "\n" in name:
-        raise ValueError(f"batch: name {name!r} cannot be written to CSV (contains | or ,)")
-    return name
+def _mat_frf(fields: dict) -> np.ndarray:
+    """``frf`` in the documented (P, ny, nu, L) layout, or a ValueError.
 
-
-def _save_csv(batch: FRFBatch, path: Path) -> None:
-    header = ["omega [rad/s]"]
-    columns = [np.asarray(batch.omega)]
-    for p, plant in enumerate(batch.plants):
-        for i, out in enumerate(batch.outputs):
-            for j, inp in enumerate(batch.inputs):
-                stem = "|".join(_check_csv_name(n) for n in (plant, out, inp))
-                header += [f"{stem}|re", f"{stem}|im"]
-                columns += [batch.frf[p, i, j].real, batch.frf[p, i, j].imag]
-    table = np.column_stack(columns)
-    with atomic_write(path, "w") as (handle, _):
-        if batch.measurement is not None:
-            handle.write(f"{_CSV_MEASUREMENT} {batch.measurement.to_json()}\n")
-        writer = csv.writer(handle)
-        writer.writerow(header)
-        buffer = io.StringIO()
-        np.savetxt(buffer, table, delimiter=",", fmt="%.17g")
-        handle.write(buffer.getvalue())
-
-
-def _load_csv(path: Path) -> dict:
-    with open(path, newline="") as handle:
-        text = handle.read()
-    measurement = None
-    if text.startswith(_CSV_MEASUREMENT):
-        first, _, text = text.partition("\n")
-        measurement = _measurement_of(first[len(_CSV_MEASUREMENT) :].rstrip("\r"))
-    rows = list(csv.reader(io.StringIO(text, newline="")))
-    if len(rows) < 2:
-        raise ValueError("CSV file needs a header line and at least one data row")
-    header = [h.strip() for h in rows[0]]
-    unit = header[0].lower().replace(" ", "")
-    if unit in ("omega[rad/s]", "frequency[rad/s]"):
-        scale = 1.0
-    elif unit in ("frequency[hz]", "f[hz]"):
-        scale = 2.0 * np.pi
-    else:
-        raise ValueError(
-            f"first CSV column must be 'omega [rad/s]' or 'frequency [Hz]', got {header[0]!r}"
-        )
-    try:
-        table = np.array([[float(x) for x in row] for row in rows[1:] if row], dtype=float)
-    except ValueError as exc:
-        raise ValueError(f"non-numeric value in CSV data ({exc})") from exc
-    if table.shape[1] != len(header):
-        raise ValueError(f"CSV rows have {table.shape[1]} values but {len(header)} headers")
-    keys = []
-    for col, name in enumerate(header[1:], start=1):
-        parts = name.split("|")
-        if len(parts) != 4 or parts[3] not in ("re", "im"):
-            raise ValueError(f"CSV column {col} header {name!r} is not PLANT|OUTPUT|INPUT|re/im")
-        keys.append(tuple(parts))
-    plants = list(dict.fromkeys(k[0] for k in keys))
-    outputs = list(dict.fromkeys(k[1] for k in keys))
-    inputs = list(dict.fromkeys(k[2] for k in keys))
-    shape = (len(plants), len(outputs), len(inputs), table.shape[0])
-    parts = {"re": np.zeros(shape), "im": np.zeros(shape)}
-    filled = {"re": np.zeros(shape[:3], bool), "im": np.zeros(shape[:3], bool)}
-    for col, (plant, out, inp, part) in enumerate(keys, start=1):
-        idx = (plants.index(plant), outputs.index(out), inputs.index(inp))
-        if filled[part][idx]:
-            raise ValueError(f"CSV column {plant}|{out}|{inp}|{part} appears twice")
-        filled[part][idx] = True
-        parts[part][idx] = table[:, col]
-    if not (filled["re"].all() and filled["im"].all()):
-        raise ValueError("CSV file lacks some re/im columns (every plant/output/input needs both)")
-    frf = parts["re"] + 1j * parts["im"]
-    return _batch_fields(
-        table[:, 0] * scale,
-        frf,
-        inputs=inputs,
-        outputs=outputs,
-        plants=plants,
-        measurement=measurement,
+    MATLAB drops trailing singleton dimensions and tools squeeze others, so a
+    shape that differs from (P, ny, nu, L) only by singleton axes is accepted —
+    unless two of the axes have the same length, when a transposed array cannot
+    be told apart: then only the exact layout is.
+    """
+    frf = np.asarray(fields["frf"])
+    n_freq = _frequency_vector(fields["omega"]).size
+    expected = (
+        len(fields["plants"]),
+        len(fields["outputs"]),
+        len(fields["inputs"]),
+        n_freq,
     )
-
-
-# ---------------------------------------------------------------------------- uff
-_UFF_ID = "ctrl_uncertain FRFBatch"
-
-
-def _pyuff():
-    try:
-        import pyuff
-    except ImportError as exc:  # pragma: no cover - depends on the environment
+    if frf.shape == expected:
+        return frf
+    wanted = [d for d in expected if d != 1]
+    if [d for d in frf.shape if d != 1] == wanted and len(set(wanted)) == len(wanted):
+        return frf.reshape(expected)
+    labels = "(plants, outputs, inputs, frequencies)"
+    if sorted(frf.shape) == sorted(expected) or [d for d in frf.shape if d != 1] == wanted:
         raise ValueError(
-            "UFF files need the optional package pyuff: pip install 'ctrl_uncertain[uff]'"
-        ) from exc
-    return pyuff
-
-
-def _save_uff(batch: FRFBatch, path: Path) -> None:
-    pyuff = _pyuff()
-    if batch.measurement is not None:
-        warnings.warn(
-            f"batch: UFF type 58 has no field for the measurement settings; "
-            f"{batch.measurement} is not written (save as .npz, .mat or .csv to keep it)",
-            stacklevel=3,
+            f"frf has shape {frf.shape}, ambiguous or transposed for {labels} = {expected}; "
+            "save it exactly in that layout"
         )
-    records = []
-    for p, plant in enumerate(batch.plants):
-        for i, out in enumerate(batch.outputs):
-            for j, inp in enumerate(batch.inputs):
-                records.append(
-                    pyuff.prepare_58(
-                        binary=1,
-                        id1=_UFF_ID,
-                        id2=plant,
-                        id3=out,
-                        id4=inp,
-                        func_type=4,
-                        load_case_id=p + 1,
-                        rsp_node=i + 1,
-                        rsp_dir=1,
-                        ref_node=j + 1,
-                        ref_dir=1,
-                        data=np.asarray(batch.frf[p, i, j], dtype=complex),
-                        x=np.asarray(batch.freq_hz),
-                        abscissa_spec_data_type=18,
-                        abscissa_axis_units_lab="Hz",
-                        ordinate_spec_data_type=1,
-                        orddenom_spec_data_type=1,
-                        z_axis_spec_data_type=0,
-                    )
-                )
-    with atomic_path(path, ".uff") as tmp:
-        os.unlink(tmp)  # pyuff refuses to overwrite; it writes the temp name itself
-        pyuff.UFF(str(tmp)).write_sets(records, mode="add")
-
-
-def _load_uff(path: Path) -> dict:
-    pyuff = _pyuff()
-    try:
-        sets = pyuff.UFF(str(path)).read_sets()
-    except Exception as exc:  # noqa: BLE001 - pyuff raises bare Exception on bad files
-        raise ValueError(f"corrupt or unreadable UFF file ({exc})") from exc
-    if isinstance(sets, dict):
-        sets = [sets]
-    sets = [s for s in sets if int(s.get("type", 0)) == 58]
-    if not sets:
-        raise ValueError("UFF file holds no type-58 function records")
-    names = [(s["id2"].strip(), s["id3"].strip(), s["id4"].strip()) for s in sets]
-    ours = all(s["id1"].strip() == _UFF_ID for s in sets)
-    if not ours:
-        # foreign file: name channels by node/direction, one plant per load case
-        names = [
-            (
-                f"case{int(s['load_case_id'])}",
-                f"{int(s['rsp_node'])}{int(s['rsp_dir']):+d}",
-                f"{int(s['ref_node'])}{int(s['ref_dir']):+d}",
-            )
-            for s in sets
-        ]
-    plants = list(dict.fromkeys(n[0] for n in names))
-    outputs = list(dict.fromkeys(n[1] for n in names))
-    inputs = list(dict.fromkeys(n[2] for n in names))
-    freq = np.asarray(sets[0]["x"], dtype=float)
-    frf = np.full((len(plants), len(outputs), len(inputs), freq.size), np.nan, complex)
-    for s, (plant, out, inp) in zip(sets, names, strict=True):
-        if not np.array_equal(np.asarray(s["x"], dtype=float), freq):
-            raise ValueError(f"UFF record {plant}/{out}/{inp} uses a different frequency grid")
-        frf[plants.index(plant), outputs.index(out), inputs.index(inp)] = s["data"]
-    if np.isnan(frf.real).any():
-        raise ValueError("UFF file lacks some plant/output/input records")
-    return _batch_fields(2.0 * np.pi * freq, frf, inputs=inputs, outputs=outputs, plants=plants)
+    raise ValueError(
+        f"frf has shape {frf.shape}, but {labels} = {expected} from the names and omega"
+    )

@@ -24,6 +24,15 @@ __all__ = ["FRFBatch"]
 _TWO_PI = 2.0 * np.pi
 
 
+def _check_omega(omega) -> np.ndarray:
+    """A real 1-d grid: complex values are not silently made real, 2-d not flattened."""
+    if np.iscomplexobj(omega):
+        raise ValueError("omega: frequencies must be real numbers in rad/s, got complex values")
+    if np.ndim(omega) != 1:
+        raise ValueError(f"omega: expected a 1-d array of frequencies, got shape {np.shape(omega)}")
+    return check_frequencies(omega, "omega")
+
+
 def _names(values, count: int, prefix: str, argname: str) -> tuple[str, ...]:
     """Validate (or make) ``count`` unique string names."""
     if values is None:
@@ -95,7 +104,7 @@ class FRFBatch:
             raise ValueError(
                 f"measurement: expected a Measurement or None, got {type(measurement).__name__}"
             )
-        omega = check_frequencies(omega, "omega")
+        omega = _check_omega(omega)
         try:
             data = np.array(frf, dtype=complex)
         except (TypeError, ValueError) as exc:
@@ -474,7 +483,14 @@ class FRFBatch:
         formats.write(self, path, format=format)
 
     @classmethod
-    def load(cls, path: str | PathLike, *, format: str | None = None) -> FRFBatch:  # noqa: A002
+    def load(
+        cls,
+        path: str | PathLike,
+        *,
+        format: str | None = None,  # noqa: A002
+        frequency_unit: str | None = None,
+        require_unit: bool = False,
+    ) -> FRFBatch:
         """Read a batch written by :meth:`save` (or by hand in the same layout).
 
         Parameters
@@ -483,6 +499,14 @@ class FRFBatch:
             Source file.
         format : {"npz", "mat", "csv", "uff"}, optional
             Force a format instead of guessing from the suffix.
+        frequency_unit : {"Hz", "rad/s"}, optional
+            Unit of the frequencies of a file that does not store it (a ``.npz`` /
+            ``.mat`` written by hand or by an older version); must agree with the
+            unit of a file that does.
+        require_unit : bool, optional
+            Refuse a file without a stored unit unless ``frequency_unit`` is given.
+            Default False: such a file is read as rad/s, with a warning when its
+            grid looks like Hz.
 
         Returns
         -------
@@ -492,13 +516,23 @@ class FRFBatch:
         Raises
         ------
         ValueError
-            If the file is corrupt, lacks a required field, or holds inconsistent data.
+            If the file is corrupt, truncated or of an unsupported version, lacks a
+            required field, holds inconsistent or ambiguous data, would not fit in
+            memory, or its frequency unit is unknown (see ``require_unit``); the
+            message names the file.
+
+        Warns
+        -----
+        UserWarning
+            If a file without a stored unit is read as rad/s but looks like Hz.
 
         See Also
         --------
         ctrl_uncertain.data.formats : the file layouts.
         """
-        fields = formats.read(path, format=format)
+        fields = formats.read(
+            path, format=format, frequency_unit=frequency_unit, require_unit=require_unit
+        )
         try:
             return cls(**fields)
         except ValueError as exc:

@@ -16,8 +16,10 @@ Chunked store (written by :meth:`FRFStore.write`)
     (``chunk-000000.npz``, ...), plus a small JSON manifest ``frfstore.json``
     holding the format tag, ``omega`` (rad/s, written with :func:`repr` digits so
     it round-trips exactly), the channel names, the plant names, the measurement
-    settings (:class:`~ctrl_uncertain.data.measurement.Measurement` JSON, or null) and
-    the chunk boundaries. Opening reads only the manifest.
+    settings (:class:`~ctrl_uncertain.data.measurement.Measurement` JSON, or null),
+    the chunk boundaries and the list of files. Opening reads the manifest and
+    cross-checks it against the small header arrays of every chunk (grid, names,
+    measurement; not the FRFs); chunk paths must name files inside the folder.
 
 Why ``.npz`` chunks and not zarr
 --------------------------------
@@ -34,8 +36,9 @@ object stores become necessary, a zarr layout can be added behind the same
 ``load_chunk``, ``[p]``).
 
 Writing is atomic at the level of the whole store: chunks and manifest go to a
-temporary folder beside the destination, which is renamed into place
-(:func:`os.replace`) only when complete.
+staging folder beside the destination, which replaces it only when complete
+(:func:`ctrl_uncertain.atomic.staged_folder`); only an empty folder or a store is
+ever replaced.
 
 Memory use is bounded by the chunk: :meth:`FRFStore.chunks` yields one
 :class:`FRFBatch` at a time, and :func:`ctrl_uncertain.data.parallel.map_plants`
@@ -46,8 +49,6 @@ plant ranges of their chunk, which they read themselves.
 from __future__ import annotations
 
 import json
-import shutil
-import tempfile
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from os import PathLike
@@ -55,7 +56,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..atomic import atomic_write, replace_folder
+from ..atomic import atomic_write, staged_folder
 from .frf import FRFBatch
 from .measurement import Measurement
 from .store_chunks import (
@@ -131,6 +132,44 @@ class StoreSlice:
         return batch
 
 
+def _manifest(path: Path) -> dict:
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise ValueError(f"{path}: corrupt manifest ({exc})") from exc
+    if not isinstance(doc, dict) or doc.get("format") != STORE_TAG:
+        raise ValueError(f"{path}: not an FRFStore manifest (format tag missing)")
+    return doc
+
+
+def _plain_name(name: str) -> bool:
+    return name not in ("", ".", "..") and Path(name).name == name and "\\" not in name
+
+
+def _string_tuple(value, key: str) -> tuple[str, ...]:
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise ValueError(f"{key} is not a list of strings")
+    return tuple(value)
+
+
+def _number_list(value, key: str) -> list:
+    if not isinstance(value, list) or not all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
+    ):
+        raise ValueError(f"{key} is not a list of numbers")
+    return value
+
+
+def _store_files(folder: Path) -> set[str] | None:
+    """The files a chunked store consists of, from its manifest (None: not a store)."""
+    try:
+        doc = _manifest(folder / MANIFEST_NAME)
+        files = {MANIFEST_NAME} | {c["file"] for c in doc["chunks"]}
+    except (ValueError, KeyError, TypeError):
+        return None
+    return {f for f in files if isinstance(f, str) and _plain_name(f)}
+
+
 def _read(path: Path) -> FRFBatch:
     """Read one file (the single place where the store touches FRF data)."""
     return FRFBatch.load(path)
@@ -188,28 +227,58 @@ class FRFStore:
 
     # ------------------------------------------------------------------ opening
     def _open_manifest(self, manifest: Path) -> None:
+        doc = _manifest(manifest)
         try:
-            doc = json.loads(manifest.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise ValueError(f"{manifest}: corrupt manifest ({exc})") from exc
-        if not isinstance(doc, dict) or doc.get("format") != STORE_TAG:
-            raise ValueError(f"{manifest}: not an FRFStore manifest (format tag missing)")
-        try:
-            self._omega = np.asarray(doc["omega"], dtype=float)
-            self._inputs = tuple(doc["inputs"])
-            self._outputs = tuple(doc["outputs"])
-            self._plants = tuple(doc["plants"])
+            self._omega = np.asarray(_number_list(doc["omega"], "omega"), dtype=float)
+            self._inputs = _string_tuple(doc["inputs"], "inputs")
+            self._outputs = _string_tuple(doc["outputs"], "outputs")
+            self._plants = _string_tuple(doc["plants"], "plants")
             self._measurement = measurement_from_text(doc.get("measurement"))
-            self._parts = tuple(
-                _Part(str(self._path / c["file"]), int(c["start"]), int(c["stop"]))
-                for c in doc["chunks"]
-            )
+            if not isinstance(doc["chunks"], list):
+                raise ValueError("chunks is not a list")
+            self._parts = tuple(self._part(c) for c in doc["chunks"])
         except (KeyError, TypeError, ValueError) as exc:
-            raise ValueError(f"{manifest}: incomplete manifest ({exc!r})") from exc
+            raise ValueError(f"{manifest}: incomplete or invalid manifest ({exc})") from exc
         stops = [0] + [part.stop for part in self._parts]
         if [part.start for part in self._parts] != stops[:-1] or stops[-1] != len(self._plants):
             raise ValueError(f"{manifest}: chunk boundaries do not cover the plants")
         self._chunked = True
+        self._cross_check(manifest)
+
+    def _part(self, chunk) -> _Part:
+        """One chunk entry of the manifest: a plain file name inside the store folder."""
+        if not isinstance(chunk, dict):
+            raise ValueError(f"chunk entry {chunk!r} is not a table")
+        name = chunk["file"]
+        if not isinstance(name, str) or not _plain_name(name):
+            raise ValueError(f"chunk file {name!r} is not a file name inside the store folder")
+        path = self._path / name
+        if not path.resolve().is_relative_to(self._path.resolve()):
+            raise ValueError(f"chunk file {name!r} points outside the store folder")
+        start, stop = chunk["start"], chunk["stop"]
+        if not all(isinstance(v, int) and not isinstance(v, bool) for v in (start, stop)):
+            raise ValueError(f"chunk {name!r}: start and stop must be integers")
+        return _Part(str(path), start, stop)
+
+    def _cross_check(self, manifest: Path) -> None:
+        """The manifest agrees with every chunk (headers only, no FRF data read)."""
+        for part in self._parts:
+            w, ins, outs, names, meas = _header(Path(part.path))
+            name = Path(part.path).name
+            if not np.array_equal(w, self._omega):
+                raise ValueError(f"{manifest}: omega differs from that of chunk {name}")
+            if (ins, outs) != (self._inputs, self._outputs):
+                raise ValueError(
+                    f"{manifest}: channels {list(self._outputs)}/{list(self._inputs)} differ "
+                    f"from chunk {name}'s {list(outs)}/{list(ins)}"
+                )
+            if names != self._plants[part.start : part.stop]:
+                raise ValueError(
+                    f"{manifest}: plants {part.start}:{part.stop} differ from those of chunk "
+                    f"{name} ({list(names[:3])}...)"
+                )
+            if meas != self._measurement:
+                raise ValueError(f"{manifest}: measurement differs from that of chunk {name}")
 
     def _open_folder(self, folder: Path) -> None:
         files = sorted(
@@ -512,7 +581,8 @@ class FRFStore:
         chunk_size : int, optional
             Plants per chunk file; ``None`` writes each given batch as one chunk.
         overwrite : bool, optional
-            Replace an existing store at ``path``.
+            Replace an existing store at ``path`` (only a store: a folder whose
+            manifest lists every file in it; any other folder is refused).
 
         Returns
         -------
@@ -523,8 +593,9 @@ class FRFStore:
         ------
         ValueError
             If no plant is given, the batches disagree in grid or channels, a plant
-            name repeats, ``chunk_size`` is not a positive integer, or ``path``
-            exists and ``overwrite`` is False. Nothing is left at ``path`` then.
+            name repeats, ``chunk_size`` is not a positive integer, ``path``
+            exists and ``overwrite`` is False, or ``path`` holds something other
+            than a store. Nothing is left at ``path`` then.
         """
         dest = Path(path)
         size = None if chunk_size is None else check_chunk_size(chunk_size)
@@ -536,13 +607,9 @@ class FRFStore:
             raise ValueError(f"path: {str(dest)!r} exists; pass overwrite=True to replace it")
         if isinstance(batches, FRFBatch):
             batches = [batches]
-        tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent))
-        try:
+        # a folder is replaced only if it is empty or a store (its manifest lists it all)
+        with staged_folder(dest, MANIFEST_NAME, STORE_TAG, listed=_store_files) as tmp:
             meta = write_chunks(batches, tmp, size)
             with atomic_write(tmp / MANIFEST_NAME, "w") as (handle, _):
                 json.dump(meta, handle)
-            replace_folder(tmp, dest)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
         return cls(dest)

@@ -2,19 +2,22 @@
 
 How a store is laid out in files: the JSON manifest, ``.npz`` chunks of plants, and
 reading a chunk's header (grid, names, measurement) without its FRF data. The store
-module holds the lazy reader; writes go to a temporary folder that replaces the
-destination (:func:`ctrl_uncertain.atomic.replace_folder`).
+module holds the lazy reader; writes go to a staging folder that replaces the
+destination (:func:`ctrl_uncertain.atomic.staged_folder`) only if that is absent,
+empty or a store (its manifest lists every file in it).
 """
 
 from __future__ import annotations
 
 import zipfile
+import zlib
 from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 
 from .formats import FORMAT_TAG as _BATCH_TAG
+from .formats import UNIT_KEY, check_npz, stored_unit, text_of, to_rad_s
 from .frf import FRFBatch
 from .measurement import Measurement
 
@@ -35,22 +38,27 @@ def measurement_from_text(text) -> Measurement | None:
 
 
 def npz_header(path: Path) -> tuple:
-    """Grid and names of an FRFBatch ``.npz`` file without reading its FRFs."""
+    """Grid (rad/s) and names of an FRFBatch ``.npz`` file without reading its FRFs."""
     try:
+        check_npz(path)
         with np.load(path, allow_pickle=False) as data:
             missing = [k for k in ("omega", "frf", "inputs", "outputs", "plants") if k not in data]
             if missing:
-                raise ValueError(f"{path.name}: not an FRFBatch npz file: missing {missing}")
-            tag = str(data["format"]) if "format" in data else _BATCH_TAG
+                raise ValueError(f"not an FRFBatch npz file: missing {missing}")
+            tag = text_of(data["format"]) if "format" in data else _BATCH_TAG
             if tag != _BATCH_TAG:
-                raise ValueError(f"{path.name}: unexpected format tag {tag!r}")
+                raise ValueError(f"unexpected format tag {tag!r}")
             names = [tuple(str(v) for v in np.atleast_1d(data[k])) for k in _NAME_KEYS]
             measurement = measurement_from_text(
                 data["measurement"] if "measurement" in data else None
             )
-            return (np.ravel(data["omega"]).astype(float), *names, measurement)
-    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+            stored = stored_unit({UNIT_KEY: data[UNIT_KEY]} if UNIT_KEY in data else {})
+            omega = to_rad_s(data["omega"], stored, None, False)
+            return (omega, *names, measurement)
+    except (zipfile.BadZipFile, OSError, EOFError, zlib.error) as exc:
         raise ValueError(f"{path.name}: corrupt or unreadable npz file ({exc})") from exc
+    except ValueError as exc:
+        raise ValueError(f"{path.name}: {exc}") from exc
 
 
 def check_chunk_size(chunk_size) -> int:
@@ -112,4 +120,6 @@ def write_chunks(batches: Iterable[FRFBatch], folder: Path, size: int | None) ->
         "measurement": None if ref.measurement is None else ref.measurement.to_json(),
         "chunk_size": size if size is not None else max(c["stop"] - c["start"] for c in chunks),
         "chunks": chunks,
+        # every file of the store: only a folder holding these alone is replaced
+        "files": [c["file"] for c in chunks],
     }
