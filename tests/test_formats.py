@@ -303,8 +303,9 @@ def test_csv_from_excel_and_messy_files(tmp_path, batch):
     (tmp_path / "ragged.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
     with pytest.raises(ValueError, match=r"CSV row 5 \(line 6\) has 11 values, but the header"):
         cu.FRFBatch.load(tmp_path / "ragged.csv")
-    (tmp_path / "typo.csv").write_text(header.replace("drive1|y|vcm|im", "drive1|y|vcn|im") + "\n"
-                                       + rest, encoding="utf-8")
+    (tmp_path / "typo.csv").write_text(
+        header.replace("drive1|y|vcm|im", "drive1|y|vcn|im") + "\n" + rest, encoding="utf-8"
+    )
     with pytest.raises(ValueError, match=r"column 6 'drive1\|y\|vcm\|re' has no matching"):
         cu.FRFBatch.load(tmp_path / "typo.csv")
     (tmp_path / "latin1.csv").write_bytes(text.replace("drive0", "lecteur-é").encode("latin-1"))
@@ -317,8 +318,9 @@ def test_files_are_utf8_whatever_the_locale(tmp_path, batch):
     import subprocess
     import sys
 
-    named = cu.FRFBatch(batch.omega, batch.frf, batch.inputs, batch.outputs,
-                        ["Laufwerk-ä", "drive-ø", "ドラ"])
+    named = cu.FRFBatch(
+        batch.omega, batch.frf, batch.inputs, batch.outputs, ["Laufwerk-ä", "drive-ø", "ドラ"]
+    )
     script = (
         "import sys, ctrl_uncertain as cu\n"
         "b = cu.FRFBatch.load(sys.argv[1] + '/in.csv')\n"
@@ -326,8 +328,15 @@ def test_files_are_utf8_whatever_the_locale(tmp_path, batch):
         "print(b.plants == ('Laufwerk-\\u00e4', 'drive-\\u00f8', '\\u30c9\\u30e9'))\n"
     )
     named.save(tmp_path / "in.csv")
-    env = {**os.environ, "LC_ALL": "C", "LANG": "C", "PYTHONUTF8": "0", "PYTHONIOENCODING": "utf-8"}
-    proc = subprocess.run([sys.executable, "-c", script, str(tmp_path)], env=env,
-                          capture_output=True, text=True, encoding="utf-8", timeout=120)
+    env = {**os.environ, "LC_ALL": "C", "LANG": "C", "PYTHONUTF8": "0"}
+    env["PYTHONIOENCODING"] = "utf-8"
+    proc = subprocess.run(
+        [sys.executable, "-c", script, str(tmp_path)],
+        env=env,
+        capture_output=True,
+        text=True,
+        encoding="utf-8",
+        timeout=120,
+    )
     assert proc.stdout.strip() == "True", proc.stderr
     assert cu.FRFBatch.load(tmp_path / "out.csv").equals(named)

@@ -25,6 +25,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "ctrl_uncertain"
 #: rank of each top-level part of the package: an import may only go to a rank <= its own
 RANKS = {
     "_validation": 0,
+    "_resources": 0,
     "linalg": 0,
     "atomic": 0,
     "modal_sum": 0,

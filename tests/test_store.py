@@ -348,6 +348,11 @@ def test_store_folder_follows_the_umask(tmp_path, batch):
         FRFStore.write(batch, tmp_path / "s", chunk_size=5)
     finally:
         os.umask(old)
-    modes = {p.name: p.stat().st_mode & 0o777 for p in [tmp_path / "s", *(tmp_path / "s").iterdir()]}
-    assert modes == {"s": 0o755, "chunk-000000.npz": 0o644, "chunk-000001.npz": 0o644,
-                     MANIFEST_NAME: 0o644}
+    paths = [tmp_path / "s", *(tmp_path / "s").iterdir()]
+    modes = {p.name: p.stat().st_mode & 0o777 for p in paths}
+    assert modes == {
+        "s": 0o755,
+        "chunk-000000.npz": 0o644,
+        "chunk-000001.npz": 0o644,
+        MANIFEST_NAME: 0o644,
+    }

@@ -20,7 +20,7 @@ import numpy as np
 
 from .._resources import check_memory
 from ..atomic import atomic_write
-from .formats import batch_fields, measurement_of
+from ._file_fields import batch_fields, measurement_of
 
 if TYPE_CHECKING:
     from .frf import FRFBatch
@@ -36,7 +36,7 @@ _MEMORY_PER_BYTE = 4.0
 
 
 def _check_name(name: str) -> str:
-    if any(c in name for c in "|,\n\r\"") or name != name.strip():
+    if any(c in name for c in '|,\n\r"') or name != name.strip():
         raise ValueError(
             f"batch: name {name!r} cannot be written to CSV (contains | , a quote or a "
             "line break, or starts or ends with a space)"

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..atomic import atomic_path
-from .formats import batch_fields
+from ._file_fields import batch_fields
 
 if TYPE_CHECKING:
     from .frf import FRFBatch

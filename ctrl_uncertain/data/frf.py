@@ -29,7 +29,9 @@ def _check_omega(omega) -> np.ndarray:
     if np.iscomplexobj(omega):
         raise ValueError("omega: frequencies must be real numbers in rad/s, got complex values")
     if np.ndim(omega) != 1:
-        raise ValueError(f"omega: expected a 1-d array of frequencies, got shape {np.shape(omega)}")
+        raise ValueError(
+            f"omega: expected a 1-d array of frequencies, got shape {np.shape(omega)}"
+        )
     return check_frequencies(omega, "omega")
 
 

@@ -16,8 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ._file_fields import UNIT_KEY, stored_unit, text_of, to_rad_s
 from .formats import FORMAT_TAG as _BATCH_TAG
-from .formats import UNIT_KEY, check_npz, stored_unit, text_of, to_rad_s
+from .formats import check_npz
 from .frf import FRFBatch
 from .measurement import Measurement
 
