@@ -134,11 +134,13 @@ def load_json(path, cls):
         doc = json.loads(text, parse_constant=_reject_constant)
     except ValueError as exc:  # json.JSONDecodeError is a ValueError
         raise ValueError(f"path: {str(path)!r} is not valid JSON ({exc})") from exc
+    except RecursionError as exc:
+        raise ValueError(f"path: {str(path)!r} is nested too deeply to be this format") from exc
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         found = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
         raise ValueError(f"path: {str(path)!r} is not a {FORMAT} file (format = {found!r})")
     version = doc.get("version")
-    if isinstance(version, bool) or version != VERSION:
+    if type(version) is not int or version != VERSION:
         raise ValueError(
             f"path: unsupported {FORMAT} version {version!r} (this reader: {VERSION})"
         )
@@ -147,9 +149,8 @@ def load_json(path, cls):
     if missing:
         raise ValueError(f"path: {str(path)!r} lacks field(s) {missing}")
     try:
-        n, ny, nu = (int(doc[key]) for key in ("states", "outputs", "inputs"))
-        if min(n, ny, nu) < 0:
-            raise ValueError("negative dimension")
+        n, ny, nu = (_count(doc[key], key) for key in ("states", "outputs", "inputs"))
+        names = _strings(doc["names"], "names")
         shape = (n + ny, n + nu)
         S0 = np.asarray(doc["nominal"], dtype=float)
         if S0.shape != shape:
@@ -170,14 +171,32 @@ def load_json(path, cls):
             dt = 0
         kwargs = {}
         if "input_labels" in doc and "output_labels" in doc:
-            kwargs = {"inputs": list(doc["input_labels"]), "outputs": list(doc["output_labels"])}
+            kwargs = {
+                "inputs": _strings(doc["input_labels"], "input_labels"),
+                "outputs": _strings(doc["output_labels"], "output_labels"),
+            }
+        entries = doc.get("entries")
+        entries = None if entries is None else tuple(_strings(entries, "entries"))
         nominal = control.StateSpace(S0[:n, :n], S0[:n, n:], S0[n:, :n], S0[n:, n:], dt, **kwargs)
-        out = cls(nominal, list(basis), names=list(doc["names"]))
-    except (TypeError, ValueError) as exc:
+        out = cls(nominal, list(basis), names=names)
+    except (TypeError, ValueError, RecursionError) as exc:
         raise ValueError(f"path: {str(path)!r} has invalid content ({exc})") from exc
-    entries = doc.get("entries")
-    out.entries = None if entries is None else tuple(str(e) for e in entries)
+    out.entries = entries
     return out
+
+
+def _count(value, key: str) -> int:
+    """A dimension: a non-negative JSON integer (not 10.7, not true)."""
+    if type(value) is not int or value < 0:
+        raise ValueError(f"{key} = {value!r} is not a non-negative integer")
+    return value
+
+
+def _strings(value, key: str) -> list[str]:
+    """A JSON list of strings (a bare string is not split into characters)."""
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise ValueError(f"{key} = {str(value)[:60]!r} is not a list of strings")
+    return value
 
 
 def to_mat(uss, path) -> None:

@@ -14,11 +14,14 @@ and its LFT is exact (see :mod:`ctrl_uncertain.uncertainty.lft`).  Sampling the 
 
 from __future__ import annotations
 
+import functools
+import inspect
 from collections.abc import Mapping, Sequence
 
 import control
 import numpy as np
 
+from .._resources import check_memory
 from .._validation import as_finite_array, check_statespace
 from ._structure import (
     _entry_label,
@@ -36,6 +39,61 @@ from .lft import uss_to_lft as _uss_to_lft
 from .sampling import _frequency_response, _sample, _sample_delta, _vertices
 
 __all__ = ["UncertainStateSpace"]
+
+
+def _check_same_labels(models) -> None:
+    """Every model of ``from_models`` carries the channel names of ``models[0]``."""
+    ref = (list(models[0].input_labels), list(models[0].output_labels))
+    for p, sys in enumerate(models[1:], start=1):
+        labels = (list(sys.input_labels), list(sys.output_labels))
+        if labels != ref:
+            raise ValueError(
+                f"models[{p}]: inputs {labels[0]} / outputs {labels[1]} differ from "
+                f"models[0]'s {ref[0]} / {ref[1]}; the models must describe the same channels"
+            )
+
+
+def _count(value) -> int | None:
+    """A valid positive sample count, or None (the method itself then reports it)."""
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value > 0:
+        return int(value)
+    return None
+
+
+def _sample_bytes(uss, args: dict) -> tuple[float, str]:
+    # per sample: the stacked [A B; C D] and its StateSpace copy, plus about 3 kB of
+    # python-control object overhead (measured with tracemalloc: 4.1 kB at 10 states)
+    n = _count(args.get("n"))
+    return (0.0 if n is None else n * (2 * uss._S0.nbytes + 3000.0)), f"sample: n = {n} samples"
+
+
+def _response_bytes(uss, args: dict) -> tuple[float, str]:
+    n = _count(args.get("n"))
+    delta = args.get("delta")
+    if n is None:
+        n = int(np.shape(delta)[0]) if delta is not None and np.ndim(delta) == 2 else 1
+    size = np.size(args.get("omega")) if args.get("omega") is not None else 0
+    _, ny, nu = uss.shape
+    # the (N, ny, nu, L) complex result and the (N, n + ny, n + nu) stacked matrices
+    what = f"frequency_response: {n} samples x {size} frequencies"
+    return n * (16.0 * ny * nu * size + uss._S0.nbytes), what
+
+
+def _guard_memory(method, estimate):
+    """``method`` refusing, before it allocates, what the machine cannot hold."""
+    signature = inspect.signature(method)
+
+    @functools.wraps(method)
+    def guarded(self, *args, **kwargs):
+        try:
+            bound = signature.bind(self, *args, **kwargs)
+        except TypeError:
+            return method(self, *args, **kwargs)  # the call's own error
+        bound.apply_defaults()
+        check_memory(*estimate(self, bound.arguments))
+        return method(self, *args, **kwargs)
+
+    return guarded
 
 
 class UncertainStateSpace:
@@ -171,6 +229,7 @@ class UncertainStateSpace:
         """
         models = list(models)
         S, zero0 = _stack_realizations(models)
+        _check_same_labels(models)
         ref, n = models[0], models[0].nstates
         nz = np.argwhere(~zero0)
         V = S[:, ~zero0]  # (plants, structurally non-zero entries), eq. 33
@@ -276,12 +335,18 @@ class UncertainStateSpace:
 
     def _check_delta(self, delta, name: str, allow_outside: bool, batch: bool) -> np.ndarray:
         k = self.n_params
+        if delta is None:
+            raise ValueError(f"{name}: expected {k} values (one per parameter), got None")
         delta = as_finite_array(delta, name)
         if batch:
             if delta.ndim == 1 and k > 0 and delta.size == k:
                 delta = delta[None, :]
             if delta.ndim != 2 or delta.shape[1] != k:
                 raise ValueError(f"{name}: expected shape (N, {k}), got {delta.shape}")
+            if delta.shape[0] == 0:
+                raise ValueError(
+                    f"{name}: no rows; give at least one perturbation, shape (N, {k})"
+                )
         elif delta.shape != (k,):
             raise ValueError(f"{name}: expected {k} values (one per parameter), got {delta.shape}")
         if not allow_outside and delta.size and np.max(np.abs(delta)) > 1.0 + 1e-12:
@@ -425,8 +490,13 @@ class UncertainStateSpace:
         >>> u.contains(u([0.9])), u.contains(u([1.5], allow_outside=True))
         (True, False)
         """
-        if not np.isfinite(tol) or tol < 0:
-            raise ValueError(f"tol: must be a non-negative finite number, got {tol}")
+        if (
+            isinstance(tol, bool)
+            or not isinstance(tol, (int, float, np.integer, np.floating))
+            or not np.isfinite(tol)
+            or tol < 0
+        ):
+            raise ValueError(f"tol: must be a non-negative finite number, got {tol!r}")
         delta, resid = self.fit_delta(sys)
         inside = not delta.size or float(np.max(np.abs(delta))) <= 1.0 + tol
         return bool(resid <= tol and inside)
@@ -474,9 +544,9 @@ class UncertainStateSpace:
     # sampling (random δ, vertices, batched frequency responses), the exact LFT and
     # file I/O live in sampling.py, lft.py and io.py; bound here as methods
     sample_delta = _sample_delta
-    sample = _sample
+    sample = _guard_memory(_sample, _sample_bytes)
     vertices = _vertices
-    frequency_response = _frequency_response
+    frequency_response = _guard_memory(_frequency_response, _response_bytes)
     lft = _uss_to_lft
     save = _save_json
     to_mat = _to_mat
