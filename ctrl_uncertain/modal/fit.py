@@ -547,8 +547,21 @@ def fit_modal(
         not isinstance(delay, (int, float, np.integer, np.floating)) or not np.isfinite(delay)
     ):
         raise ValueError(f"delay: expected True, False or a finite delay in s, got {delay!r}")
+    if modes is None or isinstance(modes, (str, bytes)) or not hasattr(modes, "__iter__"):
+        raise ValueError(
+            f"modes: expected a list of ModeSpec (see load_modes, suggest_modes), got {modes!r}"
+        )
     modes = tuple(modes)
-    check_modes(modes, batch if isinstance(batch, FRFBatch) else batch[0])
+    checked = check_modes(modes, batch if isinstance(batch, FRFBatch) else batch[0])
+    if isinstance(batch, FRFBatch):  # a channel without signal: no mode can be fitted on it
+        for i, j in sorted({c for _, chans in checked for c in chans}):
+            dead = np.flatnonzero(np.all(batch.frf[:, i, j] == 0, axis=-1))
+            if dead.size:
+                raise ValueError(
+                    f"batch: channel {batch.outputs[i]}/{batch.inputs[j]} has no signal (all "
+                    f"zero) in plant(s) {[batch.plants[p] for p in dead[:5]]}; fix the data "
+                    "or leave the channel out of the mode table"
+                )
     # fit_plant per plant, in chunks; each worker limits BLAS to one thread and
     # drops the heavy diagnostics before sending back (bounded parent memory)
     result = map_plants(

@@ -81,6 +81,37 @@ def _low_slope(omega: np.ndarray, mag_db: np.ndarray, w_hi: float) -> tuple[floa
     return float(coef[0]), float(omega[off[0] - 1] if off.size else omega[-1])
 
 
+def _lag1(x: np.ndarray) -> np.ndarray:
+    """Lag-1 autocorrelation along the last axis, averaged over plants (axis 0), real part
+    for real data and modulus for complex data (of the plant mean, so noise averages out)."""
+    num = np.sum(np.conj(x[..., :-1]) * x[..., 1:], axis=-1)
+    den = np.sum(np.abs(x) ** 2, axis=-1)
+    mean = np.divide(num, den, out=np.zeros_like(num), where=den > 0).mean(axis=0)
+    return np.abs(mean) if np.iscomplexobj(mean) else mean
+
+
+def _check_not_noise(batch: FRFBatch, chans) -> None:
+    """Refuse data in which no channel is distinguishable from white noise.
+
+    A frequency response is smooth on its grid: its log-magnitude (trend and
+    resonances) or, for a flat response, its complex value is strongly correlated
+    from one frequency to the next. For white noise both lag-1 autocorrelations
+    are about 0 with standard deviation 1/sqrt(L) per plant, 1/sqrt(L·P) for the
+    plant mean; a channel is noise when both plant means stay below 3/sqrt(L·P)
+    (a 3-sigma whiteness test).
+    """
+    frf = np.stack([batch.frf[:, i, j] for i, j in chans], axis=1)  # (P, C, L)
+    logmag = np.log(np.maximum(np.abs(frf), 1e-300))
+    logmag -= logmag.mean(axis=-1, keepdims=True)
+    rho = np.maximum(_lag1(logmag), _lag1(frf))
+    if np.all(rho <= 3.0 / np.sqrt(batch.n_freq * batch.n_plants)):
+        raise ValueError(
+            "batch: no resonances found: every channel is indistinguishable from white "
+            f"noise (lag-1 autocorrelation along frequency at most {rho.max():.3f}); check "
+            "the data and its frequency grid"
+        )
+
+
 def suggest_modes(
     batch: FRFBatch,
     *,
@@ -181,6 +212,7 @@ def suggest_modes(
         if not chans or len(set(chans)) != len(chans):
             raise ValueError(f"channels: need distinct channels, got {channels!r}")
 
+    _check_not_noise(batch, chans)
     omega, n_pl, w0 = batch.omega, batch.n_plants, batch.omega[0]
     mag_db, u, curves = _log_curves(batch, chans)
     step = u[1] - u[0]
