@@ -290,3 +290,73 @@ def test_executor_from_config_dask_local(batch):
     with executor_from_config({"mode": "dask", "scheduler": "local", "workers": 2}) as ex:
         res = map_plants(_peak, batch, executor=ex, chunk_size=1, progress=False)
     assert res.values == tuple(float(np.abs(batch.frf[p]).max()) for p in range(3))
+
+
+# ---------------------------------------------------------------------------- issue 16
+def _maximum(chunk, p):
+    return float(np.abs(chunk.frf[p]).max())
+
+
+def _die_on_plant_2(chunk, p):
+    import os
+
+    if chunk.plants[p] == "drive2":
+        os._exit(3)  # the worker process dies: the pool breaks
+    return _maximum(chunk, p)
+
+
+class _RefusingExecutor(cf.Executor):
+    """submit raises for the task that starts at plant 1 (e.g. a shut-down client)."""
+
+    def submit(self, fn, /, *args, **kwargs):
+        if args[2] == 1:
+            raise RuntimeError("cannot schedule new futures after shutdown")
+        future = cf.Future()
+        future.set_result(fn(*args, **kwargs))
+        return future
+
+
+class _FailingFutureExecutor(cf.Executor):
+    """The future of the task that starts at plant 2 fails (e.g. a lost Dask worker)."""
+
+    def submit(self, fn, /, *args, **kwargs):
+        future = cf.Future()
+        if args[2] == 2:
+            future.set_exception(OSError("worker tcp://10.0.0.7:4711 lost"))
+        else:
+            future.set_result(fn(*args, **kwargs))
+        return future
+
+
+@pytest.mark.parametrize(
+    ("executor", "lost", "match"),
+    [
+        (_RefusingExecutor(), [1], "RuntimeError: cannot schedule"),
+        (_FailingFutureExecutor(), [2], "OSError: worker tcp://10.0.0.7:4711 lost"),
+    ],
+)
+def test_executor_failures_are_collected(batch, executor, lost, match):
+    """A raising submit or a failed future names the lost plants (item 17)."""
+    res = map_plants(
+        _maximum, batch, executor=executor, chunk_size=1, errors="collect", progress=False
+    )
+    assert sorted(res.errors) == lost and res.indices == tuple(sorted({0, 1, 2} - set(lost)))
+    assert match in res.errors[lost[0]] and "was lost" in res.errors[lost[0]]
+    with pytest.raises(ValueError, match=rf"plant {lost[0]} \('drive{lost[0]}'\): {match}"):
+        map_plants(_maximum, batch, executor=executor, chunk_size=1, progress=False)
+
+
+def test_broken_process_pool_is_collected(batch):
+    """A worker that dies breaks the pool; its plants and the rest are reported lost."""
+    import multiprocessing
+
+    context = multiprocessing.get_context("fork")
+    with cf.ProcessPoolExecutor(1, mp_context=context) as pool:
+        res = map_plants(
+            _die_on_plant_2, batch, executor=pool, chunk_size=1, errors="collect", progress=False
+        )
+    assert 2 in res.errors and "BrokenProcessPool" in res.errors[2]
+    assert set(res.indices) | set(res.errors) == {0, 1, 2}
+    with cf.ProcessPoolExecutor(1, mp_context=context) as pool:
+        with pytest.raises(ValueError, match=r"plant \d \('drive\d'\): BrokenProcessPool"):
+            map_plants(_die_on_plant_2, batch, executor=pool, chunk_size=1, progress=False)

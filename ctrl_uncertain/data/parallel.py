@@ -37,6 +37,9 @@ cancelled) and raises :class:`ValueError` naming the plant index and name,
 chained to the original exception (whose remote traceback, if any, is attached
 as its ``__cause__``). With ``errors="collect"`` every other plant completes and
 :attr:`PlantResults.errors` maps plant index → ``"ExceptionType: message"``.
+Failures of the executor itself — a ``submit`` that raises, a future that fails, a
+worker that dies (``BrokenProcessPool``) — count as failures of every plant of the
+task concerned, whose message says the task was lost: collected like any other.
 
 Warnings raised while processing a plant are recorded in the worker and re-issued
 in the calling process (with their original category, module and line), so they
@@ -456,7 +459,7 @@ def map_plants(
     results: list[ChunkResult] = []
     failures: list[PlantFailure] = []
     bar = tqdm(total=len(plants), desc=desc, disable=not progress, unit="plant")
-    chunks = _chunk_results(func, task, ranges, args, errors, executor, n_workers)
+    chunks = _chunk_results(func, task, ranges, args, errors, executor, n_workers, plants)
     try:
         for chunk in chunks:
             _reissue(chunk.warnings)
@@ -477,15 +480,37 @@ def map_plants(
     )
 
 
-def _chunk_results(func, task, ranges, args, errors, executor, n_workers) -> Iterator[ChunkResult]:
-    """Chunk results as they complete, with a bounded number of tasks in flight."""
+def _lost(plants: tuple[str, ...], start: int, stop: int, exc: Exception) -> ChunkResult:
+    """Every plant of a task the executor lost (a dead worker, a failed future or submit)."""
+    where = f"the task of plants {start}..{stop - 1} was lost"
+    failures = []
+    for k in range(start, stop):
+        failure = _failure(k, plants[k], exc)
+        failures.append(
+            PlantFailure(
+                k, plants[k], f"{failure.message} ({where})", failure.traceback, failure.exception
+            )
+        )
+    return ChunkResult(start, (), (), tuple(failures), (), stop - start)
+
+
+def _chunk_results(
+    func, task, ranges, args, errors, executor, n_workers, plants
+) -> Iterator[ChunkResult]:
+    """Chunk results as they complete, with a bounded number of tasks in flight.
+
+    A task the executor cannot run (``submit`` raises, the future fails, e.g.
+    ``BrokenProcessPool`` after a worker died) yields a result in which each of its
+    plants failed with that error, so ``errors="collect"`` reports exactly which
+    plants were lost and ``errors="raise"`` names them.
+    """
     if executor is None:
         for start, stop in ranges:
             yield run_chunk(func, task(start, stop), start, args, errors)
         return
     window = max(2, 2 * n_workers)
     todo = iter(ranges)
-    pending: set[cf.Future] = set()
+    pending: dict[cf.Future, tuple[int, int]] = {}
     try:
         while True:
             while len(pending) < window:
@@ -493,14 +518,23 @@ def _chunk_results(func, task, ranges, args, errors, executor, n_workers) -> Ite
                 if nxt is None:
                     break
                 start, stop = nxt
-                pending.add(
-                    executor.submit(run_chunk, func, task(start, stop), start, args, errors)
-                )
+                try:
+                    chunk = task(start, stop)
+                    future = executor.submit(run_chunk, func, chunk, start, args, errors)
+                except Exception as exc:  # broken or shut-down executor: the task is lost
+                    yield _lost(plants, start, stop, exc)
+                    continue
+                pending[future] = (start, stop)
             if not pending:
                 return
-            done, pending = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+            done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
             for future in done:
-                yield future.result()
+                start, stop = pending.pop(future)
+                try:
+                    result = future.result()
+                except Exception as exc:  # the worker died or the future failed
+                    result = _lost(plants, start, stop, exc)
+                yield result
     finally:
         for future in pending:
             future.cancel()
