@@ -1,5 +1,6 @@
 import html.parser
 import json
+import os
 import textwrap
 
 import numpy as np
@@ -168,3 +169,128 @@ def test_suggest_and_sample_commands(tmp_path, capsys):
     assert len(rows) == 7 and png.stat().st_size > 0
     with pytest.raises(SystemExit):
         main(["sample", "--help"])
+
+
+# ---------------------------------------------------------------------------- issue 16
+HOSTILE = {
+    "inputs": ["<img src=x onerror=alert(1)>", "pzt\"'&<b>"],
+    "outputs": ["<svg onload=alert(2)>"],
+    "plants": ["</title><script>alert(3)</script>", "p&amp;1", "<!--"],
+}
+USER_FILES = ["batch.npz", "modes.toml", "out", "run.toml"]
+SAFE_TAGS = {"html", "head", "meta", "title", "style", "body", "h1", "h2", "p", "b", "sub"}
+SAFE_TAGS |= {"table", "thead", "tbody", "tr", "th", "td", "img", "pre", "code"}
+
+
+class _Tags(html.parser.HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.tags, self.attrs, self.text = set(), [], []
+
+    def handle_starttag(self, tag, attrs):
+        self.tags.add(tag)
+        self.attrs += [(tag, name, value) for name, value in attrs]
+
+    def handle_data(self, data):
+        self.text.append(data)
+
+
+@pytest.fixture(scope="module")
+def hostile_run(tmp_path_factory):
+    """One small run, in process, on a batch and mode table with hostile names."""
+    from ctrl_uncertain.app import cli, pipeline
+
+    folder = tmp_path_factory.mktemp("hostile")
+    batch, _ = cu.datasets.dual_stage_hdd(n_plants=3, n_freq=1500, seed=1)
+    named = cu.FRFBatch(batch.omega, batch.frf, **HOSTILE)
+    named.save(folder / "batch.npz")
+    modes = []
+    for m in cu.load_modes(MODES):
+        rename = {"y": HOSTILE["outputs"][0], "vcm": HOSTILE["inputs"][0]}
+        rename["pzt"] = HOSTILE["inputs"][1]
+        channels = [[rename[o], rename[i]] for o, i in m.channels]
+        modes.append(cu.ModeSpec(f"{m.name}<i onclick=alert(5)>", m.band, channels, m.kind))
+    cu.save_modes(modes, folder / "modes.toml", unit="rad/s")
+    config = _write_config(
+        folder,
+        """
+        [data]
+        files = ["batch.npz"]
+        [modes]
+        file = "modes.toml"
+        [uncertainty]
+        n_params = 1
+        [output]
+        folder = "out"
+        samples = 10
+        """,
+    )
+    results = []
+    real = pipeline.run_pipeline
+
+    def spy(*args, **kwargs):
+        results.append(real(*args, **kwargs))
+        return results[-1]
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(pipeline, "run_pipeline", spy)
+    old = os.umask(0o027)
+    try:
+        assert cli.main(["run", str(config), "--quiet"]) == 0
+    finally:
+        os.umask(old)
+        mp.undo()
+    return folder, results[0]
+
+
+def test_report_escapes_hostile_names(hostile_run):
+    """Names never become markup in report.html (item 2, end to end)."""
+    folder, _ = hostile_run
+    parser = _Tags()
+    parser.feed((folder / "out" / "report.html").read_text(encoding="utf-8"))
+    assert parser.tags <= SAFE_TAGS, parser.tags - SAFE_TAGS
+    assert all(name in ("alt", "src", "charset") for _, name, _ in parser.attrs), parser.attrs
+    assert all(v.startswith("data:image/png;base64,") for t, n, v in parser.attrs if n == "src")
+    text = "".join(parser.text)
+    for name in [*HOSTILE["inputs"], *HOSTILE["outputs"], HOSTILE["plants"][0]]:
+        assert name in text  # shown as text
+    assert "coil<i onclick=alert(5)>" in text
+
+
+def test_outputs_follow_the_umask_and_list_themselves(hostile_run):
+    """uncertain.json and lft.mat were 0600 (item 21); the manifest lists every file."""
+    folder, _ = hostile_run
+    out = folder / "out"
+    modes = {p.relative_to(out).as_posix(): p.stat().st_mode & 0o777 for p in out.rglob("*")}
+    modes["."] = out.stat().st_mode & 0o777
+    assert {m for p, m in modes.items() if (out / p).is_dir()} == {0o750}
+    assert {m for p, m in modes.items() if (out / p).is_file()} == {0o640}
+    manifest = json.loads((out / "ctrl_uncertain_manifest.json").read_text(encoding="utf-8"))
+    assert set(manifest["files"]) == set(modes) - {"."}
+    assert sorted(p.name for p in folder.iterdir()) == USER_FILES
+
+
+@pytest.mark.parametrize(("signum", "code"), [("SIGTERM", 143), ("SIGINT", 130)])
+def test_signal_while_writing_keeps_the_old_outputs(
+    hostile_run, monkeypatch, capsys, signum, code
+):
+    """SIGTERM is handled like SIGINT: cleaned up, the previous outputs stay (items 3-4)."""
+    import signal
+
+    from ctrl_uncertain import atomic
+    from ctrl_uncertain.app import cli, pipeline
+
+    folder, result = hostile_run
+    before = (folder / "out" / "report.html").read_bytes()
+    monkeypatch.setattr(pipeline, "run_pipeline", lambda *a, **k: result)
+
+    def interrupt(step):
+        if step == "written":  # every file of the new run is in the staging folder
+            os.kill(os.getpid(), getattr(signal, signum))
+
+    monkeypatch.setattr(atomic, "fault_hook", interrupt)
+    assert cli.main(["run", str(folder / "run.toml"), "--quiet"]) == code
+    err = capsys.readouterr().err
+    assert err.strip() in ("ctrl-uncertain: terminated", "ctrl-uncertain: interrupted")
+    assert (folder / "out" / "report.html").read_bytes() == before
+    assert sorted(p.name for p in folder.iterdir()) == USER_FILES

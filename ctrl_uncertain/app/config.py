@@ -6,6 +6,8 @@ relative to the config file)::
     [data]                       # one of `files` or `synthetic` (required)
     files = ["batch.npz"]        # FRFBatch files (.npz, .mat, .csv, .uff), joined
     format = "npz"               # force a format instead of the suffix
+    frequency_unit = "Hz"        # "Hz" or "rad/s": required for files that do not store
+                                 # their unit (npz/mat written by hand or by old versions)
     synthetic = { n_plants = 15, noise = 0.005, seed = 0 }   # the bundled batch
 
     [modes]                      # one of `file` or `suggest = true` (required)
@@ -15,13 +17,13 @@ relative to the config file)::
     [identification]
     fuse = true                  # data fusion, eqs. 7-10
     polish = true                # joint least-squares polish
-    delay = false                # true: fit a pure delay; a number: known delay [s]
+    delay = false                # true: fit a pure delay; a number >= 0: known delay [s]
 
     [reduction]
     route = "fusion"             # "fusion" (§III) or "truncation" (§IV)
     order = 10                   # states after balanced truncation (route "truncation")
     h2_refine = true             # closed-form H2 refinement of B, C (eqs. 22-31)
-    weight_lowpass_hz = 0        # > 0: H2 weight 1/(s/ωc + 1) on every channel
+    weight_lowpass_hz = 0        # > 0 (finite): H2 weight 1/(s/ωc + 1) on every channel
     pointwise = true             # pointwise least-squares refinement (eqs. 11-21)
 
     [uncertainty]
@@ -42,6 +44,7 @@ closest valid one.
 from __future__ import annotations
 
 import difflib
+import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,7 +57,12 @@ else:  # pragma: no cover - Python 3.10
 __all__ = ["RunConfig", "load_config", "parse_config"]
 
 _SCHEMA: dict[str, dict[str, tuple]] = {
-    "data": {"files": (list, None), "format": (str, None), "synthetic": (dict, None)},
+    "data": {
+        "files": (list, None),
+        "format": (str, None),
+        "frequency_unit": (str, None),
+        "synthetic": (dict, None),
+    },
     "modes": {"file": (str, None), "suggest": (bool, False)},
     "identification": {
         "fuse": (bool, True),
@@ -73,7 +81,16 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
 }
 # [compute] is passed as is to ctrl_uncertain.app.executors.executor_from_config, which
 # validates it (and names the key) before any long work starts.
-_SYNTHETIC_KEYS = {"n_plants", "noise", "seed", "sampled", "n_freq"}
+#: keys of data.synthetic (arguments of ctrl_uncertain.datasets.dual_stage_hdd): type, least
+#: value; at least two plants (the uncertainty needs two) and 16 frequencies (suggest_modes)
+_SYNTHETIC = {
+    "n_plants": (int, 2),
+    "noise": ((int, float), 0),
+    "seed": (int, 0),
+    "sampled": (bool, None),
+    "n_freq": (int, 16),
+}
+_UNITS = ("Hz", "rad/s")
 
 
 @dataclass(frozen=True)
@@ -165,11 +182,17 @@ def parse_config(table: dict, base: Path | None = None, source: Path | None = No
             else:
                 values[key] = default
         out[section] = values
-    out["compute"] = dict(table.get("compute", {}))
+    compute = table.get("compute", {})
+    if not isinstance(compute, dict):
+        raise ValueError(f"config: [compute] must be a table, got {compute!r}")
+    out["compute"] = dict(compute)
     _check_data(out["data"], base)
     _check_modes(out["modes"], base)
     _check_values(out)
-    out["output"]["folder"] = str((base / out["output"]["folder"]).resolve())
+    folder = out["output"]["folder"]
+    if not folder.strip():
+        raise ValueError("config: output.folder is empty; name a folder for the outputs")
+    out["output"]["folder"] = str((base / Path(folder).expanduser()).absolute())
     return RunConfig(source, **out)
 
 
@@ -187,9 +210,16 @@ def _check_data(data: dict, base: Path) -> None:
             files.append(str(path))
         data["files"] = files
     else:
-        for key in data["synthetic"]:
-            if key not in _SYNTHETIC_KEYS:
-                raise _unknown(key, _SYNTHETIC_KEYS, "data.synthetic.")
+        for key, value in data["synthetic"].items():
+            if key not in _SYNTHETIC:
+                raise _unknown(key, _SYNTHETIC, "data.synthetic.")
+            types, least = _SYNTHETIC[key]
+            _typed(value, types, f"data.synthetic.{key}")
+            if least is not None and not (math.isfinite(value) and value >= least):
+                raise ValueError(f"config: data.synthetic.{key} must be >= {least}, got {value!r}")
+    unit = data["frequency_unit"]
+    if unit is not None and unit not in _UNITS:
+        raise ValueError(f"config: data.frequency_unit must be 'Hz' or 'rad/s', got {unit!r}")
 
 
 def _check_modes(modes: dict, base: Path) -> None:
@@ -203,6 +233,12 @@ def _check_modes(modes: dict, base: Path) -> None:
 
 
 def _check_values(out: dict) -> None:
+    delay = out["identification"]["delay"]
+    if not isinstance(delay, bool) and not (math.isfinite(delay) and delay >= 0):
+        raise ValueError(
+            f"config: identification.delay must be true, false or a known delay >= 0 in s, "
+            f"got {delay!r}"
+        )
     red = out["reduction"]
     if red["route"] not in ("fusion", "truncation"):
         raise ValueError(
@@ -210,8 +246,11 @@ def _check_values(out: dict) -> None:
         )
     if red["order"] < 1:
         raise ValueError(f"config: reduction.order must be positive, got {red['order']}")
-    if red["weight_lowpass_hz"] < 0:
-        raise ValueError("config: reduction.weight_lowpass_hz must be >= 0")
+    if not (math.isfinite(red["weight_lowpass_hz"]) and red["weight_lowpass_hz"] >= 0):
+        raise ValueError(
+            "config: reduction.weight_lowpass_hz must be a finite frequency >= 0 in Hz "
+            f"(0: no weight), got {red['weight_lowpass_hz']!r}"
+        )
     unc = out["uncertainty"]
     k = unc["n_params"]
     if isinstance(k, str) and k not in ("auto", "all"):
@@ -256,7 +295,15 @@ def load_config(path) -> RunConfig:
     if not path.is_file():
         raise ValueError(f"config: no such file {str(path)!r}")
     try:
-        table = tomllib.loads(path.read_text())
+        text = path.read_bytes().decode("utf-8-sig")  # a BOM (Windows editors) is fine
+    except OSError as exc:
+        raise ValueError(f"config: cannot read {str(path)!r} ({exc.strerror or exc})") from exc
+    except UnicodeDecodeError as exc:
+        raise ValueError(
+            f"config: {str(path)!r} is not a UTF-8 text file (byte {exc.start}: {exc.reason})"
+        ) from exc
+    try:
+        table = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"config: {path.name} is not valid TOML ({exc})") from exc
     return parse_config(table, base=path.resolve().parent, source=path.resolve())

@@ -24,6 +24,17 @@ _MODES = {
 }
 
 
+def _connect(client_class, scheduler: str):
+    """A client of an existing Dask scheduler, or a ValueError that says which address."""
+    try:
+        return client_class(scheduler)
+    except (OSError, TimeoutError) as exc:  # distributed: OSError("Timed out trying ...")
+        raise ValueError(
+            f"compute.scheduler: cannot reach the Dask scheduler at {scheduler!r} ({exc}); "
+            "start it (dask scheduler), or use scheduler = 'local' for a cluster on this machine"
+        ) from exc
+
+
 def _positive_int(table: dict, key: str, default: int) -> int:
     value = table.get(key, default)
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -132,6 +143,6 @@ def executor_from_config(table: dict | None) -> Iterator[cf.Executor | None]:
                 )
             client = stack.enter_context(Client(cluster))
         else:
-            client = stack.enter_context(Client(scheduler))
+            client = stack.enter_context(_connect(Client, scheduler))
         # pure=False: tasks are not deduplicated by hashing their (large) arguments
         yield client.get_executor(pure=False)

@@ -10,10 +10,12 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import control
 import numpy as np
 
+from .._resources import check_memory
 from ..data import datasets
 from ..data.frf import FRFBatch
 from ..modal.fit import ModalFit, fit_modal
@@ -95,7 +97,80 @@ def load_batch(data: dict) -> FRFBatch:
     if data.get("synthetic") is not None:
         batch, _ = datasets.dual_stage_hdd(**data["synthetic"])
         return batch
-    return FRFBatch.concat(FRFBatch.load(f, format=data.get("format")) for f in data["files"])
+    batches = []
+    for k, name in enumerate(data["files"]):
+        try:
+            batch = FRFBatch.load(
+                name,
+                format=data.get("format"),
+                frequency_unit=data.get("frequency_unit"),
+                require_unit=True,
+            )
+        except ValueError as exc:
+            raise ValueError(f"data.files[{k}]: {exc}") from exc
+        _check_names(batch, f"data.files[{k}] ({Path(name).name})")
+        batches.append(batch)
+    try:
+        return FRFBatch.concat(batches)
+    except ValueError as exc:
+        raise ValueError(f"data.files: {exc}") from exc
+
+
+#: characters a name cannot hold, and why: names travel into python-control signals,
+#: channel labels "output/input" and matplotlib text (where "$...$" is math)
+_NAME_RULES = {
+    "channel": {
+        ".": "python-control does not allow '.' in signal names",
+        "/": "'/' separates output and input in channel labels",
+        "$": "'$' starts math in figure labels",
+    },
+    "plant": {"$": "'$' starts math in figure labels"},
+}
+
+
+def _check_names(batch: FRFBatch, source: str) -> None:
+    """Refuse, before any work, names that would break a later stage."""
+    kinds = [("input", n, "channel") for n in batch.inputs]
+    kinds += [("output", n, "channel") for n in batch.outputs]
+    kinds += [("plant", n, "plant") for n in batch.plants]
+    for kind, name, rules in kinds:
+        for char, why in _NAME_RULES[rules].items():
+            if char in name:
+                raise ValueError(
+                    f"{source}: {kind} name {name!r} contains {char!r} ({why}); rename it"
+                )
+
+
+def _check_before_fit(config, batch: FRFBatch, modes) -> None:
+    """Everything about the run that can be known before the first fit."""
+    if batch.n_plants < 2:
+        raise ValueError(
+            f"data: {batch.n_plants} plant; the uncertain model needs at least two plants"
+        )
+    for m in modes:
+        if "$" in m.name:
+            raise ValueError(f"modes: mode name {m.name!r} contains '$' (math in figure labels)")
+    red = config.reduction
+    if red["route"] == "truncation":
+        # unfused, every channel of a mode is its own 2-state block; the rigid-body
+        # (marginal) states cannot be truncated
+        full = sum(2 * len(m.channels) for m in modes)
+        rigid = sum(2 * len(m.channels) for m in modes if m.kind == "rigid")
+        if red["order"] > full:
+            raise ValueError(
+                f"config: reduction.order = {red['order']} exceeds the {full} states of the "
+                "unfused modal model of this mode table"
+            )
+        if red["order"] < rigid:
+            raise ValueError(
+                f"config: reduction.order = {red['order']} is below the {rigid} rigid-body "
+                "states, which balanced truncation keeps"
+            )
+    samples = config.output["samples"]
+    # Figs. 9-10: the (samples, ny, nu, L) complex responses and one line of L points
+    # (x and y, float) per sample and channel
+    nbytes = samples * batch.n_outputs * batch.n_inputs * batch.n_freq * (16.0 + 16.0)
+    check_memory(nbytes, f"config: output.samples = {samples}")
 
 
 def _n_params(config, n_plants: int):
@@ -168,6 +243,7 @@ def run_pipeline(config, *, progress: bool = True) -> PipelineResult:
         load_modes(config.modes["file"]) if config.modes["file"] else suggest_modes(batch)
     )
     check_modes(modes, batch)
+    _check_before_fit(config, batch, modes)
     k = _n_params(config, batch.n_plants)
     ident, red = config.identification, config.reduction
     weight = None
