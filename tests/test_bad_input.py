@@ -161,3 +161,19 @@ def test_binary_config_names_the_file(tmp_path):
         load_config(path)
     path.write_bytes(b"\xef\xbb\xbf[data]\nsynthetic = {}\n[modes]\nsuggest = true\n")
     assert load_config(path).modes["suggest"]  # a BOM is fine
+
+
+# ---------------------------------------------------------------------------- item 21
+def test_mode_file_follows_the_umask(tmp_path):
+    """save_modes wrote through mkstemp: 0600 whatever the umask."""
+    import os
+
+    old = os.umask(0o022)
+    try:
+        cu.save_modes(MODES, tmp_path / "m.toml")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "m.toml").stat().st_mode & 0o777 == 0o644
+    assert [p.name for p in tmp_path.iterdir()] == ["m.toml"]
+    with pytest.raises(ValueError, match="does not exist"):
+        cu.save_modes(MODES, tmp_path / "no" / "m.toml")

@@ -34,7 +34,6 @@ import json
 import math
 import os
 import sys
-import tempfile
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from .._validation import check_positive_int
+from ..atomic import atomic_write
 from ..data.frf import FRFBatch
 
 if sys.version_info >= (3, 11):
@@ -437,20 +437,12 @@ def save_modes(modes: Iterable[ModeSpec], path: str | os.PathLike, unit: str = "
             f"\n[[mode]]\nname = {_toml_value(m.name)}\nband = [{band}]\n"
             f"channels = [{chans}]\nkind = {_toml_value(m.kind)}"
         )
-    path, tmp = Path(path), None
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+    path = Path(path)
+    try:  # temp file + rename, with the umask's permissions (mkstemp alone gives 0600)
+        with atomic_write(path, "w", encoding="utf-8") as (fh, _):
             fh.write("\n".join(lines) + "\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException as exc:
-        if tmp is not None:
-            Path(tmp).unlink(missing_ok=True)
-        if isinstance(exc, OSError):
-            raise ValueError(f"{path}: cannot write the mode file ({exc})") from exc
-        raise
+    except (OSError, ValueError) as exc:  # ValueError: the folder does not exist
+        raise ValueError(f"{path}: cannot write the mode file ({exc})") from exc
     return path
 
 
