@@ -5,6 +5,7 @@ import warnings
 import control
 import numpy as np
 import pytest
+import scipy.linalg
 
 import ctrl_uncertain as cu
 from ctrl_uncertain.data.measurement import Measurement, zoh_response
@@ -106,18 +107,47 @@ def test_bad_stored_measurement(tmp_path, batch):
         cu.FRFBatch.load(path)
 
 
-def test_zoh_response_matches_c2d_and_dataset():
-    b, truth = cu.datasets.dual_stage_hdd(n_plants=1, noise=0.0, n_freq=50, sampled=True)
+def _zoh_per_mode(plant, omega, ts, delay):
+    """Independent, well-conditioned reference of eq. M1: each mode on its own, in time
+    scaled by Ts.
+
+    A ZOH discretisation is invariant under time scaling: r / (s² + 2ζωn s + ωn²) with
+    period Ts is r Ts² / (σ² + 2ζa σ + a²), a = ωn Ts, with period 1. Per mode the
+    3x3 exponential of [[0, 1, 0], [-a², -2ζa, 1], [0, 0, 0]] (entries O(1..100))
+    gives Ad, Bd, and the 2x2 resolvent is written out; no raw HDD-unit matrix
+    (cond ~ 1e11) is ever formed, unlike control.c2d + tb05ad.
+    """
+    z = np.exp(1j * omega * ts)
+    g = np.asarray(plant.feedthrough, complex)[..., None] * np.ones(omega.size)
+    for m in plant.modes:
+        a = m.wn * ts
+        block = np.array([[0.0, 1.0, 0.0], [-a * a, -2.0 * m.zeta * a, 1.0], [0.0, 0.0, 0.0]])
+        phi = scipy.linalg.expm(block)
+        ad, bd = phi[:2, :2], phi[:2, 2]
+        det = (z - ad[0, 0]) * (z - ad[1, 1]) - ad[0, 1] * ad[1, 0]
+        x1 = ((z - ad[1, 1]) * bd[0] + ad[0, 1] * bd[1]) / det  # first row of (zI - Ad)^-1 Bd
+        g = g + np.asarray(m.residues)[..., None] * ts**2 * x1
+    return g * np.exp(-1j * omega * delay)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_zoh_response_matches_an_independent_reference_and_dataset(seed):
+    b, truth = cu.datasets.dual_stage_hdd(
+        n_plants=1, noise=0.0, n_freq=50, sampled=True, seed=seed
+    )
     m = Measurement(truth.sample_time, delay=truth.delay)
     sys = truth.plants[0].statespace()
     g = zoh_response(sys, b.omega, m)
     np.testing.assert_allclose(g, b.frf[0], rtol=1e-9)
-    sysd = control.c2d(sys, TS, "zoh")
-    ref = sysd(np.exp(1j * b.omega * TS)) * np.exp(-1j * b.omega * truth.delay)
-    np.testing.assert_allclose(g, ref, rtol=2e-6)  # c2d on raw HDD units loses digits
-    # continuous measurement: G(jw) e^{-jw tau}
+    # not control.c2d: through slycot's tb05ad on raw HDD units it loses up to ~5e-6
+    # near 10 kHz (cond ~ 3e11), depending on the backend python-control picks
+    ref = _zoh_per_mode(truth.plants[0], b.omega, truth.sample_time, truth.delay)
+    np.testing.assert_allclose(g, ref, rtol=1e-10)  # observed 2e-13
+    # continuous measurement: G(jw) e^{-jw tau}, against the closed-form modal sum
     gc = zoh_response(sys, b.omega, Measurement(delay=1e-6))
-    np.testing.assert_allclose(gc, sys(1j * b.omega) * np.exp(-1j * b.omega * 1e-6), rtol=1e-10)
+    gref = truth.plants[0].frequency_response(b.omega) * np.exp(-1j * b.omega * 1e-6)
+    np.testing.assert_allclose(gc, gref, rtol=1e-10)
+    sysd = control.c2d(sys, TS, "zoh")  # only as a discrete-time model to refuse
     with pytest.raises(ValueError, match="measurement"):
         zoh_response(sys, b.omega, {"sample_time": TS})
     with warnings.catch_warnings():
