@@ -351,6 +351,7 @@ def _run_table(home: Path, cases) -> list:
         capture_output=True,
         text=True,
         env=_env(),
+        cwd=home,  # not the source tree: the package comes from PYTHONPATH
         timeout=600,
     )
     assert proc.returncode == 0, proc.stderr
@@ -437,6 +438,7 @@ def test_sample_streams_and_stops_quietly_when_the_reader_goes(world):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         env=_env(),
+        cwd=world,
     )
     head = [proc.stdout.readline() for _ in range(5)]
     proc.stdout.close()  # the reader goes away, like head
@@ -501,6 +503,7 @@ def test_read_only_output_location_is_refused_before_compute(world, tmp_path):
             capture_output=True,
             text=True,
             env=_env(),
+            cwd=tmp_path,
             timeout=120,
         )
     finally:

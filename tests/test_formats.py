@@ -1,4 +1,5 @@
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -330,9 +331,11 @@ def test_files_are_utf8_whatever_the_locale(tmp_path, batch):
     named.save(tmp_path / "in.csv")
     env = {**os.environ, "LC_ALL": "C", "LANG": "C", "PYTHONUTF8": "0"}
     env["PYTHONIOENCODING"] = "utf-8"
+    env["PYTHONPATH"] = str(Path(cu.__file__).resolve().parents[1])  # this package
     proc = subprocess.run(
         [sys.executable, "-c", script, str(tmp_path)],
         env=env,
+        cwd=tmp_path,
         capture_output=True,
         text=True,
         encoding="utf-8",
