@@ -18,7 +18,7 @@ Folders (:func:`staged_folder`)
 
     1. the destination is checked again: absent, an empty folder, or a folder
        this package wrote (its manifest lists every entry; see
-       :func:`foreign_entries`) — anything else is refused and left alone;
+       :mod:`ctrl_uncertain.ownership`) — anything else is refused and left alone;
     2. on Linux, one ``renameat2(RENAME_EXCHANGE)`` swaps the new folder and the
        old one: there is no moment without a complete folder at the destination;
        the old folder, now at the staging name, is then removed. Elsewhere (or on
@@ -48,6 +48,8 @@ import tempfile
 from collections.abc import Callable, Iterator
 from os import PathLike
 from pathlib import Path
+
+from .ownership import check_destination, foreign_entries, refusal
 
 try:
     import fcntl
@@ -191,68 +193,6 @@ def write_manifest(folder: Path, name: str, tag: str, **extra) -> None:
         json.dump(doc, handle, indent=1)
 
 
-def _listed(folder: Path, name: str, tag: str) -> set[str] | None:
-    try:
-        doc = json.loads((folder / name).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
-        return None
-    if not isinstance(doc, dict) or doc.get("format") != tag:
-        return None
-    files = doc.get("files")
-    if not isinstance(files, list) or not all(isinstance(f, str) for f in files):
-        return None
-    return set(files)
-
-
-def foreign_entries(
-    folder: Path, name: str, tag: str, listed: Callable[[Path], set[str] | None] | None = None
-) -> list[str]:
-    """Entries of ``folder`` that this package did not write (empty: safe to replace).
-
-    A folder is this package's when its manifest ``name`` (format ``tag``) lists
-    every file and subfolder in it; an empty folder is also safe to replace.
-
-    Parameters
-    ----------
-    folder : pathlib.Path
-        An existing folder.
-    name : str
-        Manifest file name.
-    tag : str
-        Its format tag.
-    listed : callable, optional
-        ``listed(folder) -> set of relative paths or None`` reading another kind of
-        manifest (default: the ``"files"`` list of :func:`write_manifest`).
-
-    Returns
-    -------
-    list of str
-        Relative paths not accounted for (sorted, at most 5; every entry when the
-        folder has no valid manifest).
-    """
-    entries = []
-    for root, dirs, files in os.walk(folder):
-        rel = Path(root).relative_to(folder)
-        entries += [(rel / d).as_posix() for d in dirs] + [(rel / f).as_posix() for f in files]
-    if not entries:
-        return []
-    owned = listed(folder) if listed is not None else _listed(folder, name, tag)
-    return sorted(e for e in entries if owned is None or e not in owned)[:5]
-
-
-def _refusal(path: Path, name: str, tag: str, foreign: list[str], listed) -> ValueError:
-    what = ", ".join(map(repr, foreign))
-    if (listed(path) if listed is not None else _listed(path, name, tag)) is not None:
-        what += ", which no run of ctrl_uncertain wrote"
-    else:
-        what += f" and no valid {name}: ctrl_uncertain did not write it"
-    return ValueError(
-        f"folder {str(path)!r}: refusing to replace it: it holds {what}. Outputs go only "
-        "into a new or empty folder or one an earlier run wrote; choose another folder or "
-        "move those files away"
-    )
-
-
 def check_folder_destination(
     dest: str | PathLike,
     name: str,
@@ -262,11 +202,8 @@ def check_folder_destination(
 ) -> Path:
     """Check, before any work, that a folder of outputs may be written at ``dest``.
 
-    Refused (the message names the path): an empty path, a file-system root, the
-    working folder or one that contains it, an existing file, and an existing
-    folder that is not empty and not written by this package (see
-    :func:`foreign_entries`). The nearest existing parent must be a writable
-    folder (checked by creating and removing a probe folder in it).
+    First repairs what a killed writer of ``dest`` left (:func:`recover`), then
+    applies :func:`ctrl_uncertain.ownership.check_destination`.
 
     Parameters
     ----------
@@ -277,7 +214,8 @@ def check_folder_destination(
     tag : str
         Format tag of that manifest.
     listed : callable, optional
-        Reader of another kind of manifest (see :func:`foreign_entries`).
+        Reader of another kind of manifest (see
+        :func:`~ctrl_uncertain.ownership.foreign_entries`).
 
     Returns
     -------
@@ -287,53 +225,14 @@ def check_folder_destination(
     Raises
     ------
     ValueError
-        If the destination may not be written.
+        If the destination may not be written (the message names the path).
     """
     raw = os.fspath(dest)
-    if not isinstance(raw, str) or not raw.strip():
-        raise ValueError(f"folder: expected a folder name, got {raw!r}")
-    path = Path(raw).expanduser().absolute()
-    resolved = path.resolve()
-    if resolved == Path(resolved.anchor):
-        raise ValueError(f"folder {raw!r}: refusing to write outputs over the root {resolved}")
-    cwd = Path.cwd().resolve()
-    if resolved == cwd or resolved in cwd.parents:
-        raise ValueError(
-            f"folder {raw!r}: refusing to replace {str(resolved)!r}: it is the working "
-            "folder or contains it; name a new folder for the outputs"
-        )
-    if path.is_symlink() and not path.exists():
-        raise ValueError(f"folder {str(path)!r}: is a broken symbolic link")
-    recover(resolved)
-    if resolved.exists():
-        if not resolved.is_dir():
-            raise ValueError(
-                f"folder {str(resolved)!r}: exists and is not a folder; refusing to replace it"
-            )
-        foreign = foreign_entries(resolved, name, tag, listed)
-        if foreign:
-            raise _refusal(resolved, name, tag, foreign, listed)
-    _probe_writable(resolved)
-    return resolved
-
-
-def _nearest_existing(path: Path) -> Path:
-    for candidate in (path, *path.parents):
-        if candidate.exists():
-            return candidate
-    return Path(path.anchor)  # pragma: no cover - the root always exists
-
-
-def _probe_writable(dest: Path) -> None:
-    base = _nearest_existing(dest.parent)
-    if not base.is_dir():
-        raise ValueError(f"folder {str(dest)!r}: {str(base)!r} is not a folder")
-    try:
-        os.rmdir(tempfile.mkdtemp(prefix=".ctrl_uncertain-probe-", dir=base))
-    except OSError as exc:
-        raise ValueError(
-            f"folder {str(dest)!r}: cannot write in {str(base)!r} ({exc.strerror or exc})"
-        ) from exc
+    if isinstance(raw, str) and raw.strip():
+        resolved = Path(raw).expanduser().absolute().resolve()
+        if resolved != resolved.parent:
+            recover(resolved)
+    return check_destination(dest, name, tag, listed=listed)
 
 
 # ---------------------------------------------------------------------------- folders
@@ -365,8 +264,6 @@ def _open_dir(path: Path) -> int:
 
 
 def _try_lock(fd: int) -> bool:
-    if fcntl is None:  # pragma: no cover - Windows
-        return True
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
@@ -377,10 +274,12 @@ def _try_lock(fd: int) -> bool:
 @contextlib.contextmanager
 def _locked(folder: Path) -> Iterator[None]:
     """Exclusive advisory lock on ``folder`` (released when the process dies)."""
+    if fcntl is None:  # pragma: no cover - Windows: writers are not serialised
+        yield
+        return
     fd = _open_dir(folder)
     try:
-        if fcntl is not None:
-            fcntl.flock(fd, fcntl.LOCK_EX)
+        fcntl.flock(fd, fcntl.LOCK_EX)
         yield
     finally:
         os.close(fd)
@@ -450,6 +349,8 @@ def clean_stale(dest: Path) -> None:
             _step("restored-old")
         else:
             shutil.rmtree(old, ignore_errors=True)
+    if fcntl is None:  # pragma: no cover - Windows: a live writer cannot be told apart
+        return
     for tmp in parent.glob(f".{_glob_escape(dest.name)}{_TMP}*"):
         try:
             fd = _open_dir(tmp)
@@ -524,7 +425,7 @@ def replace_folder(
             raise ValueError(f"folder {str(dest)!r}: exists and is not a folder; not replaced")
         foreign = foreign_entries(dest, name, tag, listed)
         if foreign:
-            raise _refusal(dest, name, tag, foreign, listed)
+            raise refusal(dest, name, tag, foreign, listed)
         checked = os.lstat(dest)
         _step("checked")
         if exchange(tmp, dest):
@@ -597,8 +498,9 @@ def staged_folder(
     with _locked(dest.parent):
         tmp = dest.with_name(f".{dest.name}{_TMP}{os.getpid()}-{secrets.token_hex(4)}")
         tmp.mkdir()
-        fd = _open_dir(tmp)
-        _try_lock(fd)  # held while this writer lives: tells clean_stale it is not stale
+        fd = _open_dir(tmp) if fcntl is not None else None
+        if fd is not None:
+            _try_lock(fd)  # held while this writer lives: tells clean_stale it is not stale
         staged = os.lstat(tmp)
     try:
         _step("staged")
@@ -608,6 +510,7 @@ def staged_folder(
         replace_folder(tmp, dest, name, tag, listed=listed)
         _step("replaced")
     finally:
-        os.close(fd)
+        if fd is not None:
+            os.close(fd)
         if _same(staged, tmp):  # only our own staging folder, never what a swap displaced
             shutil.rmtree(tmp, ignore_errors=True)

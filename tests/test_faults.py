@@ -27,14 +27,15 @@ ATOMIC_FILE = Path(atomic.__file__)
 MANIFEST, TAG = "manifest.json", "test.output/1"
 
 # a writer of a small output folder through atomic.staged_folder; atomic.py is loaded
-# on its own (no package import), so each subprocess starts in a few tens of ms
+# without the package's __init__ (no numpy, control, ...): a subprocess starts in ~30 ms
 WRITER = textwrap.dedent(
     f"""
-    import importlib.util, os, signal, sys
+    import os, signal, sys, types
     from pathlib import Path
-    spec = importlib.util.spec_from_file_location("atomic", {str(ATOMIC_FILE)!r})
-    atomic = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(atomic)
+    package = types.ModuleType("ctrl_uncertain")  # not its __init__: no heavy imports
+    package.__path__ = [{str(ATOMIC_FILE.parent)!r}]
+    sys.modules["ctrl_uncertain"] = package
+    from ctrl_uncertain import atomic
     dest, label, mode = sys.argv[1], sys.argv[2], sys.argv[3]
     if mode == "fallback":
         atomic.exchange = lambda a, b: False
@@ -305,10 +306,11 @@ def test_read_only_parent_is_refused_before_any_work(tmp_path):
     ro.chmod(0o555)
     probe = textwrap.dedent(
         f"""
-        import importlib.util
-        spec = importlib.util.spec_from_file_location("a", {str(ATOMIC_FILE)!r})
-        a = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(a)
+        import sys, types
+        package = types.ModuleType("ctrl_uncertain")
+        package.__path__ = [{str(ATOMIC_FILE.parent)!r}]
+        sys.modules["ctrl_uncertain"] = package
+        from ctrl_uncertain import atomic as a
         try:
             a.check_folder_destination({str(ro / "out")!r}, "m", "t")
         except ValueError as exc:

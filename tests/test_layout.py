@@ -26,6 +26,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "ctrl_uncertain"
 RANKS = {
     "_validation": 0,
     "_resources": 0,
+    "ownership": 0,
     "linalg": 0,
     "atomic": 0,
     "modal_sum": 0,
