@@ -60,18 +60,22 @@ from ..atomic import atomic_write, staged_folder
 from .frf import FRFBatch
 from .measurement import Measurement
 from .store_chunks import (
+    MANIFEST_NAME,
     STORE_TAG,
     check_chunk_size,
     concatenate,
     measurement_from_text,
     npz_header,
+    number_list,
+    plain_name,
+    read_manifest,
+    store_files,
+    string_tuple,
     write_chunks,
 )
 
 __all__ = ["FRFStore", "StoreSlice", "MANIFEST_NAME"]
 
-#: File name of the manifest of a chunked store.
-MANIFEST_NAME = "frfstore.json"
 _READABLE = (".npz", ".mat", ".csv", ".uff", ".unv")
 
 
@@ -132,44 +136,6 @@ class StoreSlice:
         return batch
 
 
-def _manifest(path: Path) -> dict:
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
-        raise ValueError(f"{path}: corrupt manifest ({exc})") from exc
-    if not isinstance(doc, dict) or doc.get("format") != STORE_TAG:
-        raise ValueError(f"{path}: not an FRFStore manifest (format tag missing)")
-    return doc
-
-
-def _plain_name(name: str) -> bool:
-    return name not in ("", ".", "..") and Path(name).name == name and "\\" not in name
-
-
-def _string_tuple(value, key: str) -> tuple[str, ...]:
-    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise ValueError(f"{key} is not a list of strings")
-    return tuple(value)
-
-
-def _number_list(value, key: str) -> list:
-    if not isinstance(value, list) or not all(
-        isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
-    ):
-        raise ValueError(f"{key} is not a list of numbers")
-    return value
-
-
-def _store_files(folder: Path) -> set[str] | None:
-    """The files a chunked store consists of, from its manifest (None: not a store)."""
-    try:
-        doc = _manifest(folder / MANIFEST_NAME)
-        files = {MANIFEST_NAME} | {c["file"] for c in doc["chunks"]}
-    except (ValueError, KeyError, TypeError):
-        return None
-    return {f for f in files if isinstance(f, str) and _plain_name(f)}
-
-
 def _read(path: Path) -> FRFBatch:
     """Read one file (the single place where the store touches FRF data)."""
     return FRFBatch.load(path)
@@ -227,12 +193,12 @@ class FRFStore:
 
     # ------------------------------------------------------------------ opening
     def _open_manifest(self, manifest: Path) -> None:
-        doc = _manifest(manifest)
+        doc = read_manifest(manifest)
         try:
-            self._omega = np.asarray(_number_list(doc["omega"], "omega"), dtype=float)
-            self._inputs = _string_tuple(doc["inputs"], "inputs")
-            self._outputs = _string_tuple(doc["outputs"], "outputs")
-            self._plants = _string_tuple(doc["plants"], "plants")
+            self._omega = np.asarray(number_list(doc["omega"], "omega"), dtype=float)
+            self._inputs = string_tuple(doc["inputs"], "inputs")
+            self._outputs = string_tuple(doc["outputs"], "outputs")
+            self._plants = string_tuple(doc["plants"], "plants")
             self._measurement = measurement_from_text(doc.get("measurement"))
             if not isinstance(doc["chunks"], list):
                 raise ValueError("chunks is not a list")
@@ -250,7 +216,7 @@ class FRFStore:
         if not isinstance(chunk, dict):
             raise ValueError(f"chunk entry {chunk!r} is not a table")
         name = chunk["file"]
-        if not isinstance(name, str) or not _plain_name(name):
+        if not isinstance(name, str) or not plain_name(name):
             raise ValueError(f"chunk file {name!r} is not a file name inside the store folder")
         path = self._path / name
         if not path.resolve().is_relative_to(self._path.resolve()):
@@ -608,7 +574,7 @@ class FRFStore:
         if isinstance(batches, FRFBatch):
             batches = [batches]
         # a folder is replaced only if it is empty or a store (its manifest lists it all)
-        with staged_folder(dest, MANIFEST_NAME, STORE_TAG, listed=_store_files) as tmp:
+        with staged_folder(dest, MANIFEST_NAME, STORE_TAG, listed=store_files) as tmp:
             meta = write_chunks(batches, tmp, size)
             with atomic_write(tmp / MANIFEST_NAME, "w") as (handle, _):
                 json.dump(meta, handle)

@@ -9,6 +9,7 @@ empty or a store (its manifest lists every file in it).
 
 from __future__ import annotations
 
+import json
 import zipfile
 import zlib
 from collections.abc import Iterable
@@ -23,6 +24,8 @@ from .frf import FRFBatch
 from .measurement import Measurement
 
 STORE_TAG = "ctrl_uncertain.FRFStore/1"
+#: File name of the manifest of a chunked store.
+MANIFEST_NAME = "frfstore.json"
 
 
 _NAME_KEYS = ("inputs", "outputs", "plants")
@@ -60,6 +63,48 @@ def npz_header(path: Path) -> tuple:
         raise ValueError(f"{path.name}: corrupt or unreadable npz file ({exc})") from exc
     except ValueError as exc:
         raise ValueError(f"{path.name}: {exc}") from exc
+
+
+def read_manifest(path: Path) -> dict:
+    """The JSON manifest of a store (ValueError naming the file if corrupt or foreign)."""
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise ValueError(f"{path}: corrupt manifest ({exc})") from exc
+    if not isinstance(doc, dict) or doc.get("format") != STORE_TAG:
+        raise ValueError(f"{path}: not an FRFStore manifest (format tag missing)")
+    return doc
+
+
+def plain_name(name: str) -> bool:
+    """``name`` is a bare file name: no folder part, not ``.`` or ``..``."""
+    return name not in ("", ".", "..") and Path(name).name == name and "\\" not in name
+
+
+def string_tuple(value, key: str) -> tuple[str, ...]:
+    """A manifest entry that must be a list of strings."""
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise ValueError(f"{key} is not a list of strings")
+    return tuple(value)
+
+
+def number_list(value, key: str) -> list:
+    """A manifest entry that must be a list of numbers."""
+    if not isinstance(value, list) or not all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
+    ):
+        raise ValueError(f"{key} is not a list of numbers")
+    return value
+
+
+def store_files(folder: Path) -> set[str] | None:
+    """The files a chunked store consists of, from its manifest (None: not a store)."""
+    try:
+        doc = read_manifest(folder / MANIFEST_NAME)
+        files = {MANIFEST_NAME} | {c["file"] for c in doc["chunks"]}
+    except (ValueError, KeyError, TypeError):
+        return None
+    return {f for f in files if isinstance(f, str) and plain_name(f)}
 
 
 def check_chunk_size(chunk_size) -> int:
