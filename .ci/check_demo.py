@@ -33,7 +33,7 @@ class _Checker(html.parser.HTMLParser):
 
 
 checker = _Checker()
-checker.feed((out / "report.html").read_text())
+checker.feed((out / "report.html").read_text(encoding="utf-8"))
 checker.close()
 if checker.stack:
     sys.exit(f"report.html: unclosed tags {checker.stack}")
