@@ -63,10 +63,10 @@ def main() -> None:
     cores = len(os.sched_getaffinity(0))
     timings = {}
     for path in ("numpy", "compiled"):
+        os.environ["CTRL_UNCERTAIN_NUMBA"] = "1" if path == "compiled" else "0"
         if path == "compiled" and not modal_kernel.available():
             print("compiled kernel: numba not installed (pip install numba), not measured")
             continue
-        os.environ["CTRL_UNCERTAIN_NUMBA"] = "1" if path == "compiled" else "0"
         t0 = time.perf_counter()
         frf = uss.frequency_response(omega, n=args.samples, seed=0)  # first call (compiles)
         first = time.perf_counter() - t0
