@@ -23,6 +23,21 @@ three PZT modes of the modal HDD model), driven by ``u_pzt`` only; it carries th
 same δ, so ``P(δ)`` stays affine: every uncertain block of ``G`` is multiplied
 only by certain filter or weight matrices.
 
+Disturbances as the user knows them (issue 15)
+---------------------------------------------
+``disturbances=`` replaces the three default filters by any list of
+:class:`~ctrl_uncertain.robust.Disturbance` (a shaping filter from a python-control LTI
+model or fitted to a measured PSD) and
+:class:`~ctrl_uncertain.robust.PeriodicDisturbance` (RRO, as narrowband filters of the
+same power): each enters where its ``entry`` says — at the position output ``d``
+(runout, fan/windage; position unit), at the VCM input ``f`` (rotational vibration,
+windage torque; V, or an acceleration through the rigid body,
+:meth:`~ctrl_uncertain.robust.Disturbance.from_acceleration`), or as sensor noise on
+``y`` — with one exogenous input ``w_<name>`` per white-noise input of its filter.  The
+default, :func:`default_disturbances`, is ``W_r``, ``W_f`` and ``σ_n`` of
+:class:`TrackFollowingWeights`, and gives the default problem bit for bit.
+``stroke_limit=ℓ`` (3σ, position unit) sets the stroke weight to ``3/ℓ``.
+
 Why ``control.h2syn`` accepts the nominal plant, without shifting the rigid-body
 double pole at s = 0 (assumptions of Zhou et al. §14.5 / SLICOT ``SB10HD``):
 
@@ -68,10 +83,12 @@ proper filters are strictly proper).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import control
 import numpy as np
+import scipy.linalg as sla
 
 from ..uncertainty.affine import (
     AffineMatrix,
@@ -82,8 +99,9 @@ from ..uncertainty.affine import (
     lift,
 )
 from ..uncertainty.uss import UncertainStateSpace
+from .disturbances import Disturbance, PeriodicDisturbance
 
-__all__ = ["TrackFollowingWeights", "track_following_problem"]
+__all__ = ["TrackFollowingWeights", "default_disturbances", "track_following_problem"]
 
 
 @dataclass(frozen=True)
@@ -166,8 +184,49 @@ def _channel(labels, name: str, default: int) -> int:
     return labels.index(name) if name in labels else default
 
 
+def default_disturbances(weights: TrackFollowingWeights | None = None) -> list[Disturbance]:
+    """The disturbances of :class:`TrackFollowingWeights` as :class:`Disturbance` objects.
+
+    Parameters
+    ----------
+    weights : TrackFollowingWeights, optional
+        Default ``TrackFollowingWeights()``.
+
+    Returns
+    -------
+    list of Disturbance
+        ``runout`` (position, ``W_r``), ``windage`` (VCM input, ``W_f``) and ``noise``
+        (white, intensity ``σ_n²``: one-sided PSD ``2σ_n²`` per Hz), in the data's units:
+        the problem these give is the default one, bit for bit.
+
+    Raises
+    ------
+    ValueError
+        If ``weights`` is not a :class:`TrackFollowingWeights`.
+
+    Examples
+    --------
+    >>> [d.name for d in default_disturbances()]
+    ['runout', 'windage', 'noise']
+    """
+    w = _check_weights(weights)
+    wr, wf = 2 * np.pi * w.runout_corner_hz, 2 * np.pi * w.windage_corner_hz
+    Wr = control.ss(control.tf([w.runout_gain * wr**2], [1.0, np.sqrt(2.0) * wr, wr**2]))
+    Wf = control.ss(control.tf([w.windage_gain * wf], [1.0, wf]))
+    Wn = control.ss(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[w.noise]])
+    return [
+        Disturbance("runout", "position", Wr),
+        Disturbance("windage", "vcm", Wf),
+        Disturbance("noise", "noise", Wn),
+    ]
+
+
 def track_following_problem(
-    plant: UncertainStateSpace, weights: TrackFollowingWeights | None = None
+    plant: UncertainStateSpace,
+    weights: TrackFollowingWeights | None = None,
+    *,
+    disturbances=None,
+    stroke_limit: float | None = None,
 ) -> tuple[UncertainStateSpace, int, int]:
     """Build the generalised plant ``P(δ)`` of dual-stage track following.
 
@@ -183,13 +242,28 @@ def track_following_problem(
         sample time ``dt > 0`` (discrete equivalents of the weights, module
         docstring).
     weights : TrackFollowingWeights, optional
-        Weights and filters; default ``TrackFollowingWeights()``.
+        Weights and filters; default ``TrackFollowingWeights()``.  With
+        ``disturbances`` only its error, effort and stroke weights are used.
+    disturbances : sequence of Disturbance or PeriodicDisturbance, optional
+        The disturbances as the user knows them (:mod:`ctrl_uncertain.robust.disturbances`;
+        units: position unit at the output and for the sensor noise, V at the VCM
+        input), replacing the runout/windage/noise filters of ``weights``; one
+        exogenous input ``w_<name>`` per white-noise input of each filter, in order.
+        A periodic disturbance (RRO) enters as its narrowband stand-in
+        (:meth:`PeriodicDisturbance.narrowband`).  At least one sensor noise with a
+        white part is needed (``D₂₁`` full row rank).  Default
+        :func:`default_disturbances` of ``weights``.
+    stroke_limit : float, optional
+        Allowed PZT stroke (3σ, position unit): the stroke output is
+        ``z_stroke = (3 / stroke_limit) s``, so its share of the cost is
+        ``(3σ_stroke / stroke_limit)²``; replaces ``weights.stroke``.
 
     Returns
     -------
     P : UncertainStateSpace
-        Inputs ``[w_r, w_f, w_n, u_vcm, u_pzt]``, outputs ``[z_pes, z_vcm,
-        z_pzt, (z_stroke,) pes]``; affine in the plant's δ; the plant's time base.
+        Inputs ``[w_runout, w_windage, w_noise, u_vcm, u_pzt]`` (with
+        ``disturbances``: their ``w_<name>``), outputs ``[z_pes, z_vcm, z_pzt,
+        (z_stroke,) pes]``; affine in the plant's δ; the plant's time base.
     nmeas : int
         Number of measurements (1, the PES, last output).
     ncon : int
@@ -199,7 +273,9 @@ def track_following_problem(
     ------
     ValueError
         If ``plant`` is not a 1-output, 2-input system (continuous, or discrete with
-        a numeric sample time) or ``weights`` is not a :class:`TrackFollowingWeights`.
+        a numeric sample time), ``weights`` is not a :class:`TrackFollowingWeights`,
+        ``disturbances`` holds something else, repeats a name or has no white sensor
+        noise, or ``stroke_limit`` is not positive.
 
     Examples
     --------
@@ -210,22 +286,90 @@ def track_following_problem(
     >>> P.shape, nmeas, ncon
     ((19, 5, 5), 1, 2)
     """
-    P, _ = _track_following(plant, weights)
+    P, _ = _track_following(plant, weights, None, disturbances, stroke_limit)
     return P, 1, 2
 
 
-def _track_following(plant, weights, stroke_states=None) -> tuple[UncertainStateSpace, list]:
+def _check_weights(weights) -> TrackFollowingWeights:
+    if weights is None:
+        return TrackFollowingWeights()
+    if not isinstance(weights, TrackFollowingWeights):
+        raise ValueError(
+            f"weights: expected a TrackFollowingWeights, got {type(weights).__name__}"
+        )
+    return weights
+
+
+def _check_disturbances(disturbances, weights) -> list[Disturbance]:
+    if disturbances is None:
+        return default_disturbances(weights)
+    if isinstance(disturbances, (Disturbance, PeriodicDisturbance)):
+        disturbances = [disturbances]
+    out = []
+    for i, d in enumerate(disturbances):
+        if isinstance(d, PeriodicDisturbance):
+            d = d.narrowband()
+        if not isinstance(d, Disturbance):
+            raise ValueError(
+                f"disturbances[{i}]: expected a Disturbance or PeriodicDisturbance, "
+                f"got {type(d).__name__}"
+            )
+        out.append(d)
+    names = [d.name for d in out]
+    if len(set(names)) != len(names):
+        raise ValueError(f"disturbances: names must be unique, got {names}")
+    noise = [d for d in out if d.entry == "noise"]
+    if not any(np.any(np.asarray(d.filter.D) != 0) for d in noise):
+        raise ValueError(
+            "disturbances: need a sensor noise with a white part (entry 'noise', D != 0) "
+            "so that D21 has full row rank"
+        )
+    if not any(d.entry == "vcm" for d in out):
+        warnings.warn(
+            "disturbances: none enters at the VCM input, so no disturbance excites the "
+            "rigid-body double integrator; the H2 assumptions fail at omega = 0",
+            stacklevel=3,
+        )
+    return out
+
+
+def _filters(dists: list[Disturbance], dt) -> list[tuple]:
+    """``(entry, A, B, C, D, labels)`` per disturbance, discrete equivalents if ``dt``."""
+    out = []
+    for d in dists:
+        h = d.filter
+        if dt is not None:
+            root = np.sqrt(float(dt))
+            if h.nstates:
+                h = d.discrete_filter(float(dt))
+            else:  # a static (white) filter: its per-sample equivalent D / sqrt(T)
+                h = control.ss(h.A, h.B, h.C, np.asarray(h.D) / root, float(dt))
+        q = h.ninputs
+        labels = [f"w_{d.name}"] if q == 1 else [f"w_{d.name}[{j}]" for j in range(q)]
+        mats = (np.asarray(m, float) for m in (h.A, h.B, h.C, h.D))
+        out.append((d.entry, *mats, labels))
+    return out
+
+
+def _track_following(
+    plant, weights, stroke_states=None, disturbances=None, stroke_limit=None
+) -> tuple[UncertainStateSpace, list]:
     """:func:`track_following_problem` and the plant states copied for the stroke.
 
     ``stroke_states`` forces that copy (a superset of the states reachable from the PZT
     input keeps it exact), so that plants with other sparsity give the same state order.
     """
-    if weights is None:
-        weights = TrackFollowingWeights()
-    if not isinstance(weights, TrackFollowingWeights):
-        raise ValueError(
-            f"weights: expected a TrackFollowingWeights, got {type(weights).__name__}"
-        )
+    weights = _check_weights(weights)
+    dists = _check_disturbances(disturbances, weights)
+    stroke = weights.stroke
+    if stroke_limit is not None:
+        if not (
+            isinstance(stroke_limit, (int, float, np.number))
+            and np.isfinite(stroke_limit)
+            and stroke_limit > 0
+        ):
+            raise ValueError(f"stroke_limit: must be a positive number, got {stroke_limit!r}")
+        stroke = 3.0 / float(stroke_limit)
     if not isinstance(plant, (UncertainStateSpace, control.StateSpace)):
         raise ValueError(
             f"plant: expected an UncertainStateSpace or control.StateSpace, "
@@ -252,17 +396,7 @@ def _track_following(plant, weights, stroke_states=None) -> tuple[UncertainState
     if iv == ip:
         raise ValueError("plant: the vcm and pzt inputs resolve to the same channel")
     n = g.dims[0]
-    w = weights
-    wr, wf = 2 * np.pi * w.runout_corner_hz, 2 * np.pi * w.windage_corner_hz
-    Wr = control.ss(control.tf([w.runout_gain * wr**2], [1.0, np.sqrt(2.0) * wr, wr**2]))
-    Wf = control.ss(control.tf([w.windage_gain * wf], [1.0, wf]))
-    noise = w.noise
-    if discrete:  # discrete equivalents (module docstring): ZOH filters, inputs / sqrt(T)
-        root = np.sqrt(float(dt))
-        Wr = control.c2d(Wr, float(dt), method="zoh") * (1.0 / root)
-        Wf = control.c2d(Wf, float(dt), method="zoh") * (1.0 / root)
-        noise = w.noise / root
-    nr, nf = Wr.nstates, Wf.nstates
+    filters = _filters(dists, float(dt) if discrete else None)
 
     def const(m) -> AffineMatrix:
         return AffineMatrix.const(np.asarray(m, dtype=float), k)
@@ -273,58 +407,86 @@ def _track_following(plant, weights, stroke_states=None) -> tuple[UncertainState
     Dv, Dp = Dg[[0], [iv]], Dg[[0], [ip]]
     Bu = affine_block([[Bv, Bp]])  # columns reordered to (vcm, pzt)
     Du = affine_block([[Dv, Dp]])
-    if w.stroke > 0 and stroke_states is not None:
+    if stroke > 0 and stroke_states is not None:
         sel = [int(i) for i in stroke_states]
-    elif w.stroke > 0:
+    elif stroke > 0:
         pattern = np.any(np.abs(Ag.c) > 0, axis=0)
         sel = _reachable(pattern, np.any(np.abs(Bp.c[:, :, 0]) > 0, axis=0)).tolist()
     else:
         sel = []
     ns = len(sel)
     As, Bs, Cs = Ag[sel, sel], Bp[sel, [0]], Cg[[0], sel]
-    # states: [x_G (n), x_r (nr), x_f (nf), x_s (ns)]
+    nf = sum(f[1].shape[0] for f in filters)
+    nw = sum(f[2].shape[1] for f in filters)
+    # states: [x_G (n), x_filter_1, ..., x_filter_m (nf in all), x_s (ns)]
+    top = [Ag]  # G rows: a VCM-input disturbance f = C_f x_f drives B_vcm
+    e_row = [Cg]  # e = C_G x_G + D_vcm f + d
+    y_extra = [affine_zeros(1, n, k)]  # sensor-noise states reach y only
+    f_rows, b1_rows, d_e, d_y, col = [], [], [], [], 0
+    for entry, Af, Bf, Cf, Df, _ in filters:
+        m, q = Af.shape[0], Bf.shape[1]
+        top.append(Bv.mul(const(Cf), "W_f") if entry == "vcm" else affine_zeros(n, m, k))
+        if entry == "position":
+            e_row.append(const(Cf))
+        elif entry == "vcm":
+            e_row.append(Dv.mul(const(Cf), "W_f"))
+        else:
+            e_row.append(affine_zeros(1, m, k))
+        y_extra.append(const(Cf) if entry == "noise" else affine_zeros(1, m, k))
+        B1f = np.zeros((m, nw))
+        B1f[:, col : col + q] = Bf
+        b1_rows.append([const(B1f)])
+        De = np.zeros((1, nw))
+        Dy = np.zeros((1, nw))
+        (Dy if entry == "noise" else De)[:, col : col + q] = Df
+        d_e.append(De)
+        d_y.append(Dy)
+        col += q
+        f_rows.append(m)
+    top.append(affine_zeros(n, ns, k))
+    e_row.append(affine_zeros(1, ns, k))
+    y_extra.append(affine_zeros(1, ns, k))
+    Af_all = sla.block_diag(*[f[1] for f in filters]) if nf else np.zeros((0, 0))
     A = affine_block(
         [
-            [Ag, affine_zeros(n, nr, k), Bv.mul(const(Wf.C), "W_f"), affine_zeros(n, ns, k)],
-            [affine_zeros(nr, n, k), const(Wr.A), affine_zeros(nr, nf + ns, k)],
-            [affine_zeros(nf, n + nr, k), const(Wf.A), affine_zeros(nf, ns, k)],
-            [affine_zeros(ns, n + nr + nf, k), As],
+            top,
+            [affine_zeros(nf, n, k), const(Af_all), affine_zeros(nf, ns, k)],
+            [affine_zeros(ns, n + nf, k), As],
         ]
     )
-    B1 = affine_block(
-        [
-            [affine_zeros(n, 3, k)],
-            [const(np.hstack([Wr.B, np.zeros((nr, 2))]))],
-            [const(np.hstack([np.zeros((nf, 1)), Wf.B, np.zeros((nf, 1))]))],
-            [affine_zeros(ns, 3, k)],
-        ]
-    )
+    B1 = affine_block([[affine_zeros(n, nw, k)], *b1_rows, [affine_zeros(ns, nw, k)]])
     B2 = affine_block(
-        [[Bu], [affine_zeros(nr + nf, 2, k)], [affine_block([[affine_zeros(ns, 1, k), Bs]])]]
+        [[Bu], [affine_zeros(nf, 2, k)], [affine_block([[affine_zeros(ns, 1, k), Bs]])]]
     )
-    Ce = affine_block([[Cg, const(Wr.C), Dv.mul(const(Wf.C), "W_f"), affine_zeros(1, ns, k)]])
-    rows_C = [Ce.scale(w.error_weight), affine_zeros(2, n + nr + nf + ns, k)]
+    Ce = affine_block([e_row])
+    Cy = Ce + affine_block([y_extra])
+    De_w = np.sum(d_e, axis=0) if d_e else np.zeros((1, nw))
+    Dy_w = De_w + (np.sum(d_y, axis=0) if d_y else 0.0)
+    w = weights
+    rows_C = [Ce.scale(w.error_weight), affine_zeros(2, n + nf + ns, k)]
+    rows_D11 = [De_w * w.error_weight, np.zeros((2, nw))]
     rows_D12 = [Du.scale(w.error_weight), const([[w.vcm_effort, 0.0], [0.0, w.pzt_effort]])]
     outputs = ["z_pes", "z_vcm", "z_pzt"]
     if ns:
-        rows_C.append(affine_block([[affine_zeros(1, n + nr + nf, k), Cs.scale(w.stroke)]]))
-        rows_D12.append(affine_block([[affine_zeros(1, 1, k), Dp.scale(w.stroke)]]))
+        rows_C.append(affine_block([[affine_zeros(1, n + nf, k), Cs.scale(stroke)]]))
+        rows_D11.append(np.zeros((1, nw)))
+        rows_D12.append(affine_block([[affine_zeros(1, 1, k), Dp.scale(stroke)]]))
         outputs.append("z_stroke")
-    nz = len(outputs)
-    C = affine_block([[r] for r in [*rows_C, Ce]])
+    C = affine_block([[r] for r in [*rows_C, Cy]])
     D = affine_block(
         [
-            [affine_zeros(nz, 3, k), affine_block([[r] for r in rows_D12])],
-            [const([[0.0, 0.0, noise]]), Du],
+            [const(np.vstack(rows_D11)), affine_block([[r] for r in rows_D12])],
+            [const(Dy_w), Du],
         ]
     )
     B = affine_block([[B1, B2]])
+    w_labels = [lab for f in filters for lab in f[5]]
     sysP = AffineSystem(
         A,
         B,
         C,
         D,
-        ["w_runout", "w_windage", "w_noise", "u_vcm", "u_pzt"],
+        [*w_labels, "u_vcm", "u_pzt"],
         [*outputs, "pes"],
         float(dt) if discrete else 0,
     )
