@@ -128,6 +128,8 @@ def test_discrete_count_with_loop_gain_above_one_at_the_band_top(sampled_truth, 
     assert any(z % 2 for z in true) == (kp > 0.4)
     top = [any("top of the band" in n for n in c.notes) for c in chk.nyquist]
     assert all(top) == (kp > 0.4)
+    assert np.all(chk.reliable == ~np.array(top))
+    assert np.all((chk.top_gain_db >= 0) == np.array(top))
 
 
 def test_sensitivity_convention(continuous_truth):

@@ -19,23 +19,27 @@ R2. **VCM path** ``K_vcm = k_v · (s + 2π f_h / 4)/s · LP₂(3 f_h) · notches
     ``L ≈ L_vcm ∝ 1/s³``: integral action and the rigid body's double integrator.
 R3. **Gains**: ``k_p`` puts ``|L_pzt| = 1`` at ``f_c`` and ``k_v`` puts ``|L_vcm| = |L_pzt|``
     at ``f_h``, both on the median over the measured plants.
-R4. **Notches** at the identified lightly damped modes (``ζ < 0.1``, a ``ModalFit`` of the
-    batch), in the path whose loop they lift within ``targets.gain_db + 3`` dB of 0 dB on
-    some measured plant; the notch
-    ``(s² + 2ζ_z ω s + ω²)/(s² + 2ζ_p ω s + ω²)`` is centred on the batch's mean natural
-    frequency, its width ``ζ_p = max(2 ζ_max, Δω/(2ω) + ζ_max)`` covers the batch's
-    spread ``Δω`` and the mode's own bandwidth, and its depth ``ζ_p/ζ_z`` brings the
-    worst plant's peak to ``targets.gain_db + 6`` dB below 0 dB (at most 40 dB).  Peaks of
-    the measured loop above ``f_c`` not explained by an identified mode (aliased or
-    unlisted modes) are notched the same way, their width from the peak's spread over
-    the plants.  Notching is repeated (up to 3 rounds) until no peak is left.
+R4. **Notches** at the identified lightly damped modes above ``1.5 f_c`` (``ζ < 0.1``, a
+    ``ModalFit`` of the batch), in each path whose channel holds the mode and whose loop
+    it lifts within ``targets.gain_db + 3`` dB of 0 dB on some measured plant; and at the
+    peaks of the measured loop above ``1.5 f_c`` that no identified mode explains (aliased
+    or unlisted modes: local maxima standing 1 dB, or 8 noise levels, out of the data).
+    The notch ``(s² + 2ζ_z ω s + ω²)/(s² + 2ζ_p ω s + ω²)`` is centred on the batch's mean
+    natural frequency, its zeros damped by the mode's own ζ or the batch's relative spread
+    ``Δω/2ω`` if larger (so that every plant's peak falls in it), its poles start at
+    ``ζ_p = 4 ζ_z`` and widen by 1.6 at a time (depth and width grow together, up to
+    ``ζ_p = 0.5``: wider is a low-pass) until the worst plant's path in the mode's band is
+    ``targets.gain_db + 6`` dB below 0 dB.  A notch's phase lag below its centre is paid
+    for at the crossover, which the search (R5) weighs.
 R5. **Search**: ``f_c`` on a logarithmic grid up to ``0.3 f_Nyquist`` (sampled data) or a
     quarter of the band's top (continuous data), ``f_h = f_c / r`` for ``r`` in
     ``handoff_ratios``; every candidate is checked on every measured FRF
     (:func:`~ctrl_uncertain.robust.frf_loop_checks`) and the one that meets ``targets``
     (default GM 6 dB, PM 35°, max |S| 5.5 dB: a little inside the fragility limits) with the
     smallest worst-plant predicted 3σ (with ``disturbances``) or else the highest ``f_c``
-    is kept.
+    is kept; the PZT low-pass ``r_p f_c`` (``r_p`` in ``lowpass_ratios``, at most 0.8 of
+    Nyquist) is searched the same way.  A candidate whose Nyquist count rests on a doubtful
+    assumption (a note, e.g. ``|L| ≥ 1`` at the band's top) does not meet the targets.
 
 Sampled data (``batch.measurement`` with ``T``): the design is **directly discrete** —
 every factor is mapped by the matched pole-zero rule ``z = e^{sT}`` (zeros at infinity to
@@ -424,9 +428,7 @@ def _candidate(batch, modes, fc, fh, lp_ratio, targets, disturbances, T, nyq):
 
 def _meets(chk: FRFLoopCheck, t: MarginThresholds) -> bool:
     w = chk.worst
-    reliable = all(
-        not any("top of the band" in n or "not close" in n for n in c.notes) for c in chk.nyquist
-    )
+    reliable = bool(np.all(chk.reliable))
     return bool(
         w["all_stable"]
         and reliable

@@ -46,6 +46,7 @@ import numpy as np
 
 from ..data.frf import FRFBatch
 from .disturbances import Disturbance, PeriodicDisturbance
+from .frf_pes import predict
 from .nyquist import NyquistCount, loop_margins, low_grid, nyquist_count
 
 __all__ = [
@@ -208,7 +209,8 @@ class FRFLoopCheck:
     thresholds : MarginThresholds
         The fragility limits.
     notes : tuple of tuple of str
-        Per plant: the Nyquist count's notes and those of the PES prediction.
+        Per plant: the Nyquist count's notes (also in :attr:`nyquist`) and those of the
+        PES prediction.
     plants : tuple of str
         Plant names.
     sign : int
@@ -240,6 +242,18 @@ class FRFLoopCheck:
     def stable(self) -> np.ndarray:
         """Per plant, Nyquist-stable (``Z = 0``)."""
         return np.array([c.stable for c in self.nyquist])
+
+    @property
+    def reliable(self) -> np.ndarray:
+        """Per plant, the count rests on no violated or doubtful assumption (no notes of
+        :attr:`nyquist`)."""
+        return np.array([not c.notes for c in self.nyquist])
+
+    @property
+    def top_gain_db(self) -> np.ndarray:
+        """Per plant, ``20 log10 |L|`` at the top of the band: what is left for the
+        unmeasured dynamics above it (continuous data) before ``|L| = 1``."""
+        return 20.0 * np.log10(np.abs(self.loop[:, -1]))
 
     @property
     def unstable_poles(self) -> np.ndarray:
@@ -356,48 +370,6 @@ def _low_frequency_plant(batch, iv, ip, integrators):
         r = np.broadcast_to(np.asarray(integrators, int), (batch.n_plants, 2)).copy()
     a = np.mean(F * (1j * w[sel]) ** r[..., None], axis=-1)  # (P, 2)
     return a, r, notes
-
-
-def _variances(f_hz, S, Lp, Gv, disturbances):
-    """Predicted variances per disturbance and of the stroke (module docstring), (P,)."""
-    T = 1.0 - S
-    out, stroke = {}, np.zeros(S.shape[0])
-    for d in disturbances:
-        if isinstance(d, PeriodicDisturbance):
-            continue
-        phi = d.psd(f_hz)
-        if d.entry == "position":
-            H = S
-            Hs = Lp * S
-        elif d.entry == "vcm":
-            H = S * Gv
-            Hs = Lp * S * Gv
-        else:
-            H = T
-            Hs = Lp * S
-        out[d.name] = np.trapezoid(np.abs(H) ** 2 * phi, f_hz, axis=-1)
-        stroke = stroke + np.trapezoid(np.abs(Hs) ** 2 * phi, f_hz, axis=-1)
-    return out, stroke
-
-
-def _periodic(f_hz, S, Lp, Gv, rro: PeriodicDisturbance):
-    """RRO mean square ``Σ a²|H(f_h)|²/2`` and its stroke, by interpolation on the grid."""
-    fh = rro.frequencies_hz
-    inside = (fh >= f_hz[0]) & (fh <= f_hz[-1])
-
-    def at(H):
-        re = np.array([np.interp(fh[inside], f_hz, h.real) for h in H])
-        im = np.array([np.interp(fh[inside], f_hz, h.imag) for h in H])
-        return re + 1j * im
-
-    H = S * Gv if rro.entry == "vcm" else S
-    Hs = Lp * H
-    a2 = rro.amplitudes[inside] ** 2 / 2.0
-    return (
-        (np.abs(at(H)) ** 2 * a2).sum(-1),
-        (np.abs(at(Hs)) ** 2 * a2).sum(-1),
-        int(np.sum(~inside)),
-    )
 
 
 def frf_loop_checks(
@@ -532,10 +504,10 @@ def frf_loop_checks(
         margins.append(loop_margins(f_hz, Ltot[p]))
     imax = np.argmax(np.abs(S), axis=-1)
     max_s = 20.0 * np.log10(np.abs(S[np.arange(S.shape[0]), imax]))
-    variances, stroke = {}, np.full(batch.n_plants, np.nan)
+    variances, stroke, pes_notes = {}, np.full(batch.n_plants, np.nan), ()
     if dists:
-        variances, stroke, counts = _predict(
-            dists, wl, w, Llow, Ltot, Gl, G, Lp, Kl, sign, counts, sampled
+        variances, stroke, pes_notes = predict(
+            dists, wl, w, Llow, Ltot, Gl, G, Lp, Kl, sign, sampled
         )
     check = FRFLoopCheck(
         omega=w,
@@ -550,7 +522,7 @@ def frf_loop_checks(
         variances=variances,
         stroke_variance=stroke,
         thresholds=thresholds,
-        notes=tuple(c.notes for c in counts),
+        notes=tuple((*c.notes, *pes_notes) for c in counts),
         plants=tuple(batch.plants),
         sign=int(sign),
     )
@@ -567,42 +539,3 @@ def frf_loop_checks(
             stacklevel=2,
         )
     return check
-
-
-def _predict(dists, wl, w, Llow, Ltot, Gl, G, Lp, Kl, sign, counts, sampled):
-    """Predicted variances on the extended grid (low asymptote + data), notes appended."""
-    wx = np.concatenate([wl, w])
-    fx = wx / _TWO_PI
-    Lx = np.concatenate([Llow, Ltot], axis=-1)
-    Sx = 1.0 / (1.0 + Lx)
-    Gvx = np.concatenate([Gl[:, 0], G[:, 0]], axis=-1)
-    Lpx = np.concatenate([-sign * Gl[:, 1] * Kl[1], Lp], axis=-1)
-    variances, stroke = _variances(fx, Sx, Lpx, Gvx, dists)
-    extra = []
-    for d in dists:
-        if isinstance(d, PeriodicDisturbance):
-            v, s, n_out = _periodic(fx, Sx, Lpx, Gvx, d)
-            variances[d.name] = v
-            stroke = stroke + s
-            if n_out:
-                extra.append(f"{d.name}: {n_out} harmonics outside the band are not counted")
-        elif not sampled and d.entry != "noise" and np.isfinite(d.variance) and d.variance > 0:
-            inband = np.trapezoid(d.psd(fx), fx)
-            share = 1.0 - inband / d.variance
-            if share > 0.01:
-                extra.append(
-                    f"{d.name}: {100 * share:.1f} % of its power lies above the band "
-                    "and is not counted"
-                )
-    counts = [
-        NyquistCount(
-            c.unstable,
-            c.open_loop_unstable,
-            c.integrators,
-            c.phase_change,
-            c.residual,
-            (*c.notes, *extra),
-        )
-        for c in counts
-    ]
-    return variances, stroke, counts
