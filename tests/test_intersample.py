@@ -12,6 +12,7 @@ from ctrl_uncertain.robust.disturbances import Disturbance, PeriodicDisturbance
 from ctrl_uncertain.robust.intersample import sampled_pes
 from ctrl_uncertain.robust.sampled_loop import noise_gramian
 from ctrl_uncertain.robust.simulate import simulate_sampled_loop
+from ctrl_uncertain.robust.spectral import psd_of
 from ctrl_uncertain.uncertainty import c2d_delay
 
 W = 2 * np.pi
@@ -173,13 +174,18 @@ def test_hdd_loop_covariance_matches_simulation_intersample():
             batch, crossover_hz=[1100.0], handoff_ratios=[3.0], lowpass_ratios=[8.0]
         ).K
     wr = W * 800
+    f = np.geomspace(50.0, 2e4, 300)
+    fan = control.tf([2e3, 0.0], [1.0, 0.8 * W * 2500, (W * 2500) ** 2])
+    accel = control.tf([3e7 * W * 300, 0.0], [1.0, W * 310, W**2 * 3000])  # nm/s²
     dists = [
         Disturbance(
             "runout",
             "position",
             control.ss(control.tf([3.0 * wr**2], [1.0, np.sqrt(2) * wr, wr**2])),
         ),
-        Disturbance("rv", "vcm", control.ss(control.tf([0.2 * W * 1500], [1.0, W * 1500]))),
+        Disturbance("windage", "vcm", control.ss(control.tf([0.02 * W * 1500], [1.0, W * 1500]))),
+        Disturbance.from_acceleration(accel, 2e9),
+        Disturbance.from_psd(f, psd_of(fan, f), "position", "fan"),
         Disturbance.white_noise(2 * Ts * 1.0),
         PeriodicDisturbance(120.0, [2.0, 1.0, 0.5]),
     ]
@@ -189,3 +195,29 @@ def test_hdd_loop_covariance_matches_simulation_intersample():
     assert r.three_sigma == pytest.approx(sim.three_sigma, rel=0.02)
     assert r.three_sigma_samples == pytest.approx(sim.three_sigma_samples, rel=0.02)
     assert r.stroke_three_sigma == pytest.approx(3 * np.sqrt(sim.stroke_mean_square), rel=0.02)
+
+
+def test_simulation_noise_keeps_sources_of_very_different_scale():
+    """The fine-step noise factor must reproduce every source's covariance, equilibrated:
+    a VCM disturbance in V (through a rigid body of 2e9) next to runout in nm differ by many
+    orders in state covariance, and a joint eigendecomposition loses the small one."""
+    from ctrl_uncertain.robust.sampled_loop import build_loop
+    from ctrl_uncertain.robust.simulate import _noise_factor
+
+    _, truth = cu.datasets.dual_stage_hdd(n_plants=1, seed=0)
+    g = truth.plants[0].statespace()
+    accel = control.tf([3e7 * W * 300, 0.0], [1.0, W * 310, W**2 * 3000])  # nm/s², band-pass
+    dists = [
+        Disturbance("runout", "position", control.ss(control.tf([6e4], [1.0, 2e3]))),
+        Disturbance.from_acceleration(accel, 2e9),
+        Disturbance.white_noise(1e-4),
+    ]
+    K = control.ss(np.zeros((1, 1)), [[1.0]], [[0.0], [0.0]], [[0.0], [0.0]], T)
+    lp = build_loop(g, K, T, 0.0, dists, 1, 1, False)
+    delta = T / 16
+    L = _noise_factor(lp.A, lp.Bw, delta, [s.columns for s in lp.sources])
+    Q = sum(noise_gramian(lp.A, lp.Bw[:, s.columns], delta) for s in lp.sources if len(s.columns))
+    d = np.sqrt(np.diag(Q))
+    on = d > 0
+    err = (L @ L.T - Q)[np.ix_(on, on)] / np.outer(d[on], d[on])
+    assert np.max(np.abs(err)) < 1e-9

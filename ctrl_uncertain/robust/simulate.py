@@ -70,6 +70,26 @@ class SimulatedPES:
         return float(3.0 * np.sqrt(self.mean_square_samples))
 
 
+def _noise_factor(A, Bw, delta, groups) -> np.ndarray:
+    """``L`` with ``L Lᵀ = ∫₀^δ e^{Ar} B_w B_wᵀ e^{Aᵀr} dr``, source by source.
+
+    Each source's covariance is factored on its own and equilibrated first
+    (``D⁻¹ Q D⁻¹``, ``D = √diag Q``): the sources differ by many orders of magnitude and a
+    joint eigendecomposition would drown the small ones in the rounding of the large.
+    """
+    cols = []
+    for g in groups:
+        if not len(g):
+            continue
+        Q = noise_gramian(A, Bw[:, g], delta)
+        d = np.sqrt(np.clip(np.diag(Q), 0.0, None))
+        d[d == 0] = 1.0
+        ev, V = np.linalg.eigh(Q / d[:, None] / d[None, :])
+        keep = ev > ev.max() * 1e-14
+        cols.append(d[:, None] * V[:, keep] * np.sqrt(ev[keep]))
+    return np.hstack(cols) if cols else np.zeros((A.shape[0], 0))
+
+
 def _oscillators(lp, rng):
     """Harmonic-oscillator states for the periodic disturbances: (A, x0, e row, vcm row)."""
     blocks, x0, ce, cv = [], [], [], []
@@ -183,9 +203,7 @@ def simulate_sampled_loop(
     Cs = np.concatenate([lp.Cs[0], np.zeros(no)])
     delta = T / S
     Ad, Bd = zoh_blocks(A, Bu, delta)
-    Qd = noise_gramian(A, Bw, delta) if Bw.shape[1] else np.zeros((n + no,) * 2)
-    ev, V = np.linalg.eigh(Qd)
-    Lq = V * np.sqrt(np.clip(ev, 0.0, None))
+    Lq = _noise_factor(A, Bw, delta, [s.columns for s in lp.sources])
     r_std = np.sqrt(sum(s.sample_variance for s in lp.sources))
     # command applied on fine step s of a period: issued `lag` samples ago, sub-step `step`
     offs = np.arange(S) - q_tau
