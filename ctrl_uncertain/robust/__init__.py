@@ -12,7 +12,14 @@
 * :mod:`.discrete` — discrete time (issue 9): the nominal H2 controller from two
   discrete Riccati equations, Stein-equation scenario costs and gradients;
 * :mod:`.sampled` — the track-following problem at the sample rate (affine and exactly
-  sampled) and the evaluation of a discrete controller on exactly sampled plants.
+  sampled) and the evaluation of a discrete controller on exactly sampled plants;
+* :mod:`.disturbances`, :mod:`.spectral` — disturbances as the user knows them (LTI models,
+  measured PSDs and their spectral factors, RRO harmonics) for the problem and evaluators;
+* :mod:`.nyquist`, :mod:`.frf_checks` — model-free closed-loop checks on measured FRFs
+  (Nyquist count on a finite band, all margins, max |S|, predicted PES);
+* :mod:`.classical` — a classical dual-stage baseline designed from the FRFs;
+* :mod:`.intersample`, :mod:`.simulate` — the expected 3σ of the true continuous position
+  of the sampled loop (exact periodic covariance), and its time-domain check.
 """
 
 from ..uncertainty.interconnect import append, feedback, lft, parallel, select, series
@@ -25,13 +32,43 @@ from .analysis import (
     guaranteed_h2_bound,
     robust_h2_analysis,
 )
+from .classical import ClassicalDesign, Notch, classical_design
 from .closedloop import closed_loop_points, points_h2
-from .problem import TrackFollowingWeights, track_following_problem
+from .disturbances import Disturbance, PeriodicDisturbance, rigid_body_gain
+from .frf_checks import FRFLoopCheck, MarginThresholds, controller_response, frf_loop_checks
+from .intersample import SampledPES, sampled_pes
+from .nyquist import LoopMargins, NyquistCount, loop_margins, low_grid, nyquist_count
+from .problem import TrackFollowingWeights, default_disturbances, track_following_problem
 from .sampled import SampledH2Analysis, SampledProblem, sampled_h2_analysis, sampled_problem
+from .simulate import SimulatedPES, simulate_sampled_loop
+from .spectral import SpectralFit, fit_spectral_factor, psd_of
 from .synthesis import RobustH2Result, nominal_h2syn, robust_h2syn
 
 __all__ = [
+    "ClassicalDesign",
     "ClosedLoopScaling",
+    "Disturbance",
+    "FRFLoopCheck",
+    "LoopMargins",
+    "MarginThresholds",
+    "Notch",
+    "NyquistCount",
+    "PeriodicDisturbance",
+    "SampledPES",
+    "SimulatedPES",
+    "SpectralFit",
+    "classical_design",
+    "controller_response",
+    "default_disturbances",
+    "fit_spectral_factor",
+    "frf_loop_checks",
+    "loop_margins",
+    "low_grid",
+    "nyquist_count",
+    "psd_of",
+    "rigid_body_gain",
+    "sampled_pes",
+    "simulate_sampled_loop",
     "GuaranteedBound",
     "RobustH2Analysis",
     "RobustH2Result",
