@@ -248,3 +248,40 @@ def test_nyquist_count_on_a_band_limited_loop_and_notes():
     assert any("top of the band" in n for n in c.notes)
     with pytest.raises(ValueError, match="low_omega"):
         nyquist_count(loop(w, 1.0), lo[::-1], loop(lo, 1.0))
+
+
+def _free_chain(seed):
+    """A free 3-mass chain with non-proportional damping (not the generator's model form):
+    position of mass 3 per force on masses 1 and 3; state space and its response."""
+    rng = np.random.default_rng(seed)
+    m = np.array([1.0, 0.5, 0.2])
+    c = np.array([0.0, 0.6, 0.3])
+    k = np.array([0.0, 2e4, 1.5e4]) * (1 + 0.02 * rng.standard_normal(3))
+
+    def chain(v):
+        return np.array([[v[0] + v[1], -v[1], 0], [-v[1], v[1] + v[2], -v[2]], [0, -v[2], v[2]]])
+
+    Minv = np.diag(1 / m)
+    A = np.block([[np.zeros((3, 3)), np.eye(3)], [-Minv @ chain(k), -Minv @ chain(c)]])
+    B = np.vstack([np.zeros((3, 2)), Minv[:, [0, 2]]])
+    C = np.array([[0, 0, 1.0, 0, 0, 0]])
+    return control.ss(A, B, C, np.zeros((1, 2)))
+
+
+@pytest.mark.parametrize(("gain", "expected"), [(0.3, 2), (3.0, 2), (10.0, 0)])
+def test_nyquist_count_on_a_mass_spring_chain_not_from_the_generator(gain, expected):
+    plants = [_free_chain(seed) for seed in range(3)]
+    omega = np.geomspace(0.5, 3000.0, 6000)
+    frf = np.stack([np.asarray(g(1j * omega)).reshape(1, 2, -1) for g in plants])
+    batch = cu.FRFBatch(omega, frf, inputs=("f1", "f3"), outputs=("x3",))
+    # PID-like on the force at mass 1, a low-passed gain on mass 3 (u = −K y)
+    k1 = gain * 60.0 * (S + 3.0) * (S + 10.0) / (S * (S + 100.0)) / (1 + S / 300.0)
+    k3 = gain * 2.0 / (1 + S / 50.0)
+    Kn = control.ss(control.tf([[k1.num[0][0]], [k3.num[0][0]]], [[k1.den[0][0]], [k3.den[0][0]]]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        chk = frf_loop_checks(batch, Kn, sign=-1)
+    true = [_closed_loop_unstable(g, Kn, -1) for g in plants]
+    np.testing.assert_array_equal(chk.unstable_poles, true)
+    assert true == [expected] * 3  # the cases hold stable and unstable loops
+    assert all(c.integrators == 3 for c in chk.nyquist)  # the free chain's rigid body + 1
