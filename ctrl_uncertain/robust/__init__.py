@@ -16,7 +16,7 @@
 * :mod:`.disturbances`, :mod:`.spectral` — disturbances as the user knows them (LTI models,
   measured PSDs and their spectral factors, RRO harmonics) for the problem and evaluators;
 * :mod:`.nyquist`, :mod:`.frf_checks` — model-free closed-loop checks on measured FRFs
-  (Nyquist count on a finite band, all margins, max |S|, predicted PES);
+  (Nyquist count on a finite band, all margins, max ``|S|``, predicted PES);
 * :mod:`.classical` — a classical dual-stage baseline designed from the FRFs;
 * :mod:`.intersample`, :mod:`.simulate` — the expected 3σ of the true continuous position
   of the sampled loop (exact periodic covariance), and its time-domain check.

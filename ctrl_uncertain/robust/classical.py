@@ -35,7 +35,7 @@ R5. **Search**: ``f_c`` on a logarithmic grid up to ``0.3 f_Nyquist`` (sampled d
     quarter of the band's top (continuous data), ``f_h = f_c / r`` for ``r`` in
     ``handoff_ratios``; every candidate is checked on every measured FRF
     (:func:`~ctrl_uncertain.robust.frf_loop_checks`) and the one that meets ``targets``
-    (default GM 6 dB, PM 35°, max |S| 5.5 dB: a little inside the fragility limits) with the
+    (default GM 6 dB, PM 35°, max ``|S|`` 5.5 dB: a little inside the fragility limits) with the
     smallest worst-plant predicted 3σ (with ``disturbances``) or else the highest ``f_c``
     is kept; the PZT low-pass ``r_p f_c`` (``r_p`` in ``lowpass_ratios``, at most 0.8 of
     Nyquist) is searched the same way.  A candidate whose Nyquist count rests on a doubtful
@@ -461,7 +461,7 @@ def classical_design(
     disturbances : sequence of Disturbance or PeriodicDisturbance, optional
         For the predicted 3σ that ranks the candidates (rule R5).
     targets : MarginThresholds, optional
-        Margins to meet on every measured FRF; default GM 6 dB, PM 35°, max |S| 5.5 dB.
+        Margins to meet on every measured FRF; default GM 6 dB, PM 35°, max ``|S|`` 5.5 dB.
     crossover_hz : array_like, optional
         Crossover frequencies to try; default 20 values, logarithmic from 10 times the
         lowest measured frequency to ``0.3 f_Nyquist`` (sampled) or a quarter of the top.

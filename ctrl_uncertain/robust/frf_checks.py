@@ -17,7 +17,7 @@ or at ``jω`` (continuous controller, continuous data).  Per plant:
   below the band the plant is extended by its low-frequency asymptote ``a_j/(jω)^{r_j}``
   fitted to the lowest octave (``r_j`` from the data's slope unless given), above it
   ``|L| < 1`` is assumed (notes say when the data contradict either);
-* every gain and phase crossing and the margins (min |PM_i|, min |GM_i|), max |S|;
+* every gain and phase crossing and the margins (min |PM_i|, min |GM_i|), max ``|S|``;
 * the predicted PES from the data and the disturbance spectra
   (:mod:`ctrl_uncertain.robust.disturbances`): with ``e = S d + S F_vcm f − T n``,
 
@@ -32,7 +32,7 @@ or at ``jω`` (continuous controller, continuous data).  Per plant:
   exact intersample value on a known plant.
 
 :func:`frf_loop_checks` returns all of it per plant and for the worst plant, and warns
-when the data say the loop is fragile (defaults: GM < 4 dB, PM < 30°, max |S| > 6 dB,
+when the data say the loop is fragile (defaults: GM < 4 dB, PM < 30°, max ``|S|`` > 6 dB,
 or Nyquist-unstable).
 """
 
@@ -70,7 +70,7 @@ class MarginThresholds:
     phase_deg : float, optional
         Smallest acceptable phase margin (degrees).
     sensitivity_db : float, optional
-        Largest acceptable max |S| (dB).
+        Largest acceptable max ``|S|`` (dB).
 
     Examples
     --------
@@ -307,7 +307,7 @@ class FRFLoopCheck:
 
     @property
     def worst(self) -> dict:
-        """Worst case over the plants: stability, margins, max |S|, 3σ, stroke."""
+        """Worst case over the plants: stability, margins, max ``|S|``, 3σ, stroke."""
         return {
             "all_stable": bool(np.all(self.stable)),
             "n_unstable": int(np.sum(~self.stable)),
@@ -324,7 +324,7 @@ class FRFLoopCheck:
         Returns
         -------
         str
-            Stability, margins, max |S|, crossover and predicted 3σ.
+            Stability, margins, max ``|S|``, crossover and predicted 3σ.
         """
         lines = [
             f"{'plant':10s} {'Z':>2s} {'GM dB':>6s} {'PM deg':>6s} {'|S| dB':>6s} "
@@ -407,7 +407,7 @@ def frf_loop_checks(
         Plant poles in the open right half-plane (outside the unit circle); 0 for a
         disk drive.
     thresholds : MarginThresholds, optional
-        Fragility limits (default GM 4 dB, PM 30°, max |S| 6 dB).
+        Fragility limits (default GM 4 dB, PM 30°, max ``|S|`` 6 dB).
     warn : bool, optional
         Warn when a plant's loop is fragile.
 
