@@ -125,7 +125,7 @@ def test_factor_basis_exact_over_wide_scales():
 def test_ranges_model_and_certain_model():
     plant = modal_batch(1)[0]
     u = UncertainStateSpace.from_ranges(
-        plant, {("A", 3, 2): (-8.5e8, -7.0e8), ("D", 0, 1): (0.3, 0.5)}
+        plant, {("A", 3, 2): (-8.5e8, -7.0e8), ("D", 0, 1): (0.3, 0.5)}, recentre=True
     )
     M, blocks = u.lft()
     assert blocks == (1, 1)

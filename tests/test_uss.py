@@ -144,10 +144,14 @@ def test_direct_constructor_validation(uss3):
 def test_from_ranges_is_ureal_like(batch):
     nom = batch[0]
     w2 = -nom.A[3, 2]
+    b = nom.B[1, 0]
+    with pytest.raises(ValueError, match=r"ranges\[\('B', 1, 0\)\]: nominal value .* not the centre"):
+        UncertainStateSpace.from_ranges(nom, {("B", 1, 0): (b - 0.05e9, b + 0.25e9)})
     u = UncertainStateSpace.from_ranges(
-        nom, {("A", 3, 2): (-1.1 * w2, -0.9 * w2), ("B", 1, 0): (1.9e9, 2.2e9)}
+        nom, {("A", 3, 2): (-1.1 * w2, -0.9 * w2), ("B", 1, 0): (1.9e9, 2.2e9)}, recentre=True
     )
     assert u.names == ("A_3_2", "B_1_0")
+    assert u.ranges == {"A_3_2": (-1.1 * w2, -0.9 * w2), "B_1_0": (1.9e9, 2.2e9)}
     assert u.nominal.A[3, 2] == pytest.approx(-w2)
     assert u.nominal.B[1, 0] == pytest.approx(2.05e9)
     assert u([1.0, -1.0]).A[3, 2] == pytest.approx(-0.9 * w2)
@@ -287,7 +291,9 @@ def test_bode_plot_contents(uss3, batch):
     import matplotlib.pyplot as plt
 
     data = np.stack([control.frequency_response(s, OMEGA).frdata for s in batch])
-    fig = uss3.bode_plot(n=10, data=(OMEGA, data))
+    from ctrl_uncertain.plotting import plot_uncertain_bode
+
+    fig = plot_uncertain_bode(uss3, n=10, data=(OMEGA, data))
     axes = fig.axes
     assert len(axes) == 2
     lines = axes[0].get_lines()
@@ -297,6 +303,18 @@ def test_bode_plot_contents(uss3, batch):
     nominal_db = 20 * np.log10(np.abs(control.frequency_response(uss3.nominal, OMEGA).frdata))
     assert np.allclose(lines[-1].get_ydata(), nominal_db[0, 0])
     plt.close(fig)
+    # uss.bode_plot: python-control's ControlPlot, magnitude and phase, one entry per set
+    cp = uss3.bode_plot(n=10, omega=OMEGA, data=(OMEGA, data))
+    assert isinstance(cp, control.ControlPlot) and cp.axes.shape == (2, 2)
+    texts = [t.get_text() for t in cp.legend[0, -1].get_texts()]
+    assert texts == ["10 samples", "measured", "nominal"]
+    mag = cp.axes[0, 1].get_lines()[-1].get_ydata()  # nominal, vcm... input 1 column
+    nominal = control.frequency_response(uss3.nominal, OMEGA)
+    assert np.allclose(mag, np.abs(nominal.frdata[0, 1]))
+    phase = cp.axes[1, 0].get_lines()[-1].get_ydata()
+    wrapped = np.angle(np.exp(1j * np.radians(phase)))
+    assert np.allclose(wrapped, np.angle(nominal.frdata[0, 0]), atol=1e-9)
+    plt.close(cp.figure)
     with pytest.raises(ValueError, match="data\\[1\\]"):
         uss3.bode_plot(n=2, data=(OMEGA, data[:, :, :1]))
     from ctrl_uncertain.plotting.uncertainty import plot_uncertain_bode_comparison

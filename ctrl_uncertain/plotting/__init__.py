@@ -11,6 +11,7 @@ from .uncertainty import (
     plot_cost_curve,
     plot_uncertain_bode,
     plot_uncertain_bode_comparison,
+    uncertain_bode_plot,
 )
 
 __all__ = [
@@ -24,4 +25,5 @@ __all__ = [
     "plot_sweep_rates",
     "plot_uncertain_bode",
     "plot_uncertain_bode_comparison",
+    "uncertain_bode_plot",
 ]

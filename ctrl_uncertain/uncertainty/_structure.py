@@ -21,8 +21,9 @@ def _pack(sys) -> np.ndarray:
     return np.block([[sys.A, sys.B], [sys.C, sys.D]]).astype(float)
 
 
-def _unpack(S: np.ndarray, n: int, like) -> control.StateSpace:
+def _unpack(S: np.ndarray, n: int, like, name: str | None = None) -> control.StateSpace:
     """``control.StateSpace`` from ``[A B; C D]`` with the time base and labels of ``like``."""
+    kwargs = {} if name is None else {"name": name}
     return control.StateSpace(
         S[:n, :n],
         S[:n, n:],
@@ -31,6 +32,7 @@ def _unpack(S: np.ndarray, n: int, like) -> control.StateSpace:
         like.dt,
         inputs=list(like.input_labels),
         outputs=list(like.output_labels),
+        **kwargs,
     )
 
 
@@ -75,13 +77,20 @@ def _stack_realizations(models: list) -> tuple[np.ndarray, np.ndarray]:
     return S, zero0
 
 
-def _ranges_to_affine(S0: np.ndarray, n: int, ranges) -> tuple[np.ndarray, list, list]:
-    """``{(matrix, i, j): (lo, hi)}`` → (S0 with midpoints, rank-one basis, names)."""
+def _ranges_to_affine(
+    S0: np.ndarray, n: int, ranges, recentre: bool = False
+) -> tuple[np.ndarray, list, list, list]:
+    """``{(matrix, i, j): (lo, hi)}`` → (S0 with midpoints, rank-one basis, names, ranges).
+
+    The nominal value of each entry must be the centre of its range unless ``recentre``
+    (then the centre replaces it): ``q = centre + half · δ`` with ``|δ| ≤ 1`` has its
+    nominal (δ = 0) at the centre, so an off-centre nominal cannot be kept affinely.
+    """
     S0 = S0.copy()
     offsets = {"A": (0, 0), "B": (0, n), "C": (n, 0), "D": (n, n)}
     p, q = S0.shape
     shapes = {"A": (n, n), "B": (n, q - n), "C": (p - n, n), "D": (p - n, q - n)}
-    basis, names, seen = [], [], set()
+    basis, names, bounds, seen = [], [], [], set()
     if not isinstance(ranges, Mapping) or not ranges:
         raise ValueError("ranges: expected a non-empty mapping {(matrix, i, j): (lo, hi)}")
     for key, rng in ranges.items():
@@ -107,13 +116,23 @@ def _ranges_to_affine(S0: np.ndarray, n: int, ranges) -> tuple[np.ndarray, list,
             raise ValueError(
                 f"ranges[{key!r}]: nominal value {S0[r, c]:.6g} lies outside [{lo}, {hi}]"
             )
+        centre = 0.5 * (hi + lo)
+        if not recentre and abs(S0[r, c] - centre) > 1e-9 * max(abs(lo), abs(hi)):
+            raise ValueError(
+                f"ranges[{key!r}]: nominal value {S0[r, c]:.6g} is not the centre "
+                f"{centre:.6g} of [{lo:.6g}, {hi:.6g}]; an affine parameter "
+                "centre + half * delta, |delta| <= 1, has its nominal (delta = 0) at the "
+                "centre. Give a range centred on the nominal, or pass recentre=True to "
+                "use the centre as the nominal"
+            )
         # eq. 36 for one parameter: q = (hi + lo)/2 + (hi - lo)/2 δ
-        S0[r, c] = 0.5 * (hi + lo)
+        S0[r, c] = centre
         Si = np.zeros_like(S0)
         Si[r, c] = 0.5 * (hi - lo)
         basis.append(Si)
         names.append(f"{mat}_{i}_{j}")
-    return S0, basis, names
+        bounds.append((lo, hi))
+    return S0, basis, names, bounds
 
 
 def _fit_affine(S0: np.ndarray, basis: np.ndarray, S: np.ndarray, n: int):
@@ -133,3 +152,56 @@ def _fit_affine(S0: np.ndarray, basis: np.ndarray, S: np.ndarray, n: int):
     delta = np.linalg.lstsq(design, target, rcond=None)[0] if k else np.zeros(0)
     resid = target - design @ delta
     return delta, float(np.max(np.abs(resid))) if resid.size else 0.0
+
+
+def _check_ranges(ranges, names: tuple[str, ...]) -> dict[str, tuple[float, float]]:
+    """Validate ``{name: (lo, hi)}`` against the parameter names; ``None`` is empty."""
+    if ranges is None:
+        return {}
+    if not isinstance(ranges, Mapping):
+        raise ValueError(f"ranges: expected a mapping {{name: (lo, hi)}}, got {ranges!r}")
+    out = {}
+    for name, rng in ranges.items():
+        if name not in names:
+            raise ValueError(f"ranges: {name!r} is not a parameter name {names}")
+        lohi = as_finite_array(rng, f"ranges[{name!r}]", ndim=1)
+        if lohi.size != 2 or not lohi[0] < lohi[1]:
+            raise ValueError(f"ranges[{name!r}]: expected (lo, hi) with lo < hi, got {rng!r}")
+        out[name] = (float(lohi[0]), float(lohi[1]))
+    return out
+
+
+def _substitution(uss, values, by_name, physical: bool, allow_outside: bool) -> np.ndarray:
+    """δ of ``uss.substitute``: named values (normalised or physical), the others 0."""
+    given = dict(values or {})
+    overlap = set(given) & set(by_name)
+    if overlap:
+        raise ValueError(f"values: {sorted(overlap)} given both in the mapping and by keyword")
+    given.update(by_name)
+    unknown = sorted(set(given) - set(uss.names))
+    if unknown:
+        raise ValueError(f"{unknown[0]}: not a parameter of the model (names {uss.names})")
+    delta = np.zeros(uss.n_params)
+    for name, value in given.items():
+        v = float(as_finite_array(value, name, ndim=0))
+        i = uss.names.index(name)
+        if not physical:
+            delta[i] = v
+            continue
+        if name not in uss.ranges:
+            raise ValueError(
+                f"{name}: has no physical range (a direction of variation of several "
+                "entries, e.g. from from_models, has no single physical value); give its "
+                "normalised value without physical=True"
+            )
+        lo, hi = uss.ranges[name]
+        if not allow_outside and not lo <= v <= hi:
+            raise ValueError(f"{name}: {v:.6g} lies outside its range [{lo:.6g}, {hi:.6g}]")
+        delta[i] = (v - 0.5 * (lo + hi)) / (0.5 * (hi - lo))
+    if not allow_outside and delta.size and np.max(np.abs(delta)) > 1.0 + 1e-12:
+        i = int(np.argmax(np.abs(delta)))
+        raise ValueError(
+            f"{uss.names[i]}: |delta| = {abs(delta[i]):.6g} > 1 lies outside the "
+            "uncertainty box; pass allow_outside=True to evaluate anyway"
+        )
+    return delta

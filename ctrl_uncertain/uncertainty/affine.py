@@ -17,11 +17,15 @@ feedback and LFT connections from these pieces.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import control
 import numpy as np
 
-from .uss import UncertainStateSpace
+from ._registry import is_uncertain, uncertain_class
+
+if TYPE_CHECKING:  # annotations only: uss.py imports this module
+    from .uss import UncertainStateSpace
 
 __all__ = [
     "AFFINE_RTOL",
@@ -35,6 +39,8 @@ __all__ = [
     "finish",
     "lift",
     "names_union",
+    "ranges_union",
+    "result_class",
     "unique_labels",
 ]
 
@@ -267,7 +273,7 @@ def as_operand(sys, name: str):
     ValueError
         For another type, or non-finite matrices.
     """
-    if isinstance(sys, UncertainStateSpace):
+    if is_uncertain(sys):
         return sys
     if isinstance(sys, (control.StateSpace, control.TransferFunction)):
         ss = control.ss(sys)
@@ -296,9 +302,50 @@ def names_union(*ops) -> tuple[str, ...]:
     """
     names: list[str] = []
     for op in ops:
-        if isinstance(op, UncertainStateSpace):
+        if is_uncertain(op):
             names.extend(nm for nm in op.names if nm not in names)
     return tuple(names)
+
+
+def result_class(*ops) -> type:
+    """Class of an interconnection's result: that of the first uncertain operand.
+
+    Parameters
+    ----------
+    *ops : UncertainStateSpace or control.StateSpace
+        Operands.
+
+    Returns
+    -------
+    type
+        ``type(op)`` of the first uncertain operand, else the registered
+        ``UncertainStateSpace``.
+    """
+    for op in ops:
+        if is_uncertain(op):
+            return type(op)
+    return uncertain_class()
+
+
+def ranges_union(*ops) -> dict[str, tuple[float, float]]:
+    """Physical ranges of the uncertain operands' parameters, by name.
+
+    Parameters
+    ----------
+    *ops : UncertainStateSpace or control.StateSpace
+        Operands (certain ones contribute nothing).
+
+    Returns
+    -------
+    dict
+        ``{name: (lo, hi)}`` (the first operand that has a range for a name wins).
+    """
+    out: dict[str, tuple[float, float]] = {}
+    for op in ops:
+        if is_uncertain(op):
+            for name, rng in op.ranges.items():
+                out.setdefault(name, rng)
+    return out
 
 
 def lift(op, names: tuple[str, ...]) -> AffineSystem:
@@ -317,7 +364,7 @@ def lift(op, names: tuple[str, ...]) -> AffineSystem:
         ``op`` with zero coefficients for the parameters it does not depend on.
     """
     k = len(names)
-    if isinstance(op, UncertainStateSpace):
+    if is_uncertain(op):
         nom = op.nominal
         n = nom.nstates
         S = np.zeros((k + 1, *op.basis.shape[1:]))
@@ -379,7 +426,9 @@ def unique_labels(labels: Sequence[str], prefix: str) -> list[str]:
     return [f"{prefix}[{i}]" for i in range(len(labels))]
 
 
-def finish(s: AffineSystem, names: tuple[str, ...]) -> UncertainStateSpace:
+def finish(
+    s: AffineSystem, names: tuple[str, ...], cls: type | None = None, ranges=None
+) -> UncertainStateSpace:
     """The affine system as an :class:`UncertainStateSpace`.
 
     Parameters
@@ -388,11 +437,16 @@ def finish(s: AffineSystem, names: tuple[str, ...]) -> UncertainStateSpace:
         Result of an interconnection.
     names : tuple of str
         Its parameter names.
+    cls : type, optional
+        Class of the result (a subclass of ``UncertainStateSpace``); default the
+        registered ``UncertainStateSpace`` (:mod:`._registry`).
+    ranges : mapping, optional
+        Physical ranges of the parameters by name (see :func:`ranges_union`).
 
     Returns
     -------
     UncertainStateSpace
-        ``UncertainStateSpace(nominal, basis, names)``.
+        ``cls(nominal, basis, names)``.
     """
     n, ny, nu = s.dims
     S = affine_block([[s.A, s.B], [s.C, s.D]]).c
@@ -405,4 +459,6 @@ def finish(s: AffineSystem, names: tuple[str, ...]) -> UncertainStateSpace:
         inputs=unique_labels(s.inputs, "u"),
         outputs=unique_labels(s.outputs, "y"),
     )
-    return UncertainStateSpace(nominal, list(S[1:]), names=names)
+    cls = uncertain_class() if cls is None else cls
+    ranges = {nm: r for nm, r in (ranges or {}).items() if nm in names}
+    return cls(nominal, list(S[1:]), names=names, ranges=ranges)

@@ -67,13 +67,17 @@ Which is used where
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import control
 import numpy as np
 import scipy.linalg as sla
 
 from .._validation import check_statespace
-from .uss import UncertainStateSpace
+from ._registry import as_uncertain
+
+if TYPE_CHECKING:  # annotations only: uss.py imports this module for UncertainStateSpace.c2d
+    from .uss import UncertainStateSpace
 
 __all__ = ["c2d_delay", "c2d_exact", "c2d_uncertain"]
 
@@ -102,13 +106,7 @@ def _check_sampling(Ts, delay) -> tuple[float, float, int, float]:
 
 
 def _check_continuous(uss, name: str) -> UncertainStateSpace:
-    if isinstance(uss, control.StateSpace):
-        uss = UncertainStateSpace(uss, [])
-    if not isinstance(uss, UncertainStateSpace):
-        raise ValueError(
-            f"{name}: expected an UncertainStateSpace or control.StateSpace, "
-            f"got {type(uss).__name__}"
-        )
+    uss = as_uncertain(uss, name)
     if uss.dt not in (0, None):
         raise ValueError(f"{name}: must be continuous time (dt = 0), got dt = {uss.dt}")
     return uss
@@ -313,6 +311,7 @@ def c2d_exact(uss, deltas, Ts: float, delay: float = 0.0) -> np.ndarray:
     Examples
     --------
     >>> import control
+    >>> from ctrl_uncertain.uncertainty import UncertainStateSpace
     >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.diag([0.5, 0.0])])
     >>> S = c2d_exact(u, [[1.0]], 0.1)
     >>> round(float(S[0, 0, 0]), 12) == round(float(np.exp(-0.05)), 12)
@@ -359,6 +358,7 @@ def c2d_uncertain(uss, Ts: float, delay: float = 0.0) -> UncertainStateSpace:
     Examples
     --------
     >>> import control
+    >>> from ctrl_uncertain.uncertainty import UncertainStateSpace
     >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.diag([0.5, 0.0])])
     >>> ud = c2d_uncertain(u, 0.1)
     >>> ud.dt, round(float(ud.basis[0, 0, 0]), 6)        # d/dδ exp(-(1 - δ/2) 0.1) at 0
@@ -380,4 +380,4 @@ def c2d_uncertain(uss, Ts: float, delay: float = 0.0) -> UncertainStateSpace:
         Phi, G0, G1 = _zoh_parts(LT, L0, n)
         Cb, Db = uss.basis[:, n:, :n], uss.basis[:, n:, n:]
         basis = list(_assemble(Phi, G0, G1, Cb, Db, m, const=False))
-    return UncertainStateSpace(_like(uss, nom, nd, Ts), basis, names=uss.names)
+    return type(uss)(_like(uss, nom, nd, Ts), basis, names=uss.names, ranges=uss.ranges)

@@ -43,8 +43,11 @@ The functions accept ``UncertainStateSpace``, ``control.StateSpace`` or
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
+from ._registry import is_uncertain
 from .affine import (
     AffineMatrix,
     AffineSystem,
@@ -56,8 +59,12 @@ from .affine import (
     finish,
     lift,
     names_union,
+    ranges_union,
+    result_class,
 )
-from .uss import UncertainStateSpace
+
+if TYPE_CHECKING:  # annotations only: uss.py imports this module for its operators
+    from .uss import UncertainStateSpace
 
 __all__ = ["append", "feedback", "lft", "parallel", "select", "series"]
 
@@ -113,7 +120,12 @@ def series(sys1, sys2) -> UncertainStateSpace:
     B = affine_block([[a.B], [b.B.mul(a.D, "series B2*D1")]])
     C = affine_block([[b.D.mul(a.C, "series D2*C1"), b.C]])
     D = b.D.mul(a.D, "series D2*D1")
-    return finish(AffineSystem(A, B, C, D, a.inputs, b.outputs, a.dt), names)
+    return finish(
+        AffineSystem(A, B, C, D, a.inputs, b.outputs, a.dt),
+        names,
+        result_class(op1, op2),
+        ranges_union(op1, op2),
+    )
 
 
 def parallel(sys1, sys2, sign: float = 1.0) -> UncertainStateSpace:
@@ -164,7 +176,12 @@ def parallel(sys1, sys2, sign: float = 1.0) -> UncertainStateSpace:
     B = affine_block([[a.B], [b.B]])
     C = affine_block([[a.C, b.C.scale(sign)]])
     D = a.D + b.D.scale(sign)
-    return finish(AffineSystem(A, B, C, D, a.inputs, a.outputs, a.dt), names)
+    return finish(
+        AffineSystem(A, B, C, D, a.inputs, a.outputs, a.dt),
+        names,
+        result_class(op1, op2),
+        ranges_union(op1, op2),
+    )
 
 
 def append(*systems) -> UncertainStateSpace:
@@ -218,7 +235,12 @@ def append(*systems) -> UncertainStateSpace:
     D = diag([s.D for s in lifted])
     inputs = [lab for s in lifted for lab in s.inputs]
     outputs = [lab for s in lifted for lab in s.outputs]
-    return finish(AffineSystem(A, B, C, D, inputs, outputs, lifted[0].dt), names)
+    return finish(
+        AffineSystem(A, B, C, D, inputs, outputs, lifted[0].dt),
+        names,
+        result_class(*ops),
+        ranges_union(*ops),
+    )
 
 
 def select(sys, inputs=None, outputs=None) -> UncertainStateSpace:
@@ -281,7 +303,7 @@ def select(sys, inputs=None, outputs=None) -> UncertainStateSpace:
         [s.outputs[o] for o in oo],
         s.dt,
     )
-    return finish(out, names)
+    return finish(out, names, result_class(op), ranges_union(op))
 
 
 def lft(P, K, nmeas: int | None = None, ncon: int | None = None) -> UncertainStateSpace:
@@ -381,7 +403,12 @@ def lft(P, K, nmeas: int | None = None, ncon: int | None = None) -> UncertainSta
         [[C1 + D12.mul(RtDk, "lft D12*DK").mul(C2, "lft D12*DK*C2"), D12.mul(RtCk, "lft D12*CK")]]
     )
     D = D11 + D12.mul(RtDk, "lft D12*DK").mul(D21, "lft D12*DK*D21")
-    return finish(AffineSystem(A, B, C, D, p.inputs[:nw], p.outputs[:nz], p.dt), names)
+    return finish(
+        AffineSystem(A, B, C, D, p.inputs[:nw], p.outputs[:nz], p.dt),
+        names,
+        result_class(opP, opK),
+        ranges_union(opP, opK),
+    )
 
 
 def feedback(sys1, sys2, sign: float = -1.0) -> UncertainStateSpace:
@@ -427,8 +454,8 @@ def feedback(sys1, sys2, sign: float = -1.0) -> UncertainStateSpace:
     names = names_union(op1, op2)
     g = lift(op1, names)
     n, ny, nu = g.dims
-    k2_in = op2.shape[2] if isinstance(op2, UncertainStateSpace) else op2.ninputs
-    k2_out = op2.shape[1] if isinstance(op2, UncertainStateSpace) else op2.noutputs
+    k2_in = op2.shape[2] if is_uncertain(op2) else op2.ninputs
+    k2_out = op2.shape[1] if is_uncertain(op2) else op2.noutputs
     if (k2_in, k2_out) != (ny, nu):
         raise ValueError(f"sys2: has {k2_in} inputs and {k2_out} outputs, expected {ny} and {nu}")
     aug = AffineSystem(
@@ -441,7 +468,12 @@ def feedback(sys1, sys2, sign: float = -1.0) -> UncertainStateSpace:
         g.dt,
     )
     try:
-        return lft(finish(aug, names), op2, nmeas=ny, ncon=nu)
+        return lft(
+            finish(aug, names, result_class(op1, op2), ranges_union(op1, op2)),
+            op2,
+            nmeas=ny,
+            ncon=nu,
+        )
     except ValueError as exc:  # name the argument of this function, not lft's
         msg = str(exc)
         raise ValueError("sys2:" + msg[2:] if msg.startswith("K:") else msg) from exc

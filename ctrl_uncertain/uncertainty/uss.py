@@ -9,99 +9,75 @@ model is affine in δ::
 and its LFT is exact (see :mod:`ctrl_uncertain.uncertainty.lft`).  Sampling the model
 (random δ, box vertices, batched frequency responses) is implemented in
 :mod:`ctrl_uncertain.uncertainty.sampling`, the structure checks and packing helpers in
-``_structure.py``; both are bound here as methods or used by the constructors.
+``_structure.py``, the python-control protocol (sizes, labels, indexing, operators,
+``feedback``, ``c2d``, responses as python-control objects) in ``_uss_lti.py``; all are
+bound here as methods or used by the constructors.
 """
 
 from __future__ import annotations
 
-import functools
-import inspect
 from collections.abc import Mapping, Sequence
+from types import MappingProxyType
 
 import control
 import numpy as np
 
-from .._resources import check_memory
 from .._validation import as_finite_array, check_statespace
+from ._registry import register
 from ._structure import (
+    _check_ranges,
     _entry_label,
     _fit_affine,
     _pack,
     _ranges_to_affine,
     _stack_realizations,
+    _substitution,
     _unpack,
 )
+from ._uss_lti import ControlSystemMixin
+from ._uss_samples import SamplesMixin
 from .characterize import Characterization, characterize
 from .io import load_json as _load_json
 from .io import save_json as _save_json
 from .io import to_mat as _to_mat
 from .lft import uss_to_lft as _uss_to_lft
-from .sampling import _frequency_response, _sample, _sample_delta, _vertices
+from .sampling import _sample_delta
 
 __all__ = ["UncertainStateSpace"]
 
 
-def _check_same_labels(models) -> None:
-    """Every model of ``from_models`` carries the channel names of ``models[0]``."""
-    ref = (list(models[0].input_labels), list(models[0].output_labels))
-    for p, sys in enumerate(models[1:], start=1):
-        labels = (list(sys.input_labels), list(sys.output_labels))
-        if labels != ref:
-            raise ValueError(
-                f"models[{p}]: inputs {labels[0]} / outputs {labels[1]} differ from "
-                f"models[0]'s {ref[0]} / {ref[1]}; the models must describe the same channels"
-            )
-
-
-def _count(value) -> int | None:
-    """A valid positive sample count, or None (the method itself then reports it)."""
-    if isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value > 0:
-        return int(value)
-    return None
-
-
-def _sample_bytes(uss, args: dict) -> tuple[float, str]:
-    # per sample: the stacked [A B; C D] and its StateSpace copy, plus about 3 kB of
-    # python-control object overhead (measured with tracemalloc: 4.1 kB at 10 states)
-    n = _count(args.get("n"))
-    return (0.0 if n is None else n * (2 * uss._S0.nbytes + 3000.0)), f"sample: n = {n} samples"
-
-
-def _response_bytes(uss, args: dict) -> tuple[float, str]:
-    n = _count(args.get("n"))
-    delta = args.get("delta")
-    if n is None:
-        n = int(np.shape(delta)[0]) if delta is not None and np.ndim(delta) == 2 else 1
-    size = np.size(args.get("omega")) if args.get("omega") is not None else 0
-    _, ny, nu = uss.shape
-    # the (N, ny, nu, L) complex result and the (N, n + ny, n + nu) stacked matrices
-    what = f"frequency_response: {n} samples x {size} frequencies"
-    return n * (16.0 * ny * nu * size + uss._S0.nbytes), what
-
-
-def _guard_memory(method, estimate):
-    """``method`` refusing, before it allocates, what the machine cannot hold."""
-    signature = inspect.signature(method)
-
-    @functools.wraps(method)
-    def guarded(self, *args, **kwargs):
-        try:
-            bound = signature.bind(self, *args, **kwargs)
-        except TypeError:
-            return method(self, *args, **kwargs)  # the call's own error
-        bound.apply_defaults()
-        check_memory(*estimate(self, bound.arguments))
-        return method(self, *args, **kwargs)
-
-    return guarded
-
-
-class UncertainStateSpace:
+class UncertainStateSpace(ControlSystemMixin, SamplesMixin):
     """Affine uncertain state-space model ``[A B; C D](δ) = S₀ + Σ δ_i S_i``, ‖δ‖∞ ≤ 1.
 
     Built from a batch of plants with :meth:`from_models` (the paper's
     methodology, eqs. 32–46), from independent ranges with :meth:`from_ranges`
-    (like MATLAB ``ureal``), or directly from a nominal system and a basis.
+    (like MATLAB ``ureal``), or directly from a nominal system and a basis.  It
+    behaves like a python-control system where the meaning is clear (sizes, labels,
+    ``dt``, indexing, ``*``/``+``/``-``/``feedback`` with certain systems, ``c2d``,
+    frequency responses); every result keeps the parameters by name.
+
+    ================================  ==============================  =========================
+    ctrl_uncertain                    MATLAB Robust Control Toolbox   RobustAndOptimalControl.jl
+    ================================  ==============================  =========================
+    ``from_ranges(sys, {...})``       ``ureal('p', nom, 'Range',      ``δr(...)`` in the
+                                      [lo hi])`` in ``ss(...)``       matrices, ``uss(...)``
+    ``from_models(models, k)``        (none: the paper's method)      (none)
+    ``uss.nominal``                   ``usys.NominalValue``           ``system_mapping(P)``
+    ``uss.substitute(p=0.3)``         ``usubs(usys, 'p', value)``     ``lft(P, Δ, :u)``
+    ``substitute(physical=True, p=3)``  ``usubs`` with the value itself (none)
+    ``uss.sample(20, seed=0)``        ``usample(usys, 20)``           ``rand(P, 20)``
+    ``uss.vertices()``                ``usample`` at ``getLimits``    (none)
+    ``M, blocks = uss.lft()``         ``[M, Delta] = lftdata(usys)``  ``P.M``, ``P.Δ``
+    ``cu.lft(M, delta, blocks)``      ``lft(Delta, M)``               ``lft(P, Δ, :u)``
+    ``uss[0, 1]``, ``uss["y", "u"]``  ``usys(1, 2)``, by name         indexing
+    ``G * uss``, ``uss + G``          ``G*usys``, ``usys + G``        ``G*P``, ``P + G``
+    ``control.feedback(uss, K)``      ``feedback(usys, K)``           ``feedback(P, K)``
+    ``control.c2d(uss, Ts)``          ``c2d(usys, Ts)``               ``c2d(P, Ts)``
+    ``uss.bode_plot(n=20)``           ``bode(usys)`` (20 samples)     ``bodeplot(rand(P, 20))``
+    ``uss.ranges``                    ``usys.Uncertainty.p.Range``    (none)
+    ``uss.to_mat("u.mat")``           ``load`` + ``ureal`` + ``lft``  (none)
+    ``nominal_h2syn(P, 1, 2)``        ``h2syn(P.NominalValue, 1, 2)`` ``h2synthesize(P)``
+    ================================  ==============================  =========================
 
     Parameters
     ----------
@@ -112,6 +88,10 @@ class UncertainStateSpace:
         They should be linearly independent for :meth:`contains` to be meaningful.
     names : sequence of str, optional
         Names of the δ_i (valid identifiers, unique); default ``delta1, delta2, …``.
+    ranges : mapping, optional
+        ``{name: (lo, hi)}``: the physical range of a parameter whose value is
+        ``(lo + hi)/2 + (hi − lo)/2 · δ_i`` (set by :meth:`from_ranges`); used by
+        :meth:`substitute` with ``physical=True`` and by :meth:`to_mat`.
 
     Attributes
     ----------
@@ -121,6 +101,8 @@ class UncertainStateSpace:
         The ``S_i`` (read-only).
     names : tuple of str
         Parameter names.
+    ranges : mapping
+        Physical ranges by name (read-only; empty for directions of variation).
     characterization : Characterization or None
         The :func:`characterize` result when built by :meth:`from_models`.
     entries : tuple of str or None
@@ -129,8 +111,8 @@ class UncertainStateSpace:
     Raises
     ------
     ValueError
-        If a basis matrix has the wrong shape or non-finite entries, or the names
-        are invalid.
+        If a basis matrix has the wrong shape or non-finite entries, the names are
+        invalid, or a range is not ``lo < hi`` for a known name.
     TypeError
         If ``nominal`` is not a ``control.StateSpace``.
 
@@ -144,7 +126,13 @@ class UncertainStateSpace:
     np.float64(-4.5)
     """
 
-    def __init__(self, nominal, basis, names: Sequence[str] | None = None):
+    def __init__(
+        self,
+        nominal,
+        basis,
+        names: Sequence[str] | None = None,
+        ranges: Mapping[str, tuple[float, float]] | None = None,
+    ):
         nominal = check_statespace(nominal, "nominal")
         n, nu, ny = nominal.nstates, nominal.ninputs, nominal.noutputs
         shape = (n + ny, n + nu)
@@ -175,6 +163,7 @@ class UncertainStateSpace:
         self._S0.setflags(write=False)
         self._basis = arr
         self._names = names
+        self._ranges = MappingProxyType(_check_ranges(ranges, names))
         self._n, self._nu, self._ny = n, nu, ny
         self._dt = nominal.dt
         self._nominal_template = nominal
@@ -229,7 +218,6 @@ class UncertainStateSpace:
         """
         models = list(models)
         S, zero0 = _stack_realizations(models)
-        _check_same_labels(models)
         ref, n = models[0], models[0].nstates
         nz = np.argwhere(~zero0)
         V = S[:, ~zero0]  # (plants, structurally non-zero entries), eq. 33
@@ -250,13 +238,17 @@ class UncertainStateSpace:
         nominal,
         ranges: Mapping[tuple[str, int, int], tuple[float, float]],
         names: Sequence[str] | None = None,
+        recentre: bool = False,
     ) -> UncertainStateSpace:
         """Independent real parameters with ranges, like MATLAB ``ureal`` (eq. 35).
 
-        Each entry ``X[i, j]`` listed in ``ranges`` becomes
-        ``mid + half · δ`` with ``mid = (lo + hi) / 2`` and ``half = (hi − lo) / 2``
-        (the scalar characterisation, eq. 36): the nominal model's value of that
-        entry is replaced by the midpoint.
+        Each entry ``X[i, j]`` listed in ``ranges`` becomes ``centre + half · δ``
+        with ``centre = (lo + hi) / 2``, ``half = (hi − lo) / 2`` (the scalar
+        characterisation, eq. 36).  The nominal value (δ = 0) of an affine parameter
+        with ``|δ| ≤ 1`` is the centre of its range, so the nominal model's entry
+        must be that centre: an off-centre nominal (say −4 in [−5, −2]) is refused
+        rather than silently moved, unless ``recentre=True`` asks for the centre.
+        The physical ranges are kept in :attr:`ranges` (by parameter name).
 
         Parameters
         ----------
@@ -264,9 +256,12 @@ class UncertainStateSpace:
             Model providing every other entry.
         ranges : mapping
             ``{(matrix, i, j): (lo, hi)}`` with ``matrix`` in ``"A", "B", "C", "D"``
-            and ``lo < hi``; the nominal value must lie in ``[lo, hi]``.
+            and ``lo < hi``; the nominal value must be the centre (or lie in
+            ``[lo, hi]`` with ``recentre=True``).
         names : sequence of str, optional
             One name per range (in the mapping's order); default ``A_1_0`` style.
+        recentre : bool, optional
+            Replace an off-centre nominal value by the centre of its range.
 
         Returns
         -------
@@ -277,20 +272,25 @@ class UncertainStateSpace:
         ------
         ValueError
             If a key or range is invalid, an entry is listed twice, or the nominal
-            value lies outside its range.
+            value is not the centre of its range (outside it, with ``recentre``).
 
         Examples
         --------
         >>> import control
         >>> nom = control.ss([[0, 1], [-4.0, -0.4]], [[0], [1.0]], [[1.0, 0]], [[0.0]])
         >>> u = UncertainStateSpace.from_ranges(nom, {("A", 1, 0): (-5.0, -3.0)})
-        >>> u.names, float(u(np.array([1.0])).A[1, 0])
-        (('A_1_0',), -3.0)
+        >>> u.names, float(u(np.array([1.0])).A[1, 0]), u.ranges["A_1_0"]
+        (('A_1_0',), -3.0, (-5.0, -3.0))
         """
         nominal = check_statespace(nominal, "nominal")
-        S0, basis, auto = _ranges_to_affine(_pack(nominal), nominal.nstates, ranges)
+        S0, basis, auto, bounds = _ranges_to_affine(
+            _pack(nominal), nominal.nstates, ranges, recentre=bool(recentre)
+        )
         nom = _unpack(S0, nominal.nstates, nominal)
-        return cls(nom, basis, names=auto if names is None else names)
+        names = auto if names is None else list(names)
+        if len(names) != len(bounds):
+            raise ValueError(f"names: expected {len(bounds)} names, got {len(names)}")
+        return cls(nom, basis, names=names, ranges=dict(zip(names, bounds, strict=True)))
 
     # ---------------------------------------------------------------- properties
     @property
@@ -314,6 +314,11 @@ class UncertainStateSpace:
         return self._names
 
     @property
+    def ranges(self) -> Mapping[str, tuple[float, float]]:
+        """Physical ranges ``{name: (lo, hi)}`` (value ``= centre + half · δ``)."""
+        return self._ranges
+
+    @property
     def dt(self):
         """Time base of the model (0 for continuous time)."""
         return self._dt
@@ -325,28 +330,36 @@ class UncertainStateSpace:
 
     def __repr__(self) -> str:
         return (
-            f"UncertainStateSpace(states={self._n}, outputs={self._ny}, inputs={self._nu}, "
-            f"params={list(self._names)})"
+            f"UncertainStateSpace(states={self._n}, outputs={self.output_labels}, "
+            f"inputs={self.input_labels}, params={list(self._names)}, dt={self._dt})"
         )
 
+    def __str__(self) -> str:
+        time = "continuous time" if self.isctime(strict=True) else f"dt = {self._dt}"
+        lines = [
+            f"UncertainStateSpace: {self._n} states, {self._ny} output(s) "
+            f"{self.output_labels}, {self._nu} input(s) {self.input_labels}, {time}",
+            f"  {self.n_params} real parameter(s), |delta_i| <= 1:",
+        ]
+        for i, nm in enumerate(self._names):
+            entries = int(np.count_nonzero(self._basis[i]))
+            rng = self._ranges.get(nm)
+            phys = f", value in [{rng[0]:.6g}, {rng[1]:.6g}]" if rng else ""
+            lines.append(f"    {nm}: moves {entries} entr{'y' if entries == 1 else 'ies'}{phys}")
+        return "\n".join(lines)
+
     # ---------------------------------------------------------------- evaluation
-    def _make(self, S: np.ndarray) -> control.StateSpace:
-        return _unpack(S, self._n, self._nominal_template)
+    def _make(self, S: np.ndarray, name: str | None = None) -> control.StateSpace:
+        return _unpack(S, self._n, self._nominal_template, name=name)
 
     def _check_delta(self, delta, name: str, allow_outside: bool, batch: bool) -> np.ndarray:
         k = self.n_params
-        if delta is None:
-            raise ValueError(f"{name}: expected {k} values (one per parameter), got None")
         delta = as_finite_array(delta, name)
         if batch:
             if delta.ndim == 1 and k > 0 and delta.size == k:
                 delta = delta[None, :]
             if delta.ndim != 2 or delta.shape[1] != k:
                 raise ValueError(f"{name}: expected shape (N, {k}), got {delta.shape}")
-            if delta.shape[0] == 0:
-                raise ValueError(
-                    f"{name}: no rows; give at least one perturbation, shape (N, {k})"
-                )
         elif delta.shape != (k,):
             raise ValueError(f"{name}: expected {k} values (one per parameter), got {delta.shape}")
         if not allow_outside and delta.size and np.max(np.abs(delta)) > 1.0 + 1e-12:
@@ -414,6 +427,56 @@ class UncertainStateSpace:
         """
         delta = self._check_delta(delta, "delta", allow_outside, batch=False)
         return self._make(self._S0 + np.tensordot(delta, self._basis, axes=(0, 0)))
+
+    def substitute(
+        self,
+        values: Mapping[str, float] | None = None,
+        /,
+        *,
+        physical: bool = False,
+        allow_outside: bool = False,
+        **by_name: float,
+    ) -> control.StateSpace:
+        """Substitute parameters by name, like MATLAB ``usubs``; the others at δ = 0.
+
+        ``uss.substitute(delta1=0.3)`` is ``uss([0.3, 0, …])``.  With
+        ``physical=True`` the values are the parameters' own values in their
+        :attr:`ranges` (``from_ranges`` models: ``δ = (value − centre) / half``),
+        and an unnamed parameter stays at its centre.
+
+        Parameters
+        ----------
+        values : mapping, optional
+            ``{name: value}`` (positional), merged with the keyword arguments.
+        physical : bool, optional
+            Values in physical units rather than normalised δ.
+        allow_outside : bool, optional
+            Allow values outside the box (``|δ| > 1``, or outside the range).
+        **by_name : float
+            ``name=value`` per parameter.
+
+        Returns
+        -------
+        control.StateSpace
+            The plant at that δ.
+
+        Raises
+        ------
+        ValueError
+            If a name is unknown, a value is not finite or lies outside the box or
+            range, or ``physical`` is asked for a parameter without a range (a
+            direction of variation of ``from_models`` has no single physical value).
+
+        Examples
+        --------
+        >>> import control
+        >>> nom = control.ss([[0, 1], [-4.0, -0.4]], [[0], [1.0]], [[1.0, 0]], [[0.0]])
+        >>> u = UncertainStateSpace.from_ranges(nom, {("A", 1, 0): (-5.0, -3.0)}, ["a"])
+        >>> float(u.substitute(a=0.5).A[1, 0]), float(u.substitute(a=-4.8, physical=True).A[1, 0])
+        (-3.5, -4.8)
+        """
+        delta = _substitution(self, values, by_name, physical, allow_outside)
+        return self(delta, allow_outside=True)
 
     def fit_delta(self, sys) -> tuple[np.ndarray, float]:
         """Least-squares δ such that ``S₀ + Σ δ_i S_i ≈ [A B; C D]`` of ``sys``.
@@ -490,63 +553,15 @@ class UncertainStateSpace:
         >>> u.contains(u([0.9])), u.contains(u([1.5], allow_outside=True))
         (True, False)
         """
-        if (
-            isinstance(tol, bool)
-            or not isinstance(tol, (int, float, np.integer, np.floating))
-            or not np.isfinite(tol)
-            or tol < 0
-        ):
-            raise ValueError(f"tol: must be a non-negative finite number, got {tol!r}")
+        if not np.isfinite(tol) or tol < 0:
+            raise ValueError(f"tol: must be a non-negative finite number, got {tol}")
         delta, resid = self.fit_delta(sys)
         inside = not delta.size or float(np.max(np.abs(delta))) <= 1.0 + tol
         return bool(resid <= tol and inside)
 
-    # ---------------------------------------------------------------- delegates
-    def bode_plot(self, n: int = 100, omega=None, seed=0, data=None, ax=None):
-        """Bode magnitude of ``n`` random samples over the nominal (Figs. 9–10).
-
-        Delegates to :func:`ctrl_uncertain.plotting.uncertainty.plot_uncertain_bode`.
-
-        Parameters
-        ----------
-        n : int, optional
-            Number of random samples.
-        omega : array_like, optional
-            Frequencies in rad/s; default from the model's modes (or the data).
-        seed : int, numpy.random.Generator or None, optional
-            Seed for the samples.
-        data : tuple (omega, frf), optional
-            Measured data to overlay: ``omega`` (L,) rad/s and ``frf`` of shape
-            (P, ny, nu, L) or (ny, nu, L).
-        ax : matplotlib Axes or array of Axes, optional
-            ``ny × nu`` axes to draw on.
-
-        Returns
-        -------
-        matplotlib.figure.Figure
-            The figure (x axis in Hz).
-
-        Raises
-        ------
-        ValueError
-            If ``n``, ``omega`` or ``data`` are invalid.
-
-        Examples
-        --------
-        >>> import control
-        >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.eye(2) * 0.1])
-        >>> fig = u.bode_plot(n=5)
-        """
-        from ..plotting.uncertainty import plot_uncertain_bode
-
-        return plot_uncertain_bode(self, n=n, omega=omega, seed=seed, data=data, ax=ax)
-
-    # sampling (random δ, vertices, batched frequency responses), the exact LFT and
-    # file I/O live in sampling.py, lft.py and io.py; bound here as methods
+    # sampling (random δ), the exact LFT and file I/O live in sampling.py, lft.py and
+    # io.py; bound here as methods
     sample_delta = _sample_delta
-    sample = _guard_memory(_sample, _sample_bytes)
-    vertices = _vertices
-    frequency_response = _guard_memory(_frequency_response, _response_bytes)
     lft = _uss_to_lft
     save = _save_json
     to_mat = _to_mat
@@ -581,3 +596,6 @@ class UncertainStateSpace:
         ('delta1',)
         """
         return _load_json(path, cls)
+
+
+register(UncertainStateSpace)
