@@ -63,7 +63,9 @@ def test_gradient_matches_finite_differences():
 @pytest.mark.filterwarnings("ignore:guaranteed_h2_bound")
 def test_robust_design_not_worse_than_nominal_and_stabilises_the_box():
     P, nm, nc = _toy()
-    res = robust_h2syn(P, nm, nc, max_iter=40, n_samples=50, analysis_samples=300, seed=1)
+    res = robust_h2syn(
+        P, nm, nc, max_iter=40, n_samples=50, analysis_samples=300, seed=1, bound=True
+    )
     assert np.all(np.asarray(res.K.D) == 0)
     assert res.analysis.robustly_stable
     assert res.worst_h2 <= res.analysis_nominal.worst * (1 + 1e-9)

@@ -145,7 +145,7 @@ def test_from_ranges_is_ureal_like(batch):
     nom = batch[0]
     w2 = -nom.A[3, 2]
     b = nom.B[1, 0]
-    with pytest.raises(ValueError, match=r"ranges\[\('B', 1, 0\)\]: nominal value .* not the centre"):
+    with pytest.raises(ValueError, match=r"\('B', 1, 0\)\]: nominal value .* not the centre"):
         UncertainStateSpace.from_ranges(nom, {("B", 1, 0): (b - 0.05e9, b + 0.25e9)})
     u = UncertainStateSpace.from_ranges(
         nom, {("A", 3, 2): (-1.1 * w2, -0.9 * w2), ("B", 1, 0): (1.9e9, 2.2e9)}, recentre=True

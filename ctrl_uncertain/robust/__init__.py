@@ -20,6 +20,9 @@
 * :mod:`.classical` — a classical dual-stage baseline designed from the FRFs;
 * :mod:`.intersample`, :mod:`.simulate` — the expected 3σ of the true continuous position
   of the sampled loop (exact periodic covariance), and its time-domain check.
+* :mod:`.controller` — controllers that state their sign convention (u = +K·y, and
+  ``K.negative`` for ``control.feedback``);
+* :mod:`.results` — the design's result, printable and kept by ``save``/``load``.
 """
 
 from ..uncertainty.interconnect import append, feedback, lft, parallel, select, series
@@ -34,6 +37,7 @@ from .analysis import (
 )
 from .classical import ClassicalDesign, Notch, classical_design
 from .closedloop import closed_loop_points, points_h2
+from .controller import Controller
 from .disturbances import Disturbance, PeriodicDisturbance, rigid_body_gain
 from .frf_checks import FRFLoopCheck, MarginThresholds, controller_response, frf_loop_checks
 from .intersample import SampledPES, sampled_pes
@@ -47,6 +51,7 @@ from .synthesis import RobustH2Result, nominal_h2syn, robust_h2syn
 __all__ = [
     "ClassicalDesign",
     "ClosedLoopScaling",
+    "Controller",
     "Disturbance",
     "FRFLoopCheck",
     "LoopMargins",

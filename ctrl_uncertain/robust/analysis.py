@@ -17,6 +17,7 @@ import control
 import numpy as np
 
 from .._validation import check_positive_int
+from ..uncertainty.persist import PersistentResult
 from ..uncertainty.uss import UncertainStateSpace
 from .bound import GuaranteedBound, _corners, guaranteed_h2_bound
 from .closedloop import (
@@ -29,6 +30,7 @@ from .closedloop import (
     closed_loop_points,
     points_h2,
 )
+from .controller import Controller, as_lft_controller
 
 __all__ = [
     "ClosedLoopScaling",
@@ -41,8 +43,8 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
-class RobustH2Analysis:
+@dataclass(frozen=True, repr=False)
+class RobustH2Analysis(PersistentResult):
     """Result of :func:`robust_h2_analysis` (H2 norms in the closed loop's units).
 
     Parameters
@@ -88,6 +90,10 @@ class RobustH2Analysis:
     sample_abscissa: np.ndarray
     closed_loop: UncertainStateSpace | None
     times: dict = field(default_factory=dict)
+
+    @classmethod
+    def _persist_types(cls) -> dict[str, type]:
+        return {"GuaranteedBound": GuaranteedBound, "Controller": Controller}
 
     @property
     def worst_vertex(self) -> tuple[float, np.ndarray]:
@@ -137,11 +143,19 @@ class RobustH2Analysis:
         >>> "nominal" in robust_h2_analysis(P, control.ss(-5.0, 1.0, -1.0, 0.0)).summary()
         True
         """
-        b = self.bound.bound if self.bound is not None else float("nan")
+        if self.bound is None:
+            bound = "guaranteed bound not computed"
+        elif self.bound.certified:
+            bound = f"guaranteed bound {self.bound.bound:.6g} (certified, {self.bound.method})"
+        else:
+            bound = f"guaranteed bound inf ({self.bound.status})"
+        pts = np.concatenate([self.vertex_abscissa, self.sample_abscissa])
+        unstable = int(np.sum(pts >= 0))
+        stab = "all stable" if not unstable else f"{unstable} of {pts.size} points unstable"
         return (
             f"H2 nominal {self.nominal:.6g}, worst vertex {self.worst_vertex[0]:.6g}, "
-            f"worst of {self.sample_h2.size} samples {self.worst_sample[0]:.6g}, "
-            f"guaranteed bound {b:.6g}"
+            f"worst of {self.sample_h2.size} samples {self.worst_sample[0]:.6g} ({stab}), "
+            f"{bound}"
         )
 
 
@@ -155,6 +169,7 @@ def robust_h2_analysis(
     bound: bool = True,
     method: str = "auto",
     vertices: bool = True,
+    progress: bool = False,
 ) -> RobustH2Analysis:
     """Closed-loop H2 norm of ``F_l(P(δ), K)`` over the uncertainty box.
 
@@ -166,9 +181,11 @@ def robust_h2_analysis(
     ----------
     P : UncertainStateSpace or control.StateSpace
         Generalised plant, inputs ``[w; u]``, outputs ``[z; y]``.
-    K : control.StateSpace
+    K : control.StateSpace or Controller
         Strictly proper controller (``nmeas`` inputs, ``ncon`` outputs), in the
-        plant's time base; in discrete time it may have a feedthrough.
+        plant's time base; in discrete time it may have a feedthrough.  The loop is
+        ``u = +K y`` (LFT); a :class:`~ctrl_uncertain.robust.controller.Controller`
+        with ``sign = -1`` (``K.negative``) is converted.
     n_samples : int, optional
         Number of random δ (0 for none).
     seed : int, numpy.random.Generator or None, optional
@@ -184,6 +201,8 @@ def robust_h2_analysis(
         Taylor certificate ``"taylor"``, or ``"vertex"`` in discrete time).
     vertices : bool, optional
         Evaluate every vertex (refused above 16 parameters).
+    progress : bool, optional
+        Show the bound's progress (sub-boxes; see :func:`guaranteed_h2_bound`).
 
     Returns
     -------
@@ -207,6 +226,7 @@ def robust_h2_analysis(
     True
     """
     n_samples = check_positive_int(n_samples, "n_samples", minimum=0)
+    K = as_lft_controller(K)
     if isinstance(K, (control.StateSpace, UncertainStateSpace)):
         _check_timebases(P, K)
     try:
@@ -252,7 +272,7 @@ def robust_h2_analysis(
         # an unstable point rules out any Lyapunov certificate: skip the SDP
         gb = GuaranteedBound(np.inf, False, "skipped (unstable points)", None, 0.0, "skipped")
     else:
-        gb = guaranteed_h2_bound(cl, method=method, scaling=scaling)
+        gb = guaranteed_h2_bound(cl, method=method, scaling=scaling, progress=progress)
     t_sdp = time.perf_counter() - t0 - t_points
     return RobustH2Analysis(
         nominal=float(h0[0]),

@@ -42,6 +42,7 @@ import scipy.linalg as sla
 from ..linalg import balance_states, time_scale
 from ..uncertainty.interconnect import lft as uss_lft
 from ..uncertainty.uss import UncertainStateSpace
+from .controller import as_lft_controller
 
 __all__ = [
     "ClosedLoopScaling",
@@ -59,8 +60,9 @@ def closed_loop(P, K, nmeas: int | None = None, ncon: int | None = None) -> Unce
     ----------
     P : UncertainStateSpace or control.StateSpace
         Generalised plant, inputs ``[w; u]`` and outputs ``[z; y]``.
-    K : control.StateSpace
-        Controller with ``nmeas`` inputs and ``ncon`` outputs.
+    K : control.StateSpace or Controller
+        Controller with ``nmeas`` inputs and ``ncon`` outputs, ``u = +K y`` (a
+        ``Controller`` with ``sign = -1`` is converted).
     nmeas : int, optional
         Number of measurements (default ``K.ninputs``).
     ncon : int, optional
@@ -88,6 +90,7 @@ def closed_loop(P, K, nmeas: int | None = None, ncon: int | None = None) -> Unce
     >>> closed_loop(P, control.ss(-5.0, 1.0, -1.0, 0.0)).shape
     (2, 1, 1)
     """
+    K = as_lft_controller(K)
     if isinstance(K, UncertainStateSpace) or not isinstance(
         K, (control.StateSpace, control.TransferFunction)
     ):
@@ -298,8 +301,9 @@ def closed_loop_points(S, n: int, K, nmeas: int, ncon: int) -> np.ndarray:
         (e.g. ``P.matrices(deltas)`` or exactly sampled plants).
     n : int
         Number of plant states.
-    K : control.StateSpace
-        Controller with ``nmeas`` inputs and ``ncon`` outputs.
+    K : control.StateSpace or Controller
+        Controller with ``nmeas`` inputs and ``ncon`` outputs, ``u = +K y`` (a
+        ``Controller`` with ``sign = -1`` is converted).
     nmeas : int
         Number of measurements (last outputs).
     ncon : int
@@ -324,6 +328,7 @@ def closed_loop_points(S, n: int, K, nmeas: int, ncon: int) -> np.ndarray:
     -2.0
     """
     S = np.asarray(S, dtype=float)
+    K = as_lft_controller(K)
     if S.ndim != 3 or S.shape[1] <= n or S.shape[2] <= n:
         raise ValueError(f"S: expected a stack of shape (N, n + ny, n + nu), got {S.shape}")
     ak, bk, ck, dk = (np.asarray(getattr(K, m), dtype=float) for m in "ABCD")

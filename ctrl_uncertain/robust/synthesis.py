@@ -60,20 +60,25 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import control
 import numpy as np
-import scipy.linalg as sla
+from tqdm.auto import tqdm
 
 from .._validation import check_positive_int
 from ..linalg import balance_states, time_scale
 from ..uncertainty.uss import UncertainStateSpace
-from .analysis import RobustH2Analysis, _corners, robust_h2_analysis
+from ._scenarios import _bfgs, _pack_theta, _Scenarios, _softmax, _unpack_theta
+from .analysis import _corners, robust_h2_analysis
 from .closedloop import _is_discrete
+from .controller import Controller, label_controller
 from .discrete import _check_feedthrough, _DiscreteScenarios, nominal_dh2syn
+from .results import RobustH2Result
 
 __all__ = ["RobustH2Result", "nominal_h2syn", "robust_h2syn"]
+# _Scenarios and the optimiser live in ._scenarios (imported here for the tests)
+_SCENARIO_HELPERS = (_Scenarios, _pack_theta, _unpack_theta)
 
 
 def _check_plant(P, nmeas, ncon) -> tuple[UncertainStateSpace, int, int]:
@@ -128,8 +133,14 @@ class _PlantScaling:
         return control.ss(Ak * w0, Bk * w0, Ck, Dk)
 
 
-def nominal_h2syn(P, nmeas: int, ncon: int, feedthrough: bool = False) -> control.StateSpace:
+def nominal_h2syn(P, nmeas: int, ncon: int, feedthrough: bool = False) -> Controller:
     """H2-optimal controller of the nominal plant, computed on the scaled plant.
+
+    Use this rather than ``control.h2syn(P.nominal, nmeas, ncon)``: on the raw HDD
+    plant (entries from 1 to 1e10, poles up to 1e5 rad/s) SLICOT's ``SB10HD`` raises
+    ``SlycotArithmeticError`` or returns a destabilising controller; scaled, the same
+    routine returns the optimal one.  It takes well under a second on the dual-stage
+    problem (19 states).
 
     Continuous time: :func:`control.h2syn` on the time-scaled plant (module
     docstring).  Discrete time (``P.dt`` > 0): the controller of two discrete Riccati
@@ -152,9 +163,13 @@ def nominal_h2syn(P, nmeas: int, ncon: int, feedthrough: bool = False) -> contro
 
     Returns
     -------
-    control.StateSpace
-        Controller of the plant's order, in the plant's units and time base;
-        strictly proper unless ``feedthrough``.
+    Controller
+        ``control.StateSpace`` of the plant's order, in the plant's units and time
+        base, strictly proper unless ``feedthrough``; inputs the plant's measurement
+        labels (``["pes"]``), outputs its control labels (``["u_vcm", "u_pzt"]``),
+        named ``"K_h2 (u = +K y)"``.  **Sign convention u = +K·y** (LFT / h2syn:
+        ``P.lft(K)``); for ``control.feedback(G, ·)`` (negative feedback) use
+        ``K.negative``.
 
     Raises
     ------
@@ -175,8 +190,9 @@ def nominal_h2syn(P, nmeas: int, ncon: int, feedthrough: bool = False) -> contro
     """
     P, nmeas, ncon = _check_plant(P, nmeas, ncon)
     feedthrough = _check_feedthrough(P, nmeas, ncon, feedthrough)
+    labels = (P.nominal.input_labels, P.nominal.output_labels, nmeas, ncon)
     if _is_discrete(P.dt):
-        return nominal_dh2syn(P, nmeas, ncon, feedthrough)
+        return label_controller(nominal_dh2syn(P, nmeas, ncon, feedthrough), *labels, "K_h2")
     nom = P.nominal
     n = nom.nstates
     sc = _PlantScaling.of(np.asarray(nom.A, float))
@@ -195,158 +211,7 @@ def nominal_h2syn(P, nmeas: int, ncon: int, feedthrough: bool = False) -> contro
             "P: the nominal H2 controller does not stabilise the plant (check "
             "stabilisability/detectability and the rank conditions of control.h2syn)"
         )
-    return K
-
-
-@dataclass(frozen=True)
-class RobustH2Result:
-    """Result of :func:`robust_h2syn` (H2 norms in the plant's units).
-
-    Parameters
-    ----------
-    K : control.StateSpace
-        The robust controller (strictly proper).
-    K_nominal : control.StateSpace
-        The nominal ``h2syn`` controller the design started from.
-    analysis : RobustH2Analysis
-        Analysis of ``K`` (nominal, vertices, samples, bound).
-    analysis_nominal : RobustH2Analysis
-        The same analysis of ``K_nominal``.
-    history : dict
-        ``"stage_alpha"``, ``"stage_worst"`` (worst scenario H2 norm at the end
-        of each stage, on that stage's box), ``"cost"`` (smoothed cost per
-        iteration) and ``"n_scenarios"``.
-    time : float
-        Seconds spent optimising (excluding the final analyses).
-
-    Examples
-    --------
-    >>> RobustH2Result.__name__
-    'RobustH2Result'
-    """
-
-    K: control.StateSpace
-    K_nominal: control.StateSpace
-    analysis: RobustH2Analysis
-    analysis_nominal: RobustH2Analysis
-    history: dict = field(default_factory=dict)
-    time: float = 0.0
-
-    @property
-    def nominal_h2(self) -> float:
-        """Closed-loop H2 norm of ``K`` at δ = 0."""
-        return self.analysis.nominal
-
-    @property
-    def worst_h2(self) -> float:
-        """Worst H2 norm of ``K`` found at the vertices and samples."""
-        return self.analysis.worst
-
-    @property
-    def bound(self) -> float:
-        """Guaranteed H2 bound of ``K`` over the box (``nan`` if not computed)."""
-        b = self.analysis.bound
-        return b.bound if b is not None else float("nan")
-
-
-class _Scenarios:
-    """Scaled plant blocks for a set of δ, and cost/gradient of a controller."""
-
-    def __init__(self, Ss: np.ndarray, n: int, nz: int, nw: int):
-        self.n, self.nz, self.nw = n, nz, nw
-        self.A = Ss[:, :n, :n]
-        self.B1, self.B2 = Ss[:, :n, n : n + nw], Ss[:, :n, n + nw :]
-        self.C1, self.C2 = Ss[:, n : n + nz, :n], Ss[:, n + nz :, :n]
-        self.D12 = Ss[:, n : n + nz, n + nw :]
-        self.D21, self.D22 = Ss[:, n + nz :, n : n + nw], Ss[:, n + nz :, n + nw :]
-
-    @property
-    def size(self) -> int:
-        return self.A.shape[0]
-
-    def closed(self, s: int, Ak, Bk, Ck):
-        A = np.block([[self.A[s], self.B2[s] @ Ck], [Bk @ self.C2[s], Ak + Bk @ self.D22[s] @ Ck]])
-        B = np.vstack([self.B1[s], Bk @ self.D21[s]])
-        C = np.hstack([self.C1[s], self.D12[s] @ Ck])
-        return A, B, C
-
-    def abscissa(self, Ak, Bk, Ck) -> np.ndarray:
-        As = np.stack([self.closed(s, Ak, Bk, Ck)[0] for s in range(self.size)])
-        return np.max(np.linalg.eigvals(As).real, axis=1)
-
-    def cost(self, Ak, Bk, Ck, grad: bool):
-        n = self.n
-        J = np.empty(self.size)
-        gA, gB, gC = [], [], []
-        for s in range(self.size):
-            A, B, C = self.closed(s, Ak, Bk, Ck)
-            Pg = sla.solve_continuous_lyapunov(A, -(B @ B.T))
-            Pg = 0.5 * (Pg + Pg.T)
-            J[s] = float(np.einsum("ij,jk,ik->", C, Pg, C))
-            if not grad:
-                continue
-            Qg = sla.solve_continuous_lyapunov(A.T, -(C.T @ C))
-            Qg = 0.5 * (Qg + Qg.T)
-            G = 2.0 * Qg @ Pg
-            H = 2.0 * Qg @ B
-            E = 2.0 * C @ Pg
-            G12, G21, G22 = G[:n, n:], G[n:, :n], G[n:, n:]
-            gA.append(G22)
-            gB.append(G21 @ self.C2[s].T + G22 @ Ck.T @ self.D22[s].T + H[n:] @ self.D21[s].T)
-            gC.append(self.B2[s].T @ G12 + self.D22[s].T @ Bk.T @ G22 + self.D12[s].T @ E[:, n:])
-        if not grad:
-            return J, None
-        return J, (np.stack(gA), np.stack(gB), np.stack(gC))
-
-
-def _pack_theta(Ak, Bk, Ck) -> np.ndarray:
-    return np.concatenate([Ak.ravel(), Bk.ravel(), Ck.ravel()])
-
-
-def _unpack_theta(th, nk, ny, nu):
-    a, b = nk * nk, nk * nk + nk * ny
-    return th[:a].reshape(nk, nk), th[a:b].reshape(nk, ny), th[b:].reshape(nu, nk)
-
-
-def _softmax(J, Jref, beta):
-    x = beta * J / Jref
-    m = np.max(x)
-    w = np.exp(x - m)
-    f = (m + np.log(np.sum(w))) / beta
-    return f, w / np.sum(w)
-
-
-def _bfgs(fun, th0, max_iter, stable, history, tol=1e-6):
-    """BFGS with Armijo backtracking; steps that destabilise a scenario are rejected."""
-    f, g = fun(th0)
-    th, H = th0.copy(), np.eye(th0.size) / max(np.linalg.norm(g), 1e-12)
-    for _ in range(max_iter):
-        p = -H @ g
-        if g @ p >= 0:
-            H = np.eye(th.size) / max(np.linalg.norm(g), 1e-12)
-            p = -H @ g
-        t, accepted = 1.0, False
-        for _ls in range(30):
-            cand = th + t * p
-            if stable(cand):
-                fc, gc = fun(cand)
-                if np.isfinite(fc) and fc <= f + 1e-4 * t * (g @ p):
-                    accepted = True
-                    break
-            t *= 0.5
-        if not accepted:
-            break
-        s, y = cand - th, gc - g
-        th, f_old, f, g = cand, f, fc, gc
-        history.append(f)
-        sy = s @ y
-        if sy > 1e-12 * np.linalg.norm(s) * np.linalg.norm(y):
-            rho = 1.0 / sy
-            V = np.eye(th.size) - rho * np.outer(s, y)
-            H = V @ H @ V.T + rho * np.outer(s, s)
-        if abs(f_old - f) <= tol * max(abs(f), 1.0):
-            break
-    return th
+    return label_controller(K, *labels, "K_h2")
 
 
 def robust_h2syn(
@@ -362,9 +227,10 @@ def robust_h2syn(
     beta: float = 50.0,
     max_stages: int = 12,
     analysis_samples: int = 1000,
-    bound: bool = True,
+    bound: bool = False,
     feedthrough: bool = False,
     scenarios=None,
+    progress: bool = True,
 ) -> RobustH2Result:
     """Worst-case H2 design over the box, started from the nominal ``h2syn`` controller.
 
@@ -400,7 +266,11 @@ def robust_h2syn(
     analysis_samples : int, optional
         Samples of the final :func:`robust_h2_analysis` of both controllers.
     bound : bool, optional
-        Compute the guaranteed bounds in the final analyses.
+        Also compute the guaranteed bound of both controllers in the final analyses
+        (:func:`guaranteed_h2_bound`, single box, default method).  Off by default:
+        on the dual-stage HDD problem the interior-point bound of one 38-state loop
+        took minutes; compute it when needed with
+        ``guaranteed_h2_bound(result.analysis.closed_loop, ...)``.
     feedthrough : bool, optional
         Discrete time only: optimise a feedthrough ``D_K`` too (plants with
         ``D₂₂ = 0``); the nominal start is then the optimal controller with feedthrough.
@@ -410,11 +280,28 @@ def robust_h2syn(
         the affine model); e.g. exactly sampled plants,
         :meth:`~ctrl_uncertain.robust.SampledProblem.matrices`.  The final analyses
         stay on ``P``.
+    progress : bool, optional
+        Show a progress bar over the continuation stages (box size, worst cost and
+        BFGS iterations as it goes) and the final analyses.
 
     Returns
     -------
     RobustH2Result
         The controller, analyses of it and of the nominal design, and history.
+        ``result.K`` is a :class:`~ctrl_uncertain.robust.controller.Controller`
+        labelled like the plant (``["pes"]`` → ``["u_vcm", "u_pzt"]``), named
+        ``"K_robust (u = +K y)"``: **u = +K·y** (LFT); close python-control's negative
+        feedback with ``control.feedback(G, result.K.negative)``.
+
+    Notes
+    -----
+    Times on the dual-stage HDD problem (15 identified drives, 3 parameters, a
+    19-state generalised plant, 38-state closed loops; 2 shared cores): with the
+    defaults about 25 s for the design (5 stages, a few hundred BFGS iterations over
+    ~40 scenarios) plus 2 s for the two final analyses of 1,000 samples and 8
+    vertices each (``benchmarks/readme_robust.py``).  Time grows about linearly with
+    ``max_iter``, ``n_samples`` and the number of vertices (``2^k``); ``bound=True``
+    adds the bound's time (see :func:`guaranteed_h2_bound`).
 
     Raises
     ------
@@ -519,8 +406,10 @@ def robust_h2syn(
     def abscissa(scen, a, b, c, d):
         return scen.abscissa(a, b, c, d) if discrete else scen.abscissa(a, b, c)
 
-    def cost(scen, a, b, c, d, grad):
-        return scen.cost(a, b, c, grad=grad, Dk=d) if discrete else scen.cost(a, b, c, grad)
+    def cost(scen, a, b, c, d, grad, margin=None):
+        if discrete:
+            return scen.cost(a, b, c, grad=grad, Dk=d)
+        return scen.cost(a, b, c, grad, margin=margin)
 
     margin = 1e-6  # abscissa margin (scaled units, i.e. 1e-6 ω₀ rad/s)
 
@@ -537,6 +426,8 @@ def robust_h2syn(
     history: dict = {"stage_alpha": [], "stage_worst": [], "cost": [], "n_scenarios": []}
     extra = np.zeros((0, k))
     alpha = 0.0
+    bar = tqdm(total=max_stages + 1, desc="robust_h2syn", unit="stage", disable=not progress)
+    last_refresh = [time.perf_counter()]
     for stage in range(max_stages):
         samp = rng.uniform(-1.0, 1.0, size=(n_samples, k)) if n_samples and k else extra[:0]
         deltas = np.vstack([base, extra, samp])
@@ -560,7 +451,8 @@ def robust_h2syn(
 
         def fun(th, scen=scen, Jref=Jref, nk=nk):
             a, b, c, d = unpack(th, nk)
-            J, grads = cost(scen, a, b, c, d, True)
+            # continuous: inf as soon as a scenario's Schur form shows abscissa >= -margin
+            J, grads = cost(scen, a, b, c, d, True, margin=margin)
             if not np.all(np.isfinite(J)):
                 return np.inf, None
             f, w = _softmax(J, Jref, beta)
@@ -569,14 +461,29 @@ def robust_h2syn(
             return f, pack(gA, gB, gC, gD) / Jref
 
         def stable(th, scen=scen, nk=nk):
+            if not discrete:  # checked by fun on the Schur forms it computes anyway
+                return True
             return bool(np.all(abscissa(scen, *unpack(th, nk)) < -margin))
 
-        th = _bfgs(fun, pack(Ak, Bk, Ck, Dk), max_iter, stable, history["cost"])
+        def tick(it, f, stage=stage, alpha=alpha):
+            # at most two refreshes a second: the log of a run stays short
+            bar.set_postfix_str(f"stage {stage + 1}, box {alpha:.3g}, iteration {it}", False)
+            now = time.perf_counter()
+            if now - last_refresh[0] > 0.5:
+                bar.refresh()
+                last_refresh[0] = now
+
+        th = _bfgs(fun, pack(Ak, Bk, Ck, Dk), max_iter, stable, history["cost"], callback=tick)
         Ak, Bk, Ck, Dk = unpack(th, nk)
         Jend, _ = cost(scen, Ak, Bk, Ck, Dk, False)
         history["stage_alpha"].append(alpha)
         history["stage_worst"].append(float(np.sqrt(np.max(Jend) * sc.w0)))
         history["n_scenarios"].append(scen.size)
+        bar.update(1)
+        bar.set_postfix_str(
+            f"box {alpha:.3g}, worst H2 {history['stage_worst'][-1]:.4g}, "
+            f"{len(history['cost'])} iterations"
+        )
         if alpha >= 1.0 and stage > 0:
             # accept only if a fresh, larger sample of the box is stable too
             chk = rng.uniform(-1.0, 1.0, size=(max(n_samples, analysis_samples), k))
@@ -584,12 +491,16 @@ def robust_h2syn(
             if bad.shape[0] == 0:
                 break
             extra = np.vstack([extra[-3 * n_worst :], bad[: max(n_worst, 1)]])
-    K = sc.controller_back(Ak, Bk, Ck, Dk, P.dt)
+    labels = (P.nominal.input_labels, P.nominal.output_labels, nmeas, ncon)
+    K = label_controller(sc.controller_back(Ak, Bk, Ck, Dk, P.dt), *labels, "K_robust")
     t_opt = time.perf_counter() - t_start
-    an = robust_h2_analysis(
-        P, K, n_samples=analysis_samples, seed=seed, bound=bound, vertices=k <= 16
-    )
-    an0 = robust_h2_analysis(
-        P, K0, n_samples=analysis_samples, seed=seed, bound=bound, vertices=k <= 16
-    )
+    bar.n = bar.total - 1
+    bar.set_postfix_str("final analyses" + (" and bounds" if bound else ""))
+    bar.refresh()
+    options = {"n_samples": analysis_samples, "seed": seed, "bound": bound}
+    an = robust_h2_analysis(P, K, vertices=k <= 16, progress=progress, **options)
+    an0 = robust_h2_analysis(P, K0, vertices=k <= 16, progress=progress, **options)
+    bar.update(1)
+    bar.set_postfix_str(f"worst H2 {an.worst:.4g} (nominal design {an0.worst:.4g})")
+    bar.close()
     return RobustH2Result(K, K0, an, an0, history, t_opt)

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._validation import as_finite_array, check_positive_int
+from .persist import PersistentResult
 from .reduction import DimensionReduction, _centred_rank, _check_measurements, reduce_dimension
 
 __all__ = [
@@ -50,8 +51,8 @@ def _check_rtol(rtol) -> None:
 # --------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class ScalarCharacterization:
+@dataclass(frozen=True, repr=False)
+class ScalarCharacterization(PersistentResult):
     """Result of :func:`scalar_characterization` (eq. 36).
 
     Unpacks as ``qbar, M = result`` (the DESIGN API); ``fixed`` and ``m`` are
@@ -86,6 +87,21 @@ class ScalarCharacterization:
     def m(self) -> np.ndarray:
         """Half-ranges ``m_i`` (the diagonal of ``M``)."""
         return np.diag(self.M).copy()
+
+    def summary(self) -> str:
+        """One line: parameters, fixed ones, range of the half-ranges.
+
+        Returns
+        -------
+        str
+            E.g. ``"ScalarCharacterization (eq. 36): 12 parameters, 3 fixed, ..."``.
+        """
+        m = self.m[~self.fixed]
+        spread = f", half-ranges {m.min():.3g} to {m.max():.3g}" if m.size else ""
+        return (
+            f"ScalarCharacterization (eq. 36): {self.qbar.size} parameters, "
+            f"{int(np.sum(self.fixed))} fixed{spread}"
+        )
 
     @property
     def free(self) -> np.ndarray:
@@ -143,8 +159,8 @@ def scalar_characterization(V, rtol: float = 1e-12) -> ScalarCharacterization:
 # --------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class VectorialCharacterization:
+@dataclass(frozen=True, repr=False)
+class VectorialCharacterization(PersistentResult):
     """Result of :func:`vectorial_characterization` (eqs. 37–38).
 
     Unpacks as ``qbar, M = result``.
@@ -193,6 +209,20 @@ class VectorialCharacterization:
     def log_volume(self) -> float:
         """``log |det M|``: the log-volume of ``{M δ}`` up to the constant ``m log 2``."""
         return float(np.linalg.slogdet(self.M)[1])
+
+    def summary(self) -> str:
+        """One line: size, log-volume, solver and its status and time.
+
+        Returns
+        -------
+        str
+            E.g. ``"VectorialCharacterization (eqs. 37-38): 3 parameters, ..."``.
+        """
+        return (
+            f"VectorialCharacterization (eqs. 37-38): {self.qbar.size} parameters, "
+            f"log|det M| {self.log_volume:.4g}, {self.solver} {self.status} in "
+            f"{self.solve_time:.2f} s, max violation {self.max_violation:.2g}"
+        )
 
 
 def _solve_logdet(X: np.ndarray, solver: str):
@@ -364,8 +394,8 @@ def vectorial_characterization(
 # --------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class Characterization:
+@dataclass(frozen=True, repr=False)
+class Characterization(PersistentResult):
     """Result of :func:`characterize`: ``q̂ = q₀ + G δ''``, ``‖δ''‖∞ ≤ 1`` (eq. 46).
 
     Parameters
@@ -408,6 +438,32 @@ class Characterization:
     def cost_curve(self) -> np.ndarray:
         """``J_k`` for ``k = 0 … m_free`` in the normalised coordinates (eq. 41)."""
         return self.reduction.cost_curve
+
+    @classmethod
+    def _persist_types(cls) -> dict[str, type]:
+        return {
+            "ScalarCharacterization": ScalarCharacterization,
+            "VectorialCharacterization": VectorialCharacterization,
+            "DimensionReduction": DimensionReduction,
+        }
+
+    def summary(self) -> str:
+        """A few lines: sizes, parameters kept, cost ratio, residuals.
+
+        Returns
+        -------
+        str
+            E.g. ``"Characterization (§V.C, eq. 46): 120 entries, ..."``.
+        """
+        curve = self.cost_curve
+        ratio = curve[self.n_params] / curve[0] if curve.size and curve[0] > 0 else 0.0
+        res = float(np.max(self.residuals)) if self.residuals.size else 0.0
+        return (
+            f"Characterization (§V.C, eq. 46): {self.q0.size} entries, "
+            f"{int(np.sum(self.fixed))} fixed, {self.rank} directions of variation, "
+            f"k = {self.n_params} kept (J_k/J_0 = {ratio:.3g}), "
+            f"{self.deltas.shape[0]} plants, largest residual {res:.3g}"
+        )
 
     def __call__(self, delta) -> np.ndarray:
         """Evaluate ``q₀ + G δ''`` (eq. 46).

@@ -17,6 +17,7 @@ from scipy.optimize import linear_sum_assignment
 
 from .._validation import as_finite_array, check_positive_int
 from ..linalg import balance_states
+from .persist import PersistentResult
 from .discretize import (
     _assemble,
     _augmented,
@@ -32,8 +33,8 @@ from .discretize import (
 __all__ = ["DiscretizationError", "discretization_error"]
 
 
-@dataclass(frozen=True)
-class DiscretizationError:
+@dataclass(frozen=True, repr=False)
+class DiscretizationError(PersistentResult):
     """Error of the affine discretisation against the exact one (:func:`discretization_error`).
 
     Every array has one entry per point (vertices first, then samples).

@@ -8,7 +8,8 @@ JSON schema, version 1 (floats written with Python's shortest round-trip
      "names": [...], "input_labels": [...], "output_labels": [...],
      "nominal": [[...]],        # S0 = [A B; C D], (n + ny) x (n + nu)
      "basis": [[[...]], ...],   # S_i, k x (n + ny) x (n + nu)
-     "entries": [...] | null}   # labels of characterised entries (from_models)
+     "entries": [...] | null,   # labels of characterised entries (from_models)
+     "ranges": {name: [lo, hi]}} # physical ranges (from_ranges); optional
 
 The :class:`~ctrl_uncertain.uncertainty.characterize.Characterization` behind a
 model built by ``from_models`` is not stored; the model itself is.
@@ -29,7 +30,7 @@ import numpy as np
 
 from ..atomic import atomic_path
 
-__all__ = ["load_json", "save_json", "to_mat"]
+__all__ = ["from_doc", "load_json", "save_json", "to_doc", "to_mat"]
 
 FORMAT = "ctrl_uncertain.UncertainStateSpace"
 VERSION = 1
@@ -39,6 +40,46 @@ def _dt_to_json(dt):
     if dt is True or dt is None:
         return dt
     return float(dt)
+
+
+def to_doc(uss) -> dict:
+    """The JSON document of ``uss`` (schema in the module docstring), as a dict.
+
+    Parameters
+    ----------
+    uss : UncertainStateSpace
+        Model to describe.
+
+    Returns
+    -------
+    dict
+        JSON-serialisable (finite floats, lists, strings).
+
+    Examples
+    --------
+    >>> import control
+    >>> from ctrl_uncertain.uncertainty import UncertainStateSpace
+    >>> to_doc(UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.eye(2)]))["names"]
+    ['delta1']
+    """
+    n, ny, nu = uss.shape
+    nom = uss.nominal
+    S0 = np.block([[nom.A, nom.B], [nom.C, nom.D]]).astype(float)
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "states": n,
+        "outputs": ny,
+        "inputs": nu,
+        "dt": _dt_to_json(uss.dt),
+        "names": list(uss.names),
+        "input_labels": list(nom.input_labels),
+        "output_labels": list(nom.output_labels),
+        "nominal": S0.tolist(),
+        "basis": np.asarray(uss.basis, dtype=float).tolist(),
+        "entries": None if uss.entries is None else list(uss.entries),
+        "ranges": {name: list(rng) for name, rng in uss.ranges.items()},
+    }
 
 
 def save_json(uss, path) -> None:
@@ -64,23 +105,7 @@ def save_json(uss, path) -> None:
     >>> with tempfile.TemporaryDirectory() as d:
     ...     save_json(u, os.path.join(d, "u.json"))
     """
-    n, ny, nu = uss.shape
-    nom = uss.nominal
-    S0 = np.block([[nom.A, nom.B], [nom.C, nom.D]]).astype(float)
-    doc = {
-        "format": FORMAT,
-        "version": VERSION,
-        "states": n,
-        "outputs": ny,
-        "inputs": nu,
-        "dt": _dt_to_json(uss.dt),
-        "names": list(uss.names),
-        "input_labels": list(nom.input_labels),
-        "output_labels": list(nom.output_labels),
-        "nominal": S0.tolist(),
-        "basis": np.asarray(uss.basis, dtype=float).tolist(),
-        "entries": None if uss.entries is None else list(uss.entries),
-    }
+    doc = to_doc(uss)
     text = json.dumps(doc, allow_nan=False, indent=1)
 
     with atomic_path(path, ".json") as tmp:
@@ -136,18 +161,43 @@ def load_json(path, cls):
         raise ValueError(f"path: {str(path)!r} is not valid JSON ({exc})") from exc
     except RecursionError as exc:
         raise ValueError(f"path: {str(path)!r} is nested too deeply to be this format") from exc
+    return from_doc(doc, cls, repr(str(path)))
+
+
+def from_doc(doc, cls, where: str = "the document"):
+    """Build the model of a document written by :func:`to_doc`.
+
+    Parameters
+    ----------
+    doc : dict
+        The parsed JSON document.
+    cls : type
+        Class to build (``UncertainStateSpace`` or a subclass).
+    where : str, optional
+        What the document is, for error messages.
+
+    Returns
+    -------
+    UncertainStateSpace
+        The model.
+
+    Raises
+    ------
+    ValueError
+        If the document is not this format or version, or its content is invalid.
+    """
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         found = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
-        raise ValueError(f"path: {str(path)!r} is not a {FORMAT} file (format = {found!r})")
+        raise ValueError(f"path: {where} is not a {FORMAT} file (format = {found!r})")
     version = doc.get("version")
     if type(version) is not int or version != VERSION:
         raise ValueError(
-            f"path: unsupported {FORMAT} version {version!r} (this reader: {VERSION})"
+            f"path: {where} has unsupported {FORMAT} version {version!r} (this reader: {VERSION})"
         )
     required = ("states", "outputs", "inputs", "dt", "names", "nominal", "basis")
     missing = [key for key in required if key not in doc]
     if missing:
-        raise ValueError(f"path: {str(path)!r} lacks field(s) {missing}")
+        raise ValueError(f"path: {where} lacks field(s) {missing}")
     try:
         n, ny, nu = (_count(doc[key], key) for key in ("states", "outputs", "inputs"))
         names = _strings(doc["names"], "names")
@@ -178,9 +228,13 @@ def load_json(path, cls):
         entries = doc.get("entries")
         entries = None if entries is None else tuple(_strings(entries, "entries"))
         nominal = control.StateSpace(S0[:n, :n], S0[:n, n:], S0[n:, :n], S0[n:, n:], dt, **kwargs)
-        out = cls(nominal, list(basis), names=names)
+        ranges = doc.get("ranges") or {}
+        if not isinstance(ranges, dict):
+            raise ValueError(f"ranges = {str(ranges)[:60]!r} is not a mapping")
+        ranges = {str(k): tuple(v) for k, v in ranges.items()}
+        out = cls(nominal, list(basis), names=names, ranges=ranges)
     except (TypeError, ValueError, RecursionError) as exc:
-        raise ValueError(f"path: {str(path)!r} has invalid content ({exc})") from exc
+        raise ValueError(f"path: {where} has invalid content ({exc})") from exc
     out.entries = entries
     return out
 

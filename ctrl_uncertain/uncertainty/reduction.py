@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._validation import as_finite_array, check_positive_int
+from .persist import PersistentResult
 
 __all__ = ["DimensionReduction", "reduce_dimension"]
 
@@ -38,8 +39,8 @@ def _centred_rank(X: np.ndarray, rtol: float) -> tuple[int, np.ndarray]:
     return int(np.sum(sv > rtol * sv[0])), sv
 
 
-@dataclass(frozen=True)
-class DimensionReduction:
+@dataclass(frozen=True, repr=False)
+class DimensionReduction(PersistentResult):
     """Result of :func:`reduce_dimension` (eqs. 39–43).
 
     Parameters
@@ -61,6 +62,21 @@ class DimensionReduction:
     singular_values: np.ndarray
     cost_curve: np.ndarray
     k: int
+
+    def summary(self) -> str:
+        """One line: dimensions and the cost ratio ``J_k / J_0``.
+
+        Returns
+        -------
+        str
+            E.g. ``"DimensionReduction (eqs. 39-43): k = 3 of 14, J_k/J_0 = 0.18"``.
+        """
+        c = self.cost_curve
+        ratio = c[self.k] / c[0] if c.size and c[0] > 0 else 0.0
+        return (
+            f"DimensionReduction (eqs. 39-43): k = {self.k} of {self.mean.size}, "
+            f"J_k/J_0 = {ratio:.3g}"
+        )
 
     def _coerce(self, x, name: str, width: int) -> np.ndarray:
         x = as_finite_array(x, name)

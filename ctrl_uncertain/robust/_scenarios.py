@@ -1,0 +1,180 @@
+"""Scenario costs, gradients and the optimiser of :func:`~ctrl_uncertain.robust.robust_h2syn`.
+
+For a strictly proper controller ``(A_K, B_K, C_K)`` and a set of scaled plants
+(scenarios), the closed loops are stacked with batched products; each is stable iff
+the spectral abscissa is below ``−margin``, read off the diagonal of its real Schur
+form ``A_cl = U T Uᵀ`` (LAPACK's standardised form: a 2×2 block of a complex pair has
+equal diagonal entries, the real part).  The same factorisation solves both Lyapunov
+equations by Bartels–Stewart (``trsyl``)::
+
+    A P + P Aᵀ + B Bᵀ = 0   ⇔   T P̃ + P̃ Tᵀ = −Ũ,   P = U P̃ Uᵀ,  Ũ = Uᵀ B Bᵀ U
+    Aᵀ Q + Q A + Cᵀ C = 0   ⇔   Tᵀ Q̃ + Q̃ T = −Ṽ,   Q = U Q̃ Uᵀ,  Ṽ = Uᵀ Cᵀ C U
+
+(one Schur decomposition per scenario where ``scipy.linalg.solve_continuous_lyapunov``
+makes two per equation), ``J = tr(C P Cᵀ) = tr(C̃ P̃ C̃ᵀ)`` with ``C̃ = C U``, and the
+gradient of the synthesis module docstring from ``G = 2QP``, ``H = 2QB``, ``E = 2CP``.
+The BFGS inverse-Hessian update is the rank-two form (O(m²) per step for m controller
+parameters, instead of two O(m³) products).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+from scipy.linalg.lapack import dtrsyl
+
+__all__: list[str] = []
+
+
+def _lyap_schur(T: np.ndarray, Q: np.ndarray, transposed: bool) -> np.ndarray:
+    """``X`` with ``T X + X Tᵀ = Q`` (or ``Tᵀ X + X T = Q``), T quasi-triangular."""
+    if transposed:
+        X, scale, info = dtrsyl(T, T, Q, trana="T", tranb="N")
+    else:
+        X, scale, info = dtrsyl(T, T, Q, trana="N", tranb="T")
+    if info < 0:  # pragma: no cover - argument error, cannot happen here
+        raise ValueError(f"trsyl: illegal argument {-info}")
+    return X / scale
+
+
+class _Scenarios:
+    """Scaled plant blocks for a set of δ, and cost/gradient of a controller."""
+
+    def __init__(self, Ss: np.ndarray, n: int, nz: int, nw: int):
+        self.n, self.nz, self.nw = n, nz, nw
+        self.A = Ss[:, :n, :n]
+        self.B1, self.B2 = Ss[:, :n, n : n + nw], Ss[:, :n, n + nw :]
+        self.C1, self.C2 = Ss[:, n : n + nz, :n], Ss[:, n + nz :, :n]
+        self.D12 = Ss[:, n : n + nz, n + nw :]
+        self.D21, self.D22 = Ss[:, n + nz :, n : n + nw], Ss[:, n + nz :, n + nw :]
+
+    @property
+    def size(self) -> int:
+        return self.A.shape[0]
+
+    def closed_all(self, Ak, Bk, Ck):
+        """Stacked closed loops ``(A_cl, B_cl, C_cl)`` of every scenario."""
+        n, nk, N = self.n, Ak.shape[0], self.size
+        A = np.empty((N, n + nk, n + nk))
+        A[:, :n, :n] = self.A
+        A[:, :n, n:] = self.B2 @ Ck
+        A[:, n:, :n] = Bk @ self.C2
+        A[:, n:, n:] = Ak + Bk @ self.D22 @ Ck
+        B = np.concatenate([self.B1, Bk @ self.D21], axis=1)
+        C = np.concatenate([self.C1, self.D12 @ Ck], axis=2)
+        return A, B, C
+
+    def closed(self, s: int, Ak, Bk, Ck):
+        """Closed loop of scenario ``s``."""
+        A, B, C = self.closed_all(Ak, Bk, Ck)
+        return A[s], B[s], C[s]
+
+    def abscissa(self, Ak, Bk, Ck) -> np.ndarray:
+        """Spectral abscissa of every closed loop."""
+        A, _, _ = self.closed_all(Ak, Bk, Ck)
+        return np.max(np.linalg.eigvals(A).real, axis=1)
+
+    def cost(self, Ak, Bk, Ck, grad: bool, margin: float | None = None):
+        """``J_s = ‖T_s‖₂²`` per scenario and (optionally) ∂J_s/∂(A_K, B_K, C_K).
+
+        With ``margin``, returns ``J = inf`` (and no gradient) as soon as a scenario's
+        abscissa is not below ``−margin`` (the real Schur form's diagonal).
+        """
+        n = self.n
+        A, B, C = self.closed_all(Ak, Bk, Ck)
+        N, m = A.shape[0], A.shape[1]
+        J = np.empty(N)
+        Ps = np.empty((N, m, m))
+        Qs = np.empty((N, m, m)) if grad else None
+        for s in range(N):
+            T, U = sla.schur(A[s], output="real", check_finite=False)
+            if margin is not None and np.max(np.diag(T)) >= -margin:
+                return np.full(N, np.inf), None
+            Bt, Ct = U.T @ B[s], C[s] @ U
+            Pt = _lyap_schur(T, -(Bt @ Bt.T), transposed=False)
+            Pt = 0.5 * (Pt + Pt.T)
+            J[s] = float(np.einsum("ij,jk,ik->", Ct, Pt, Ct))
+            Ps[s] = U @ Pt @ U.T
+            if grad:
+                Qt = _lyap_schur(T, -(Ct.T @ Ct), transposed=True)
+                Qs[s] = U @ (0.5 * (Qt + Qt.T)) @ U.T
+        if not grad:
+            return J, None
+        G = 2.0 * Qs @ Ps
+        H = 2.0 * Qs @ B
+        E = 2.0 * C @ Ps
+        G12, G21, G22 = G[:, :n, n:], G[:, n:, :n], G[:, n:, n:]
+        T_ = np.swapaxes
+        gA = G22
+        gB = (
+            G21 @ T_(self.C2, 1, 2)
+            + G22 @ Ck.T @ T_(self.D22, 1, 2)
+            + H[:, n:] @ T_(self.D21, 1, 2)
+        )
+        gC = (
+            T_(self.B2, 1, 2) @ G12
+            + T_(self.D22, 1, 2) @ Bk.T @ G22
+            + T_(self.D12, 1, 2) @ E[:, :, n:]
+        )
+        return J, (gA, gB, gC)
+
+
+def _pack_theta(Ak, Bk, Ck) -> np.ndarray:
+    return np.concatenate([Ak.ravel(), Bk.ravel(), Ck.ravel()])
+
+
+def _unpack_theta(th, nk, ny, nu):
+    a, b = nk * nk, nk * nk + nk * ny
+    return th[:a].reshape(nk, nk), th[a:b].reshape(nk, ny), th[b:].reshape(nu, nk)
+
+
+def _softmax(J, Jref, beta):
+    x = beta * J / Jref
+    m = np.max(x)
+    w = np.exp(x - m)
+    f = (m + np.log(np.sum(w))) / beta
+    return f, w / np.sum(w)
+
+
+def _bfgs(fun, th0, max_iter, stable, history, tol=1e-6, callback=None):
+    """BFGS with Armijo backtracking; steps that destabilise a scenario are rejected.
+
+    ``fun`` returns ``(inf, None)`` for a destabilising step (or ``stable`` says so);
+    ``callback(iteration, f)`` is called after every accepted step (progress).
+    """
+    f, g = fun(th0)
+    th, H = th0.copy(), np.eye(th0.size) / max(np.linalg.norm(g), 1e-12)
+    for it in range(max_iter):
+        p = -H @ g
+        if g @ p >= 0:
+            H = np.eye(th.size) / max(np.linalg.norm(g), 1e-12)
+            p = -H @ g
+        t, accepted = 1.0, False
+        for _ls in range(30):
+            cand = th + t * p
+            if stable(cand):
+                fc, gc = fun(cand)
+                if np.isfinite(fc) and fc <= f + 1e-4 * t * (g @ p):
+                    accepted = True
+                    break
+            t *= 0.5
+        if not accepted:
+            break
+        s, y = cand - th, gc - g
+        th, f_old, f, g = cand, f, fc, gc
+        history.append(f)
+        if callback is not None:
+            callback(it + 1, f)
+        sy = s @ y
+        if sy > 1e-12 * np.linalg.norm(s) * np.linalg.norm(y):
+            # H+ = (I - ρ s yᵀ) H (I - ρ y sᵀ) + ρ s sᵀ, expanded (H symmetric): O(m²)
+            rho = 1.0 / sy
+            Hy = H @ y
+            H = (
+                H
+                - rho * (np.outer(s, Hy) + np.outer(Hy, s))
+                + (rho * rho * (y @ Hy) + rho) * np.outer(s, s)
+            )
+        if abs(f_old - f) <= tol * max(abs(f), 1.0):
+            break
+    return th
