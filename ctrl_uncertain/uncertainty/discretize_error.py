@@ -17,7 +17,6 @@ from scipy.optimize import linear_sum_assignment
 
 from .._validation import as_finite_array, check_positive_int
 from ..linalg import balance_states
-from .persist import PersistentResult
 from .discretize import (
     _assemble,
     _augmented,
@@ -29,6 +28,7 @@ from .discretize import (
     c2d_exact,
     c2d_uncertain,
 )
+from .persist import PersistentResult
 
 __all__ = ["DiscretizationError", "discretization_error"]
 
