@@ -154,3 +154,69 @@ def test_lft_errors(uss):
         lft(bad, [1.0], [1])
     with pytest.raises(ValueError, match="rtol"):
         uss.lft(rtol=2.0)
+
+
+def _cells(m, key):
+    return [str(x[0]) if np.size(x) else "" for x in m[key].ravel()]
+
+
+def _transfer(A, B, C, D, w):
+    """C (jωI − A)⁻¹ B + D at one frequency (plain numpy)."""
+    return C @ np.linalg.solve(1j * w * np.eye(A.shape[0]) - A, B) + D
+
+
+@pytest.mark.parametrize("kind", ["ranges", "models"])
+def test_mat_file_rebuilds_matlab_lft_with_names(kind, tmp_path):
+    """lft.mat read as MATLAB would: ``ureal(name, centre, 'Range', range)`` normalised,
+    ``Delta = blkdiag(d_i I)``, ``lft(Delta, M)`` = F_u(M, Delta) evaluated from M's own
+    transfer matrix (no Octave), against ``uss(δ)``; and the substitution route."""
+    from scipy.io import loadmat
+
+    plants = modal_batch()
+    labelled = [
+        control.ss(p.A, p.B, p.C, p.D, inputs=["vcm", "pzt"], outputs=["pes"]) for p in plants
+    ]
+    if kind == "ranges":
+        w2 = -labelled[0].A[3, 2]
+        b = labelled[0].B[3, 1]
+        u = UncertainStateSpace.from_ranges(
+            labelled[0],
+            {("A", 3, 2): (-1.1 * w2, -0.9 * w2), ("B", 3, 1): (0.8 * b, 1.2 * b)},
+            names=["stiffness", "pzt_gain"],
+        )
+    else:
+        u = UncertainStateSpace.from_models(labelled, n_params=3, names=["a", "b", "c"])
+    path = tmp_path / "lft.mat"
+    u.to_mat(path)
+    m = loadmat(path)
+    assert _cells(m, "names") == list(u.names)
+    assert _cells(m, "input_labels") == ["vcm", "pzt"] and _cells(m, "output_labels") == ["pes"]
+    r = int(m["blocks"].sum())
+    assert _cells(m, "M_inputs")[r:] == ["vcm", "pzt"] and _cells(m, "M_outputs")[r:] == ["pes"]
+    ranges, centres, half = m["ranges"], m["centres"].ravel(), m["halfwidths"].ravel()
+    if kind == "ranges":
+        assert np.allclose(ranges, [u.ranges["stiffness"], u.ranges["pzt_gain"]], rtol=1e-15)
+    else:
+        assert np.array_equal(ranges, [[-1.0, 1.0]] * 3)
+    rng = np.random.default_rng(4)
+    blocks = [int(x) for x in m["blocks"].ravel()]
+    for _ in range(3):
+        phys = centres + half * rng.uniform(-1, 1, size=centres.size)  # ureal values
+        d = (phys - centres) / half  # MATLAB: (p - centre) / halfwidth
+        Delta = np.diag(np.repeat(d, blocks))
+        ref = u(d)
+        for w in (2 * np.pi * 700.0, 2 * np.pi * 6.1e3, 2 * np.pi * 1.5e4):
+            Mw = _transfer(m["MA"], m["MB"], m["MC"], m["MD"], w)
+            M11, M12, M21, M22 = Mw[:r, :r], Mw[:r, r:], Mw[r:, :r], Mw[r:, r:]
+            Fu = M22 + M21 @ Delta @ np.linalg.solve(np.eye(r) - M11 @ Delta, M12)
+            G = _transfer(ref.A, ref.B, ref.C, ref.D, w)
+            assert np.allclose(Fu, G, rtol=1e-9, atol=1e-12 * np.abs(G).max())
+        n = int(m["n"].item())
+        # the substitution route: [A0 B0; C0 D0] + sum_i d_i S(:, :, i)
+        subst = np.block([[m["A0"], m["B0"]], [m["C0"], m["D0"]]]) + m["S"] @ d
+        assert subst.shape == (n + 1, n + 2)
+        assert np.allclose(subst, packed(ref), rtol=1e-12, atol=0)
+    if kind == "ranges":  # physical values of the file give u.substitute(physical=True)
+        p0 = centres + 0.3 * half
+        via_names = u.substitute(physical=True, **dict(zip(u.names, p0, strict=True)))
+        assert np.allclose(packed(via_names), packed(u(np.full(2, 0.3))), rtol=1e-12)

@@ -253,35 +253,49 @@ def _strings(value, key: str) -> list[str]:
     return value
 
 
+def _cell(strings) -> np.ndarray:
+    """A 1-d object array of str: a MATLAB cell array of char row vectors."""
+    out = np.empty(len(strings), dtype=object)
+    out[:] = [str(x) for x in strings]
+    return out
+
+
 def to_mat(uss, path) -> None:
-    r"""Write ``uss`` to a MATLAB ``.mat`` file (:func:`scipy.io.savemat`).
+    r"""Write ``uss`` to a MATLAB ``.mat`` file (:func:`scipy.io.savemat`), with its names.
 
     Variables: ``A0 B0 C0 D0`` (nominal), ``S`` ((n+ny) × (n+nu) × k, ``S(:,:,i)``
-    = ``S_i``), ``names`` (cell), ``blocks`` (1 × k), ``MA MB MC MD`` (the LFT
-    plant of :meth:`UncertainStateSpace.lft`), ``n ny nu dt``, ``format``,
-    ``version``.
+    = ``S_i``), ``names`` (cell: the parameter names), ``ranges`` (k × 2: each
+    parameter's range, physical for ``from_ranges`` parameters, ``[-1 1]`` for
+    directions of variation), ``centres`` and ``halfwidths`` (k: ``value = centre +
+    halfwidth · δ``), ``input_labels``/``output_labels`` (cells), ``blocks`` (1 × k),
+    ``MA MB MC MD`` (the LFT plant of :meth:`UncertainStateSpace.lft`) with its
+    ``M_inputs``/``M_outputs`` (cells: ``w[name,j]``, ``z[name,j]`` then the plant's),
+    ``n ny nu dt``, ``format``, ``version``.
 
     Rebuild in MATLAB (Robust Control Toolbox), either by substitution::
 
         s = load('u.mat');  n = double(s.n);
         A = s.A0; B = s.B0; C = s.C0; D = s.D0;
         for i = 1:numel(s.names)
-            d  = ureal(s.names{i}, 0, 'Range', [-1 1]);
+            p  = ureal(s.names{i}, s.centres(i), 'Range', s.ranges(i, :));
+            d  = (p - s.centres(i)) / s.halfwidths(i);      % normalised, |d| <= 1
             Si = s.S(:, :, i);
             A = A + d*Si(1:n, 1:n);      B = B + d*Si(1:n, n+1:end);
             C = C + d*Si(n+1:end, 1:n);  D = D + d*Si(n+1:end, n+1:end);
         end
-        usys = ss(A, B, C, D);           % add s.dt as 5th argument if s.dt > 0
+        usys = ss(A, B, C, D, 'InputName', s.input_labels, 'OutputName', s.output_labels);
+        % discrete time: ss(A, B, C, D, s.dt, 'InputName', ...) when s.dt > 0
 
     or through the exact LFT (same model, minimal repetitions)::
 
         Delta = [];
         for i = 1:numel(s.names)
-            d = ureal(s.names{i}, 0, 'Range', [-1 1]);
+            p = ureal(s.names{i}, s.centres(i), 'Range', s.ranges(i, :));
+            d = (p - s.centres(i)) / s.halfwidths(i);
             Delta = blkdiag(Delta, d*eye(double(s.blocks(i))));
         end
-        M = ss(s.MA, s.MB, s.MC, s.MD);
-        usys2 = lft(Delta, M);           % Delta closes the first sum(blocks) I/Os
+        M = ss(s.MA, s.MB, s.MC, s.MD, 'InputName', s.M_inputs, 'OutputName', s.M_outputs);
+        usys2 = lft(Delta, M);   % Delta closes the first sum(blocks) I/Os: F_u(M, Delta)
 
     Parameters
     ----------
@@ -308,9 +322,9 @@ def to_mat(uss, path) -> None:
     M, blocks = uss.lft()
     nom = uss.nominal
     n, ny, nu = uss.shape
-    names = np.empty(len(uss.names), dtype=object)
-    names[:] = list(uss.names)
     dt = uss.dt
+    k = uss.n_params
+    ranges = np.array([uss.ranges.get(nm, (-1.0, 1.0)) for nm in uss.names]).reshape(k, 2)
     content = {
         "format": FORMAT,
         "version": float(VERSION),
@@ -319,12 +333,19 @@ def to_mat(uss, path) -> None:
         "C0": nom.C,
         "D0": nom.D,
         "S": np.moveaxis(np.asarray(uss.basis, dtype=float), 0, 2),
-        "names": names,
+        "names": _cell(uss.names),
+        "ranges": ranges,
+        "centres": ranges.mean(axis=1).reshape(1, -1),
+        "halfwidths": (0.5 * (ranges[:, 1] - ranges[:, 0])).reshape(1, -1),
+        "input_labels": _cell(nom.input_labels),
+        "output_labels": _cell(nom.output_labels),
         "blocks": np.asarray(blocks, dtype=float).reshape(1, -1),
         "MA": M.A,
         "MB": M.B,
         "MC": M.C,
         "MD": M.D,
+        "M_inputs": _cell(M.input_labels),
+        "M_outputs": _cell(M.output_labels),
         "n": float(n),
         "ny": float(ny),
         "nu": float(nu),
