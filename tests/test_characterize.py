@@ -307,7 +307,11 @@ def test_fig7_and_fig8_contents():
     lines = fig.axes[0].get_lines()
     box = lines[0].get_xydata()
     assert np.allclose(np.unique(box[:, 0]), [V[:, 0].min(), V[:, 0].max()])
-    assert len(fig.axes[0].get_legend().get_texts()) == 3
+    texts = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert len(texts) == 4 and "paper's SDP" in texts[1] and "exact minimum" in texts[2]
+    # the exact minimum-area parallelogram is never larger than the SDP's (a restriction)
+    sdp, exact = (float(t.rsplit("area ", 1)[1]) for t in texts[1:3])
+    assert exact <= sdp * (1 + 1e-3)
     plt.close(fig)
     red = reduce_dimension(V, 1)
     fig = plot_cost_curve(red, mark=1)

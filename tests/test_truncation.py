@@ -178,7 +178,12 @@ def test_plot_reduction_draws_three_models():
     ref = refine_h2(g, red).sys
     w = 2 * np.pi * np.geomspace(200.0, 30e3, 500)
     fig = plot_reduction(g, red, ref, omega=w)
-    assert len(fig.axes) == 2  # VCM and PZT columns
+    assert len(fig.axes) == 4  # VCM and PZT columns; magnitudes, then errors
+    err = fig.axes[2].get_lines()
+    full = freq_resp(g, w)[0, 0]
+    for ln, sys in zip(err, (red, ref), strict=True):
+        expected = 20 * np.log10(np.abs(freq_resp(sys, w)[0, 0] - full) / np.abs(full))
+        np.testing.assert_allclose(ln.get_ydata(), expected, atol=1e-6)
     lines = fig.axes[0].get_lines()
     assert [ln.get_label() for ln in lines] == [
         "full (16 states)",

@@ -47,7 +47,8 @@ def plot_circle_fit(fit, batch, p=0, mode=None, channel=None):
     -------
     matplotlib.figure.Figure
         Measured points in the band, dense nominal points, fitted circle and the
-        point at ωn.
+        point at ωn; the title gives the circle fit's fn and ζ (before the joint
+        polish) and, for a polished fit, the final values of the tables.
     """
     if mode is None:
         mode = next(m.name for m in fit.models[p].modes if m.kind == "resonant")
@@ -86,10 +87,19 @@ def plot_circle_fit(fit, batch, p=0, mode=None, channel=None):
     ax.set_ylabel("imaginary part")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize="small", loc="best")
-    ax.set_title(
-        f"{fit.models[p].name}: {mode} on {label}  (arc {np.degrees(circle.arc_span):.0f}°, "
-        f"ζ = {circle.zeta:.4f})"
+    # the circle fit's own ωn, ζ (eqs. 2-5) are the values before the joint polish, which
+    # the tables and models report; say which is which
+    title = (
+        f"{fit.models[p].name}: {mode} on {label}, arc {np.degrees(circle.arc_span):.0f}°\n"
+        f"circle fit (before polish): fn = {circle.wn / (2 * np.pi):.1f} Hz, "
+        f"ζ = {circle.zeta:.4f}"
     )
+    if getattr(fit, "polish", False):
+        title += (
+            f"\nafter the joint polish (tables): fn = {found.wn / (2 * np.pi):.1f} Hz, "
+            f"ζ = {found.zeta:.5f}"
+        )
+    ax.set_title(title, fontsize="medium")
     return fig
 
 
@@ -180,7 +190,7 @@ def plot_sweep_rates(fit, p=0, mode=None):
     ax.plot(hz(fused.omega_mid), np.abs(fused.gamma), "k--", lw=1.5, label="fused (eq. 10)")
     ax.axvline(hz(fused.wn), color="0.5", lw=0.8)
     ax.set_xlabel("frequency [Hz]")
-    ax.set_ylabel("sweep rate |dθ/d(ω²)| [rad s²]")
+    ax.set_ylabel("sweep rate |dθ/d(ω²)| [s²/rad]")  # rad / (rad/s)²
     ax.set_title(f"{model.name}: {found.name}, sweep rates (paper Fig. 4)")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize="small")

@@ -142,7 +142,8 @@ def plot_reduction(
     Returns
     -------
     matplotlib.figure.Figure
-        One magnitude axis per channel, frequency in Hz.
+        Per channel, the magnitudes (top) and the relative error of each reduced
+        model against the full one (bottom, dB), frequency in Hz.
 
     Examples
     --------
@@ -166,17 +167,25 @@ def plot_reduction(
     models = [full, truncated] + ([refined] if refined is not None else [])
     styles = [dict(color="k", lw=1.6), dict(color="C3", ls="--", lw=1.2), dict(color="C0", lw=1.2)]
     pairs = _channels(full.noutputs, full.ninputs, channels)
-    fig, axes = new_figure(1, len(pairs), figsize=(5.5 * len(pairs) + 1.0, 4.0))
+    fig, axes = new_figure(2, len(pairs), figsize=(5.5 * len(pairs) + 1.0, 6.4))
     f = hz(omega)
     resp = [_response(m, omega) for m in models]
     for col, (i, j) in enumerate(pairs):
-        ax = axes[0, col]
+        ax, err = axes[0, col], axes[1, col]
         for r, lab, sty in zip(resp, labels, styles, strict=False):
             ax.semilogx(f, db(r[i, j]), label=lab, **sty)
+        # the reduced models lie on top of the full one: their error shows the difference
+        ref = np.abs(resp[0][i, j])
+        for r, lab, sty in zip(resp[1:], labels[1:], styles[1:], strict=False):
+            rel = np.abs(r[i, j] - resp[0][i, j]) / np.maximum(ref, np.finfo(float).tiny)
+            err.semilogx(f, db(rel), label=f"{lab} − full", **sty)
         ax.set_title(_channel_title(full, i, j))
-        ax.set_xlabel("frequency [Hz]")
         ax.set_ylabel("magnitude [dB]")
-        ax.grid(True, which="both", alpha=0.3)
+        err.set_ylabel("|reduced − full| / |full| [dB]")
+        err.set_xlabel("frequency [Hz]")
+        for a in (ax, err):
+            a.grid(True, which="both", alpha=0.3)
     axes[0, 0].legend(fontsize="small", loc="lower left")
+    axes[1, 0].legend(fontsize="small", loc="best")
     fig.suptitle(title or "Model reduction (paper §IV, Fig. 6)")
     return fig

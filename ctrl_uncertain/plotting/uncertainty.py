@@ -6,8 +6,6 @@
 * :func:`plot_uncertain_bode` — Figs. 9–10: Bode magnitude of random samples of
   an :class:`~ctrl_uncertain.uncertainty.UncertainStateSpace` over measured data;
 * :func:`plot_uncertain_bode_comparison` — Figs. 9 and 10 side by side;
-* :func:`uncertain_bode_plot` — magnitude and phase of samples by :func:`control.bode_plot`,
-  a :class:`control.ControlPlot` (``UncertainStateSpace.bode_plot``).
 
 Frequencies are rad/s in the arguments and Hz on the axes.  Every function
 returns the matplotlib figure (and draws on given axes when provided).
@@ -17,18 +15,16 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import control
 import numpy as np
 
 from .._validation import as_finite_array, check_frequencies, check_positive_int
 
 __all__ = [
+    "min_area_parallelogram",
     "plot_characterization_2d",
     "plot_cost_curve",
     "plot_uncertain_bode",
     "plot_uncertain_bode_comparison",
-    "uncertain_bode_plot",
-    "UncertainBodePlot",
 ]
 
 _TWO_PI = 2.0 * np.pi
@@ -49,6 +45,69 @@ def _parallelotope(qbar, M) -> np.ndarray:
     return qbar + corners @ np.asarray(M).T
 
 
+def min_area_parallelogram(V) -> tuple[np.ndarray, float]:
+    """The exact minimum-area parallelogram enclosing 2-D points.
+
+    For a fixed direction of one pair of sides, the area ``w₁ w(θ) / |sin(θ − θ₁)|``
+    (strip widths ``w`` perpendicular to the sides) is monotone in ``θ`` between two
+    directions of edges of the convex hull (on such an interval ``w(θ) = r cos(θ − φ)``
+    and the derivative of ``cos(θ − φ) / sin(θ − θ₁)`` is ``−cos(θ₁ − φ) / sin²``), so
+    both pairs of sides of a minimal parallelogram lie along hull edges; every pair of
+    hull-edge directions is tried.  This is the true minimum of eq. 34 in 2-D, against
+    which the paper's convex formulation (eqs. 37–38: ``M⁻¹`` symmetric positive
+    definite) is an upper bound.
+
+    Parameters
+    ----------
+    V : array_like, shape (n, 2)
+        Points (at least three, not collinear).
+
+    Returns
+    -------
+    corners : numpy.ndarray, shape (5, 2)
+        The closed outline.
+    area : float
+        Its area.
+
+    Raises
+    ------
+    ValueError
+        If ``V`` is not an (n, 2) array of at least three non-collinear points.
+
+    Examples
+    --------
+    >>> corners, area = min_area_parallelogram([[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5]])
+    >>> round(area, 12)
+    1.0
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    V = as_finite_array(V, "V", ndim=2)
+    if V.shape[1] != 2 or V.shape[0] < 3:
+        raise ValueError(f"V: expected at least three 2-d points, got shape {V.shape}")
+    try:
+        hull = V[ConvexHull(V).vertices]
+    except QhullError as exc:
+        raise ValueError(f"V: the points are collinear ({exc})") from exc
+    edges = np.roll(hull, -1, axis=0) - hull
+    d = edges / np.linalg.norm(edges, axis=1)[:, None]
+    normals = np.stack([-d[:, 1], d[:, 0]], axis=1)
+    proj = V @ normals.T  # (n, edges)
+    lo, hi = proj.min(axis=0), proj.max(axis=0)
+    width = hi - lo
+    cross = np.abs(d[:, None, 0] * d[None, :, 1] - d[:, None, 1] * d[None, :, 0])
+    with np.errstate(divide="ignore"):
+        area = np.where(cross > 1e-12, width[:, None] * width[None, :] / cross, np.inf)
+    i, j = np.unravel_index(np.argmin(area), area.shape)
+    N = np.stack([normals[i], normals[j]])
+    corners = [
+        np.linalg.solve(N, [a, b]) for a, b in ((lo[i], lo[j]), (hi[i], lo[j]), (hi[i], hi[j]))
+    ]
+    corners.append(np.linalg.solve(N, [lo[i], hi[j]]))
+    corners.append(corners[0])
+    return np.array(corners), float(area[i, j])
+
+
 def plot_characterization_2d(
     V,
     scalar=None,
@@ -56,7 +115,12 @@ def plot_characterization_2d(
     labels: Sequence[str] = ("$q_1$", "$q_2$"),
     ax=None,
 ):
-    """Fig. 7: two uncertain parameters, box and minimum-volume parallelogram.
+    """Fig. 7: two uncertain parameters, box, the paper's SDP parallelogram, exact minimum.
+
+    The SDP of eqs. 37–38 minimises the volume over shape matrices with ``M⁻¹``
+    symmetric positive definite (the paper's convex formulation), which is not the
+    minimum over all parallelograms; in 2-D the exact minimum is drawn beside it
+    (:func:`min_area_parallelogram`).
 
     Parameters
     ----------
@@ -74,7 +138,7 @@ def plot_characterization_2d(
     Returns
     -------
     matplotlib.figure.Figure
-        The figure; the legend reports both areas (``4 |det M|``).
+        The figure; the legend reports the areas (``4 |det M|``).
 
     Raises
     ------
@@ -116,8 +180,21 @@ def plot_characterization_2d(
         par[:, 1],
         "C3--",
         lw=1.5,
-        label=f"min-volume (eqs. 37-38), area {4 * abs(np.linalg.det(Mv)):.3g}",
+        label=f"paper's SDP, eqs. 37-38 (M⁻¹ symmetric), area {4 * abs(np.linalg.det(Mv)):.3g}",
     )
+    try:
+        exact, area = min_area_parallelogram(V)
+    except ValueError:  # collinear points: no parallelogram of positive area
+        exact = None
+    if exact is not None:
+        a.plot(
+            exact[:, 0],
+            exact[:, 1],
+            "-",
+            color="C2",
+            lw=1.2,
+            label=f"exact minimum area (2-D), area {area:.3g}",
+        )
     a.plot(V[:, 0], V[:, 1], "o", color="C0", ms=5, label="measurements $v_j$")
     a.set_xlabel(labels[0])
     a.set_ylabel(labels[1])
@@ -220,11 +297,17 @@ def plot_uncertain_bode(
     data=None,
     ax=None,
     title: str | None = None,
+    spread: bool = False,
+    spread_max: float | None = None,
 ):
     """Figs. 9–10: Bode magnitude of ``n`` random samples of an uncertain model.
 
     Samples are thin translucent lines, measured data (optional) small dots over
     them and the nominal model a thick line on top; one panel per input/output pair.
+    On a 100 dB magnitude axis two models whose spreads differ by a dB look alike, so
+    ``spread=True`` adds, below each panel, the spread itself: ``20 log10(max/min)``
+    of the magnitude across the samples (and across the measured plants) against
+    frequency, on an axis that two figures can share (``spread_max``).
 
     Parameters
     ----------
@@ -243,6 +326,10 @@ def plot_uncertain_bode(
         ``ny × nu`` axes to draw on.
     title : str, optional
         Figure title; default states the number of samples and parameters.
+    spread : bool, optional
+        Add a row per output with the spread across samples and across the data.
+    spread_max : float, optional
+        Upper limit of the spread axes in dB (e.g. the same for Figs. 9 and 10).
 
     Returns
     -------
@@ -269,13 +356,14 @@ def plot_uncertain_bode(
     omega = check_frequencies(omega, "omega")
     frf = uss.frequency_response(omega, n=n, seed=seed)
     nom = uss.frequency_response(omega)[0]
-    fig, axes = _axes(ax, (ny, nu), figsize=(5.5 * nu, 3.6 * ny), sharex=True)
+    rows = 2 * ny if spread else ny
+    fig, axes = _axes(ax, (rows, nu), figsize=(5.5 * nu, 3.6 * rows), sharex=True)
     hz = omega / _TWO_PI
     in_names = list(uss.nominal.input_labels)
     out_names = list(uss.nominal.output_labels)
     for i in range(ny):
         for j in range(nu):
-            a = axes[i, j]
+            a = axes[2 * i if spread else i, j]
             if data is not None:
                 dmag = 20 * np.log10(np.maximum(np.abs(data[1][:, i, j]), 1e-300))
                 for p in range(dmag.shape[0]):
@@ -305,13 +393,38 @@ def plot_uncertain_bode(
             a.set_title(f"{in_names[j]} → {out_names[i]}", fontsize="medium")
             a.set_ylabel("magnitude (dB)")
             a.grid(True, which="both", alpha=0.3)
+            if spread:
+                _spread_panel(axes[2 * i + 1, j], hz, mag, data, i, j, spread_max)
             if i == ny - 1:
-                a.set_xlabel("frequency (Hz)")
+                axes[rows - 1, j].set_xlabel("frequency (Hz)")
     axes[0, 0].legend(loc="best", fontsize="small")
     if title is None:
         title = f"{n} random samples, {uss.n_params} uncertain parameters"
     fig.suptitle(title)
     return fig
+
+
+def _spread_panel(a, hz, mag, data, i, j, spread_max) -> None:
+    """Spread ``max − min`` (dB) of the samples' and the data's magnitudes vs frequency."""
+    a.semilogx(hz, mag.max(axis=0) - mag.min(axis=0), color="C0", lw=1.2, label="samples")
+    if data is not None and data[1].shape[0] > 1:
+        dmag = 20 * np.log10(np.maximum(np.abs(data[1][:, i, j]), 1e-300))
+        a.semilogx(
+            data[0] / _TWO_PI,
+            dmag.max(axis=0) - dmag.min(axis=0),
+            color="k",
+            lw=0.8,
+            label="measured plants",
+        )
+    med = float(np.median(mag.max(axis=0) - mag.min(axis=0)))
+    a.axhline(med, color="C0", ls=":", lw=1.0, label=f"samples, median {med:.2f} dB")
+    a.set_ylabel("spread max/min (dB)")
+    if spread_max is not None:
+        a.set_ylim(0, spread_max)
+    else:
+        a.set_ylim(bottom=0)
+    a.grid(True, which="both", alpha=0.3)
+    a.legend(loc="upper left", fontsize="x-small")
 
 
 def plot_uncertain_bode_comparison(
@@ -384,134 +497,3 @@ def plot_uncertain_bode_comparison(
             a.set_title(f"{label}\n{a.get_title()}", fontsize="medium")
     fig.suptitle(f"{n} random samples of each uncertain model (Figs. 9-10)")
     return fig
-
-
-class UncertainBodePlot(control.ControlPlot):
-    """python-control's :class:`control.ControlPlot` plus ``savefig`` of its figure.
-
-    Parameters
-    ----------
-    lines : numpy.ndarray
-        Line lists per axes (as in ``control.ControlPlot``).
-    axes : numpy.ndarray
-        The axes.
-    figure : matplotlib.figure.Figure
-        The figure.
-    legend : numpy.ndarray, optional
-        Legends per axes.
-    """
-
-    def savefig(self, *args, **kwargs):
-        """Save the figure (:meth:`matplotlib.figure.Figure.savefig`).
-
-        Parameters
-        ----------
-        *args, **kwargs
-            Passed to ``self.figure.savefig``.
-
-        Returns
-        -------
-        None
-            What matplotlib returns.
-        """
-        return self.figure.savefig(*args, **kwargs)
-
-
-def uncertain_bode_plot(uss, n: int = 20, omega=None, seed=0, data=None, ax=None, **kwargs):
-    """Bode plot (magnitude and phase) of an uncertain model, drawn by python-control.
-
-    :func:`control.bode_plot` of ``uss.frd(omega, n, seed)``: the ``n`` random
-    samples as one light-grey set with a single legend entry, measured data (optional)
-    as dotted lines (one entry), the nominal model as a black line on top.  Frequency
-    in Hz unless ``Hz=False`` is passed.
-
-    Parameters
-    ----------
-    uss : UncertainStateSpace
-        The uncertain model.
-    n : int, optional
-        Number of random samples (0: the nominal only).
-    omega : array_like, optional
-        Frequencies in rad/s; default the data's grid, else a log grid around the
-        nominal model's natural frequencies.
-    seed : int, numpy.random.Generator or None, optional
-        Seed of the samples.
-    data : tuple (omega, frf), optional
-        Measured FRFs: ``omega`` (L,) rad/s and ``frf`` (P, ny, nu, L) or (ny, nu, L).
-    ax : array of matplotlib Axes, optional
-        ``2 ny × nu`` axes (magnitude and phase rows), as for :func:`control.bode_plot`.
-    **kwargs
-        Passed to :func:`control.bode_plot` (``Hz``, ``title``, ``dB``, …).
-
-    Returns
-    -------
-    UncertainBodePlot
-        A :class:`control.ControlPlot` (``.figure``, ``.axes``, ``.lines``,
-        ``.legend``) with ``savefig``.
-
-    Raises
-    ------
-    ValueError
-        If ``n``, ``omega`` or ``data`` are invalid.
-
-    Examples
-    --------
-    >>> import control
-    >>> from ctrl_uncertain.uncertainty import UncertainStateSpace
-    >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.diag([0.2, 0.0])])
-    >>> cp = uncertain_bode_plot(u, n=5)
-    >>> [t.get_text() for t in cp.legend[0, 0].get_texts()]
-    ['5 samples', 'nominal']
-    """
-    n = check_positive_int(n, "n", minimum=0)
-    _, ny, nu = uss.shape
-    data = _check_data(data, ny, nu)
-    if omega is None:
-        omega = data[0] if data is not None else _default_omega(uss)
-    omega = check_frequencies(omega, "omega")
-    resp = uss.frd(omega, n=n, seed=seed)
-    kwargs.setdefault("Hz", True)
-    kwargs.setdefault(
-        "title",
-        f"Bode plot: nominal and {n} random samples, {uss.n_params} uncertain parameters",
-    )
-
-    # python-control labels lines by system name and leaves names starting with "_"
-    # out of the legend: one visible name per set (its label= argument mis-broadcasts
-    # for systems with more inputs than outputs in control 0.10.2)
-    def renamed(systems, first: str, rest: str):
-        for i, sys in enumerate(systems):
-            sys.name = sys.sysname = first if i == 0 else f"_{rest} {i}"
-        return list(systems)
-
-    if ax is None:  # python-control draws into the current figure if its axes fit
-        import matplotlib.pyplot as plt
-
-        plt.figure()
-    if n:
-        cp = control.bode_plot(
-            renamed(resp[1:], f"{n} samples", "sample"),
-            ax=ax,
-            color="0.65",
-            linewidth=0.6,
-            **kwargs,
-        )
-        ax = cp.axes
-    if data is not None:
-        measured = [
-            control.FrequencyResponseData(
-                frf, data[0], inputs=uss.input_labels, outputs=uss.output_labels
-            )
-            for frf in data[1]
-        ]
-        cp = control.bode_plot(
-            renamed(measured, "measured", "measured"),
-            ax=ax,
-            color="C0",
-            linestyle=":",
-            linewidth=0.8,
-            **kwargs,
-        )
-        ax = cp.axes
-    cp = control.bode_plot(resp[0], ax=ax, color="k", linewidth=1.4, **kwargs)
-    return UncertainBodePlot(cp.lines, cp.axes, cp.figure, cp.legend)

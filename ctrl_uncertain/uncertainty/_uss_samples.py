@@ -210,7 +210,7 @@ class SamplesMixin:
         >>> isinstance(cp, control.ControlPlot), cp.axes.shape
         (True, (2, 1))
         """
-        from ..plotting.uncertainty import uncertain_bode_plot
+        from ..plotting.bode import uncertain_bode_plot
 
         return uncertain_bode_plot(self, n=n, omega=omega, seed=seed, data=data, ax=ax, **kwargs)
 
