@@ -452,7 +452,7 @@ def check_output_folder(folder) -> Path:
     return check_folder_destination(folder, MANIFEST_NAME, MANIFEST_TAG)
 
 
-def write_outputs(result, folder) -> Path:
+def write_outputs(result, folder, progress: bool = False) -> Path:
     """Write every file of a run into ``folder`` (replaced atomically).
 
     The files are written into a staging folder beside ``folder`` and swapped in
@@ -466,6 +466,8 @@ def write_outputs(result, folder) -> Path:
         What :func:`~ctrl_uncertain.app.pipeline.run_pipeline` returned.
     folder : str or path-like
         Output folder; created, or replaced as a whole if an earlier run wrote it.
+    progress : bool, optional
+        Show a progress bar over the figures (the longest part, ~10-20 s for the demo).
 
     Returns
     -------
@@ -488,7 +490,7 @@ def write_outputs(result, folder) -> Path:
             json.dump(_model_json(result), handle, indent=1)
         result.uncertain.save(tmp / "uncertain.json")
         result.uncertain.to_mat(tmp / "lft.mat")
-        fig_time = _figures(result, figures)
+        fig_time = _figures(result, figures, progress=progress)
         report = _report_html(result, figures, timings={"figures": fig_time})
         with atomic_write(tmp / "report.html", "w") as (handle, _):
             handle.write(report)
