@@ -56,7 +56,7 @@ def _run_config(config, args, banner: str | None = None) -> int:
         _say(args, banner)
     start = time.perf_counter()
     result = run_pipeline(config, progress=not args.quiet)
-    folder = write_outputs(result, config.output["folder"])
+    folder = write_outputs(result, config.output["folder"], progress=not args.quiet)
     _say(
         args,
         f"done in {time.perf_counter() - start:.1f} s: {result.batch.n_plants} plants, "

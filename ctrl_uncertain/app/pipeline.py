@@ -209,6 +209,11 @@ def _h2_or_nan(full, reduced) -> float:
         return float("nan")
 
 
+def _bar(kwargs: dict, batch) -> dict:
+    """``kwargs`` with the progress bar off for a one-plant batch."""
+    return {**kwargs, "progress": kwargs["progress"] and batch.n_plants > 1}
+
+
 def run_pipeline(config, *, progress: bool = True) -> PipelineResult:
     """Run the paper's method end to end on one configuration.
 
@@ -258,9 +263,11 @@ def run_pipeline(config, *, progress: bool = True) -> PipelineResult:
         kwargs["delay"] = ident["delay"]
         # the route's models come from every plant; the other fit only from plant 0 (figures)
         fused_batch = batch[0] if truncation_route else batch
-        fit = fit_modal(fused_batch, modes, fuse=ident["fuse"], **kwargs)
+        # a progress bar only for the fit of every plant: the one-plant fit for the
+        # figures takes about a second and its "0/1" bar read as a second, stuck run
+        fit = fit_modal(fused_batch, modes, fuse=ident["fuse"], **_bar(kwargs, fused_batch))
         separate_batch = batch if truncation_route else batch[0]
-        fit_separate = fit_modal(separate_batch, modes, fuse=False, **kwargs)
+        fit_separate = fit_modal(separate_batch, modes, fuse=False, **_bar(kwargs, separate_batch))
     timings["modal fit"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
