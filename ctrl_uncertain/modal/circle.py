@@ -240,7 +240,7 @@ def circle_fit_mode(
     rate is largest, whatever the centre); a first η from the half-power width
     of that speed selects the points with ω² within ωn²(1 ± width·η) — an arc
     of 4 atan(width) (254° for width 2) — which are circle-fitted. Angles about
-    the centre, unwrapped, give γ(ω²); ωn is at |γ| max, refined by a parabola
+    the centre, unwrapped, give γ(ω²); ωn is at ``|γ|`` max, refined by a parabola
     through the three highest values; then eqs. 4 and 5.
 
     Parameters
