@@ -32,6 +32,7 @@ import numpy as np
 
 from .._validation import check_positive_int
 from ..uncertainty.discretize import _check_continuous, c2d_delay, c2d_exact, c2d_uncertain
+from ..uncertainty.persist import PersistentResult
 from ..uncertainty.uss import UncertainStateSpace
 from .closedloop import ClosedLoopScaling, _check_timebases, closed_loop_points, points_h2
 from .problem import TrackFollowingWeights, _track_following
@@ -220,8 +221,8 @@ def sampled_problem(plant, Ts: float, delay: float = 0.0, weights=None) -> Sampl
     return SampledProblem(plant, float(Ts), float(delay), weights, ud, P, 1, 2, tuple(sel))
 
 
-@dataclass(frozen=True)
-class SampledH2Analysis:
+@dataclass(frozen=True, repr=False)
+class SampledH2Analysis(PersistentResult):
     """Result of :func:`sampled_h2_analysis` (discrete H2 norms, spectral radii).
 
     Parameters
@@ -297,6 +298,25 @@ class SampledH2Analysis:
         """Every evaluated closed loop has spectral radius < 1."""
         radii = [self.nominal_radius, *self.vertex_radius, *self.sample_radius]
         return bool(np.all(np.array([*radii, *self.model_radius]) < 1.0))
+
+    def summary(self) -> str:
+        """One line: the worst discrete H2 norms and whether every loop is stable.
+
+        Returns
+        -------
+        str
+            Text for ``print(result)``.
+        """
+        radii = np.array(
+            [self.nominal_radius, *self.vertex_radius, *self.sample_radius, *self.model_radius]
+        )
+        return (
+            f"SampledH2Analysis: H2 nominal {self.nominal:.6g}, worst vertex "
+            f"{self.worst_vertex:.6g}, worst of {self.sample_h2.size} samples "
+            f"{self.worst_sample:.6g}, worst of {self.model_h2.size} plants "
+            f"{self.worst_model:.6g}; largest spectral radius {radii.max():.6g} "
+            f"({'all stable' if self.stable else 'UNSTABLE points'})"
+        )
 
 
 def sampled_h2_analysis(

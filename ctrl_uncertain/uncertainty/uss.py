@@ -56,28 +56,27 @@ class UncertainStateSpace(ControlSystemMixin, SamplesMixin):
     ``dt``, indexing, ``*``/``+``/``-``/``feedback`` with certain systems, ``c2d``,
     frequency responses); every result keeps the parameters by name.
 
-    ================================  ==============================  =========================
-    ctrl_uncertain                    MATLAB Robust Control Toolbox   RobustAndOptimalControl.jl
-    ================================  ==============================  =========================
-    ``from_ranges(sys, {...})``       ``ureal('p', nom, 'Range',      ``δr(...)`` in the
-                                      [lo hi])`` in ``ss(...)``       matrices, ``uss(...)``
-    ``from_models(models, k)``        (none: the paper's method)      (none)
-    ``uss.nominal``                   ``usys.NominalValue``           ``system_mapping(P)``
-    ``uss.substitute(p=0.3)``         ``usubs(usys, 'p', value)``     ``lft(P, Δ, :u)``
-    ``substitute(physical=True, p=3)``  ``usubs`` with the value itself (none)
-    ``uss.sample(20, seed=0)``        ``usample(usys, 20)``           ``rand(P, 20)``
-    ``uss.vertices()``                ``usample`` at ``getLimits``    (none)
-    ``M, blocks = uss.lft()``         ``[M, Delta] = lftdata(usys)``  ``P.M``, ``P.Δ``
-    ``cu.lft(M, delta, blocks)``      ``lft(Delta, M)``               ``lft(P, Δ, :u)``
-    ``uss[0, 1]``, ``uss["y", "u"]``  ``usys(1, 2)``, by name         indexing
-    ``G * uss``, ``uss + G``          ``G*usys``, ``usys + G``        ``G*P``, ``P + G``
-    ``control.feedback(uss, K)``      ``feedback(usys, K)``           ``feedback(P, K)``
-    ``control.c2d(uss, Ts)``          ``c2d(usys, Ts)``               ``c2d(P, Ts)``
-    ``uss.bode_plot(n=20)``           ``bode(usys)`` (20 samples)     ``bodeplot(rand(P, 20))``
-    ``uss.ranges``                    ``usys.Uncertainty.p.Range``    (none)
-    ``uss.to_mat("u.mat")``           ``load`` + ``ureal`` + ``lft``  (none)
-    ``nominal_h2syn(P, 1, 2)``        ``h2syn(P.NominalValue, 1, 2)`` ``h2synthesize(P)``
-    ================================  ==============================  =========================
+    ==============================  ================================  ==========================
+    ctrl_uncertain                  MATLAB Robust Control Toolbox     RobustAndOptimalControl.jl
+    ==============================  ================================  ==========================
+    ``from_ranges(sys, {...})``     ``ureal(name, nom, 'Range', r)``  ``δr``, ``uss``
+    ``from_models(models, k)``      (none: the paper's method)        (none)
+    ``uss.nominal``                 ``usys.NominalValue``             ``system_mapping(P)``
+    ``uss.substitute(p=0.3)``       ``usubs(usys, 'p', value)``       ``lft(P, Δ, :u)``
+    ``substitute(physical=True)``   ``usubs`` with the value itself   (none)
+    ``uss.sample(20, seed=0)``      ``usample(usys, 20)``             ``rand(P, 20)``
+    ``uss.vertices()``              ``usample`` at the range limits   (none)
+    ``M, blocks = uss.lft()``       ``[M, Delta] = lftdata(usys)``    ``P.M``, ``P.Δ``
+    ``cu.lft(M, delta, blocks)``    ``lft(Delta, M)``                 ``lft(P, Δ, :u)``
+    ``uss[0, 1]``, ``uss['y', 0]``  ``usys(1, 2)``, by name           indexing
+    ``G * uss``, ``uss + G``        ``G*usys``, ``usys + G``          ``G*P``, ``P + G``
+    ``control.feedback(uss, K)``    ``feedback(usys, K)``             ``feedback(P, K)``
+    ``control.c2d(uss, Ts)``        ``c2d(usys, Ts)``                 ``c2d(P, Ts)``
+    ``uss.bode_plot(n=20)``         ``bode(usys)`` (20 samples)       ``bodeplot(rand(P, 20))``
+    ``uss.ranges``                  ``usys.Uncertainty.p.Range``      (none)
+    ``uss.to_mat('u.mat')``         ``load``, ``ureal``, ``lft``      (none)
+    ``nominal_h2syn(P, 1, 2)``      ``h2syn(P.NominalValue, 1, 2)``   ``h2synthesize(P)``
+    ==============================  ================================  ==========================
 
     Parameters
     ----------
