@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import control
 import numpy as np
+from tqdm.auto import tqdm
 
 from .._validation import check_positive_int
 from ..uncertainty.discretize import _check_continuous, c2d_delay, c2d_exact, c2d_uncertain
@@ -326,6 +327,7 @@ def sampled_h2_analysis(
     seed=0,
     models=None,
     vertices: bool = True,
+    progress: bool = False,
 ) -> SampledH2Analysis:
     """Discrete closed-loop H2 of a controller on exactly sampled plants.
 
@@ -349,11 +351,19 @@ def sampled_h2_analysis(
         Continuous plants (e.g. identified ones) in the plant's realisation.
     vertices : bool, optional
         Evaluate the ``2^k`` vertices (refused above 16 parameters).
+    progress : bool, optional
+        Show a progress bar over the two steps (exact sampled plants, closed loops).
 
     Returns
     -------
     SampledH2Analysis
         Norms and spectral radii per point.
+
+    Notes
+    -----
+    On the dual-stage HDD problem (3 parameters, 22-state sampled plant, a 22-state
+    controller with feedthrough; 2 shared cores) 1,000 samples, the 8 vertices and 15
+    plants take about 2 s, half of it building the exact sampled plants.
 
     Raises
     ------
@@ -387,6 +397,8 @@ def sampled_h2_analysis(
     k = problem.plant.n_params
     if vertices and k > 16:
         raise ValueError(f"vertices: {k} parameters give 2**{k} vertices; pass vertices=False")
+    bar = tqdm(total=2, desc="sampled_h2_analysis", unit="step", disable=not progress)
+    bar.set_postfix_str("exact sampled plants")
     t0 = time.perf_counter()
     vd = np.array(list(itertools.product((-1.0, 1.0), repeat=k))) if vertices and k else None
     vd = vd if vd is not None else np.zeros((0, k))
@@ -394,12 +406,16 @@ def sampled_h2_analysis(
     S = problem.matrices(np.vstack([np.zeros((1, k)), vd, sd]))
     Sm = problem.plant_matrices(models) if models is not None else S[:0]
     t_build = time.perf_counter() - t0
+    bar.update(1)
+    bar.set_postfix_str("closed loops")
     n, dt = problem.P.shape[0], problem.Ts
     cl = closed_loop_points(np.concatenate([S, Sm]), n, K, problem.nmeas, problem.ncon)
     n_cl = n + K.nstates
     scaling = ClosedLoopScaling.from_matrix(cl[0, :n_cl, :n_cl], True)
     h, a = points_h2(cl, n_cl, dt, scaling)
     rho = np.exp(a * dt)
+    bar.update(1)
+    bar.close()
     nv, ns = vd.shape[0], sd.shape[0]
     iv, is_, im = slice(1, 1 + nv), slice(1 + nv, 1 + nv + ns), slice(1 + nv + ns, None)
     return SampledH2Analysis(

@@ -296,12 +296,12 @@ def robust_h2syn(
     Notes
     -----
     Times on the dual-stage HDD problem (15 identified drives, 3 parameters, a
-    19-state generalised plant, 38-state closed loops; 2 shared cores): with the
-    defaults about 25 s for the design (5 stages, a few hundred BFGS iterations over
-    ~40 scenarios) plus 2 s for the two final analyses of 1,000 samples and 8
-    vertices each (``benchmarks/readme_robust.py``).  Time grows about linearly with
-    ``max_iter``, ``n_samples`` and the number of vertices (``2^k``); ``bound=True``
-    adds the bound's time (see :func:`guaranteed_h2_bound`).
+    19-state generalised plant, 38-state closed loops; 2 cores shared with other work):
+    with the defaults 20 s in all (5 stages, about 470 BFGS iterations over ~40
+    scenarios, then the two final analyses of 1,000 samples and 8 vertices, ~1 s each),
+    38 s when the machine was busier (``benchmarks/readme_robust.py``).  Time grows about
+    linearly with ``max_iter``, ``n_samples`` and the number of vertices (``2^k``);
+    ``bound=True`` adds the bound's time (see :func:`guaranteed_h2_bound`).
 
     Raises
     ------
