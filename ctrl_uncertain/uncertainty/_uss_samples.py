@@ -164,7 +164,7 @@ class SamplesMixin:
             return self.frd(omega, n=20 if n is None else n, seed=seed)
         return _frequency_response(self, omega, n=n, delta=delta, seed=seed)
 
-    def bode_plot(self, n: int = 20, omega=None, seed=0, data=None, ax=None, **kwargs):
+    def bode_plot(self, n: int = 100, omega=None, seed=0, data=None, ax=None, **kwargs):
         """Bode plot (magnitude and phase) of the nominal over ``n`` random samples.
 
         Drawn by :func:`control.bode_plot` from :meth:`frd`; the samples are one
