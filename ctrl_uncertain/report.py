@@ -26,6 +26,7 @@ __all__ = ["write_outputs", "check_output_folder", "FIGURES", "MANIFEST_NAME"]
 MANIFEST_NAME = "ctrl_uncertain_manifest.json"
 MANIFEST_TAG = "ctrl_uncertain.output/1"
 
+
 def _model_json(result) -> dict:
     plants = []
     for model, sys in zip(result.identified.models, result.models, strict=True):

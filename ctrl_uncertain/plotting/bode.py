@@ -87,6 +87,7 @@ def uncertain_bode_plot(uss, n: int = 20, omega=None, seed=0, data=None, ax=None
     Examples
     --------
     >>> import control
+    >>> import numpy as np
     >>> from ctrl_uncertain.uncertainty import UncertainStateSpace
     >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.diag([0.2, 0.0])])
     >>> cp = uncertain_bode_plot(u, n=5)

@@ -77,6 +77,18 @@ def _stack_realizations(models: list) -> tuple[np.ndarray, np.ndarray]:
     return S, zero0
 
 
+def _check_same_labels(models) -> None:
+    """Every model of ``from_models`` carries the channel names of ``models[0]``."""
+    ref = (list(models[0].input_labels), list(models[0].output_labels))
+    for p, sys in enumerate(models[1:], start=1):
+        labels = (list(sys.input_labels), list(sys.output_labels))
+        if labels != ref:
+            raise ValueError(
+                f"models[{p}]: inputs {labels[0]} / outputs {labels[1]} differ from "
+                f"models[0]'s {ref[0]} / {ref[1]}; the models must describe the same channels"
+            )
+
+
 def _ranges_to_affine(
     S0: np.ndarray, n: int, ranges, recentre: bool = False
 ) -> tuple[np.ndarray, list, list, list]:

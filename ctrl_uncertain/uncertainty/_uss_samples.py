@@ -1,12 +1,12 @@
-"""Samples of :class:`~ctrl_uncertain.uncertainty.UncertainStateSpace`, named, and their responses.
+"""Samples of :class:`~ctrl_uncertain.uncertainty.UncertainStateSpace`, membership, responses.
 
-A mixin: random plants (``"sample i"``) and box vertices (``"vertex i"``) as
-``control.StateSpace`` objects that carry their δ; batched frequency responses (the
-fast kernel of :mod:`.sampling`, an array) or python-control's
-``FrequencyResponseList`` (:meth:`frd`, and :func:`control.frequency_response`); the
-Bode plot of the set as a :class:`control.ControlPlot`.  :func:`control.c2d` calls
-``sample(Ts, method=...)`` (python-control names discretisation ``sample``), which is
-passed on to ``c2d``.
+A mixin: which δ a given plant has (:meth:`fit_delta`, :meth:`contains`); random
+plants (``"sample i"``) and box vertices (``"vertex i"``) as ``control.StateSpace``
+objects that carry their δ; batched frequency responses (the fast kernel of
+:mod:`.sampling`, an array) or python-control's ``FrequencyResponseList``
+(:meth:`frd`, and :func:`control.frequency_response`); the Bode plot of the set as a
+:class:`control.ControlPlot`.  :func:`control.c2d` calls ``sample(Ts, method=...)``
+(python-control names discretisation ``sample``), which is passed on to ``c2d``.
 """
 
 from __future__ import annotations
@@ -16,6 +16,9 @@ import itertools
 import control
 import numpy as np
 
+from .._resources import check_memory
+from .._validation import check_statespace
+from ._structure import _fit_affine, _pack
 from ._uss_lti import default_omega
 from .sampling import _MAX_VERTEX_PARAMS, _frequency_response
 
@@ -24,8 +27,121 @@ __all__ = ["SamplesMixin"]
 _UNSET = object()
 
 
+def _count(value) -> int | None:
+    """A valid positive sample count, or None (the method itself then reports it)."""
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value > 0:
+        return int(value)
+    return None
+
+
+def _sample_bytes(uss, n) -> tuple[float, str]:
+    # per sample: the stacked [A B; C D] and its StateSpace copy, plus about 3 kB of
+    # python-control object overhead (measured with tracemalloc: 4.1 kB at 10 states)
+    n = _count(n)
+    return (0.0 if n is None else n * (2 * uss._S0.nbytes + 3000.0)), f"sample: n = {n} samples"
+
+
+def _response_bytes(uss, n, delta, omega) -> tuple[float, str]:
+    n = _count(n)
+    if n is None:
+        n = int(np.shape(delta)[0]) if delta is not None and np.ndim(delta) == 2 else 1
+    size = np.size(omega) if omega is not None else 0
+    _, ny, nu = uss.shape
+    # the (N, ny, nu, L) complex result and the (N, n + ny, n + nu) stacked matrices
+    what = f"frequency_response: {n} samples x {size} frequencies"
+    return n * (16.0 * ny * nu * size + uss._S0.nbytes), what
+
+
 class SamplesMixin:
-    """Named samples, vertices and frequency responses (see the module docstring)."""
+    """Named samples, vertices, membership and frequency responses (module docstring)."""
+
+    def fit_delta(self, sys) -> tuple[np.ndarray, float]:
+        """Least-squares δ such that ``S₀ + Σ δ_i S_i ≈ [A B; C D]`` of ``sys``.
+
+        Entries are weighted by their scale ``max(|S₀|, Σ_i |S_i|)`` (structural
+        zeros by the largest scale of their matrix), so parameters of very
+        different magnitudes count alike.
+
+        Parameters
+        ----------
+        sys : control.StateSpace
+            Plant in the same realisation (same state coordinates).
+
+        Returns
+        -------
+        delta : numpy.ndarray, shape (k,)
+            Least-squares perturbation.
+        residual : float
+            Largest scaled residual of an entry.
+
+        Raises
+        ------
+        ValueError
+            If ``sys`` has other dimensions or another time base.
+        TypeError
+            If ``sys`` is not a ``control.StateSpace``.
+
+        Examples
+        --------
+        >>> import control
+        >>> from ctrl_uncertain.uncertainty import UncertainStateSpace
+        >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.eye(2)])
+        >>> d, res = u.fit_delta(u([0.25]))
+        >>> round(float(d[0]), 12), res < 1e-12
+        (0.25, True)
+        """
+        sys = check_statespace(sys, "sys")
+        dims = (sys.nstates, sys.noutputs, sys.ninputs)
+        if dims != self.shape:
+            raise ValueError(f"sys: (states, outputs, inputs) = {dims} differ from {self.shape}")
+        if sys.dt != self._dt:
+            raise ValueError(f"sys: dt = {sys.dt} differs from the model's dt = {self._dt}")
+        return _fit_affine(self._S0, self._basis, _pack(sys), self._n)
+
+    def contains(self, sys, tol: float = 1e-6) -> bool:
+        """Is ``sys = uss(δ)`` for some ``‖δ‖∞ ≤ 1 + tol``?
+
+        Solves the affine least-squares problem of :meth:`fit_delta` and checks
+        that the scaled residual is at most ``tol`` and that δ lies in the box
+        enlarged by ``tol``.  ``sys`` must be in the same realisation.
+
+        Parameters
+        ----------
+        sys : control.StateSpace
+            Candidate plant.
+        tol : float, optional
+            Tolerance on the residual and on the box.
+
+        Returns
+        -------
+        bool
+            Whether ``sys`` is contained.
+
+        Raises
+        ------
+        ValueError
+            If ``tol`` is negative or ``sys`` does not match the model's structure.
+        TypeError
+            If ``sys`` is not a ``control.StateSpace``.
+
+        Examples
+        --------
+        >>> import control
+        >>> from ctrl_uncertain.uncertainty import UncertainStateSpace
+        >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.eye(2)])
+        >>> u.contains(u([0.9])), u.contains(u([1.5], allow_outside=True))
+        (True, False)
+        """
+        if (
+            isinstance(tol, bool)
+            or not isinstance(tol, (int, float, np.integer, np.floating))
+            or not np.isfinite(tol)
+            or tol < 0
+        ):
+            raise ValueError(f"tol: must be a non-negative finite number, got {tol!r}")
+        delta, resid = self.fit_delta(sys)
+        inside = not delta.size or float(np.max(np.abs(delta))) <= 1.0 + tol
+        return bool(resid <= tol and inside)
 
     def _named(self, deltas: np.ndarray, prefix: str) -> list[control.StateSpace]:
         out = []
@@ -83,6 +199,7 @@ class SamplesMixin:
             return self.c2d(n, method=method)
         if c2d_options:
             raise ValueError(f"sample: unexpected arguments {sorted(c2d_options)}")
+        check_memory(*_sample_bytes(self, n))  # refused before it allocates
         return self._named(self.sample_delta(n, seed), "sample")
 
     def vertices(self) -> list[control.StateSpace]:
@@ -162,6 +279,7 @@ class SamplesMixin:
             if delta is not None:
                 raise ValueError("delta: not accepted with squeeze (python-control's call)")
             return self.frd(omega, n=20 if n is None else n, seed=seed)
+        check_memory(*_response_bytes(self, n, delta, omega))  # refused before it allocates
         return _frequency_response(self, omega, n=n, delta=delta, seed=seed)
 
     def bode_plot(self, n: int = 100, omega=None, seed=0, data=None, ax=None, **kwargs):
@@ -258,6 +376,7 @@ class SamplesMixin:
         k = self.n_params
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
             raise ValueError(f"n: expected a non-negative integer, got {n!r}")
+        check_memory(*_sample_bytes(self, n + 1))
         deltas = self.sample_delta(int(n), seed) if n and k else np.zeros((int(n), k))
         omega = np.asarray(omega, dtype=float)
         resp = self.frequency_response(omega, delta=np.vstack([np.zeros((1, k)), deltas]))

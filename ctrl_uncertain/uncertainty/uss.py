@@ -26,8 +26,8 @@ from .._validation import as_finite_array, check_statespace
 from ._registry import register
 from ._structure import (
     _check_ranges,
+    _check_same_labels,
     _entry_label,
-    _fit_affine,
     _pack,
     _ranges_to_affine,
     _stack_realizations,
@@ -217,6 +217,7 @@ class UncertainStateSpace(ControlSystemMixin, SamplesMixin):
         """
         models = list(models)
         S, zero0 = _stack_realizations(models)
+        _check_same_labels(models)
         ref, n = models[0], models[0].nstates
         nz = np.argwhere(~zero0)
         V = S[:, ~zero0]  # (plants, structurally non-zero entries), eq. 33
@@ -353,12 +354,18 @@ class UncertainStateSpace(ControlSystemMixin, SamplesMixin):
 
     def _check_delta(self, delta, name: str, allow_outside: bool, batch: bool) -> np.ndarray:
         k = self.n_params
+        if delta is None:
+            raise ValueError(f"{name}: expected {k} values (one per parameter), got None")
         delta = as_finite_array(delta, name)
         if batch:
             if delta.ndim == 1 and k > 0 and delta.size == k:
                 delta = delta[None, :]
             if delta.ndim != 2 or delta.shape[1] != k:
                 raise ValueError(f"{name}: expected shape (N, {k}), got {delta.shape}")
+            if delta.shape[0] == 0:
+                raise ValueError(
+                    f"{name}: no rows; give at least one perturbation, shape (N, {k})"
+                )
         elif delta.shape != (k,):
             raise ValueError(f"{name}: expected {k} values (one per parameter), got {delta.shape}")
         if not allow_outside and delta.size and np.max(np.abs(delta)) > 1.0 + 1e-12:
@@ -476,87 +483,6 @@ class UncertainStateSpace(ControlSystemMixin, SamplesMixin):
         """
         delta = _substitution(self, values, by_name, physical, allow_outside)
         return self(delta, allow_outside=True)
-
-    def fit_delta(self, sys) -> tuple[np.ndarray, float]:
-        """Least-squares δ such that ``S₀ + Σ δ_i S_i ≈ [A B; C D]`` of ``sys``.
-
-        Entries are weighted by their scale ``max(|S₀|, Σ_i |S_i|)`` (structural
-        zeros by the largest scale of their matrix), so parameters of very
-        different magnitudes count alike.
-
-        Parameters
-        ----------
-        sys : control.StateSpace
-            Plant in the same realisation (same state coordinates).
-
-        Returns
-        -------
-        delta : numpy.ndarray, shape (k,)
-            Least-squares perturbation.
-        residual : float
-            Largest scaled residual of an entry.
-
-        Raises
-        ------
-        ValueError
-            If ``sys`` has other dimensions or another time base.
-        TypeError
-            If ``sys`` is not a ``control.StateSpace``.
-
-        Examples
-        --------
-        >>> import control
-        >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.eye(2)])
-        >>> d, res = u.fit_delta(u([0.25]))
-        >>> round(float(d[0]), 12), res < 1e-12
-        (0.25, True)
-        """
-        sys = check_statespace(sys, "sys")
-        dims = (sys.nstates, sys.noutputs, sys.ninputs)
-        if dims != self.shape:
-            raise ValueError(f"sys: (states, outputs, inputs) = {dims} differ from {self.shape}")
-        if sys.dt != self._dt:
-            raise ValueError(f"sys: dt = {sys.dt} differs from the model's dt = {self._dt}")
-        return _fit_affine(self._S0, self._basis, _pack(sys), self._n)
-
-    def contains(self, sys, tol: float = 1e-6) -> bool:
-        """Is ``sys = uss(δ)`` for some ``‖δ‖∞ ≤ 1 + tol``?
-
-        Solves the affine least-squares problem of :meth:`fit_delta` and checks
-        that the scaled residual is at most ``tol`` and that δ lies in the box
-        enlarged by ``tol``.  ``sys`` must be in the same realisation.
-
-        Parameters
-        ----------
-        sys : control.StateSpace
-            Candidate plant.
-        tol : float, optional
-            Tolerance on the residual and on the box.
-
-        Returns
-        -------
-        bool
-            Whether ``sys`` is contained.
-
-        Raises
-        ------
-        ValueError
-            If ``tol`` is negative or ``sys`` does not match the model's structure.
-        TypeError
-            If ``sys`` is not a ``control.StateSpace``.
-
-        Examples
-        --------
-        >>> import control
-        >>> u = UncertainStateSpace(control.ss(-1.0, 1.0, 1.0, 0.0), [np.eye(2)])
-        >>> u.contains(u([0.9])), u.contains(u([1.5], allow_outside=True))
-        (True, False)
-        """
-        if not np.isfinite(tol) or tol < 0:
-            raise ValueError(f"tol: must be a non-negative finite number, got {tol}")
-        delta, resid = self.fit_delta(sys)
-        inside = not delta.size or float(np.max(np.abs(delta))) <= 1.0 + tol
-        return bool(resid <= tol and inside)
 
     # sampling (random δ), the exact LFT and file I/O live in sampling.py, lft.py and
     # io.py; bound here as methods
