@@ -40,14 +40,15 @@ def defined_here(module):
             if (inspect.isclass(obj) or inspect.isfunction(obj))
             else module
         )
-        if home == module:
+        private_home = any(part.startswith("_") for part in str(home).split(".")[1:])
+        if home == module or private_home:  # a private module's name: where exported
             names.append(n)
     return names
 
 
 STAGES = [
     (
-        "Shared numerics",
+        "Shared numerics and files (below every stage)",
         ("ctrl_uncertain.linalg", "ctrl_uncertain.atomic", "ctrl_uncertain.modal_sum"),
     ),
     ("Data (ctrl_uncertain.data)", ("ctrl_uncertain.data.",)),
@@ -80,6 +81,9 @@ lines = [
 seen = set()
 for title, prefixes in STAGES:
     group = [m for m in mods if any(m == p or m.startswith(p) for p in prefixes) and m not in seen]
+    if title.startswith("Shared"):  # every other top-level module, e.g. ownership.py
+        others = [m for m in mods if m.count(".") == 1 and m != "ctrl_uncertain.report"]
+        group += [m for m in others if m not in group and m not in seen]
     if not group:
         continue
     lines += [title, "-" * len(title), ""]
