@@ -180,6 +180,7 @@ HOSTILE = {
 USER_FILES = ["batch.npz", "modes.toml", "out", "run.toml"]
 SAFE_TAGS = {"html", "head", "meta", "title", "style", "body", "h1", "h2", "p", "b", "sub"}
 SAFE_TAGS |= {"table", "thead", "tbody", "tr", "th", "td", "img", "pre", "code"}
+SAFE_TAGS |= {"nav", "ol", "li", "a"}  # the table of contents (issue 17)
 
 
 class _Tags(html.parser.HTMLParser):
@@ -249,8 +250,13 @@ def test_report_escapes_hostile_names(hostile_run):
     parser = _Tags()
     parser.feed((folder / "out" / "report.html").read_text(encoding="utf-8"))
     assert parser.tags <= SAFE_TAGS, parser.tags - SAFE_TAGS
-    assert all(name in ("alt", "src", "charset") for _, name, _ in parser.attrs), parser.attrs
+    allowed = ("alt", "src", "charset", "id", "href", "class")
+    assert all(name in allowed for _, name, _ in parser.attrs), parser.attrs
     assert all(v.startswith("data:image/png;base64,") for t, n, v in parser.attrs if n == "src")
+    # the table of contents links to the page's own sections only
+    ids = {v for _, n, v in parser.attrs if n == "id"}
+    assert all(v[1:] in ids for _, n, v in parser.attrs if n == "href")
+    assert {v for _, n, v in parser.attrs if n == "class"} <= {"warn"}
     text = "".join(parser.text)
     for name in [*HOSTILE["inputs"], *HOSTILE["outputs"], HOSTILE["plants"][0]]:
         assert name in text  # shown as text
