@@ -213,8 +213,9 @@ def robust_h2_analysis(
     -----
     On the dual-stage HDD problem (3 parameters, 38-state closed loop; 2 shared cores)
     the nominal, the 8 vertices and 1,000 samples take about 1 s; ``bound=True`` adds
-    the time of :func:`guaranteed_h2_bound` (its docstring gives it per method), and is
-    skipped at once when a point is unstable.
+    the time of :func:`guaranteed_h2_bound`, about 4 s with the default Taylor
+    certificate (its docstring gives the other methods), and is skipped at once when a
+    point is unstable.
 
     Raises
     ------

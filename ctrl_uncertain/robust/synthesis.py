@@ -267,10 +267,11 @@ def robust_h2syn(
         Samples of the final :func:`robust_h2_analysis` of both controllers.
     bound : bool, optional
         Also compute the guaranteed bound of both controllers in the final analyses
-        (:func:`guaranteed_h2_bound`, single box, default method).  Off by default:
-        on the dual-stage HDD problem the interior-point bound of one 38-state loop
-        took minutes; compute it when needed with
-        ``guaranteed_h2_bound(result.analysis.closed_loop, ...)``.
+        (:func:`guaranteed_h2_bound`, default method).  Off by default: the design is
+        judged on vertices and samples, and the bound of the nominal design is usually
+        skipped anyway (it destabilises part of the box).  On the dual-stage HDD
+        problem the default Taylor certificate of the robust design's 38-state loop
+        takes about 4 s (the interior-point ``pdlf`` SDP took 457 s).
     feedthrough : bool, optional
         Discrete time only: optimise a feedthrough ``D_K`` too (plants with
         ``D₂₂ = 0``); the nominal start is then the optimal controller with feedthrough.
