@@ -19,7 +19,7 @@
   (Nyquist count on a finite band, all margins, max ``|S|``, predicted PES);
 * :mod:`.classical` — a classical dual-stage baseline designed from the FRFs;
 * :mod:`.intersample`, :mod:`.simulate` — the expected 3σ of the true continuous position
-  of the sampled loop (exact periodic covariance), and its time-domain check.
+  of the sampled loop (exact periodic covariance), and its time-domain check;
 * :mod:`.controller` — controllers that state their sign convention (u = +K·y, and
   ``K.negative`` for ``control.feedback``);
 * :mod:`.results` — the design's result, printable and kept by ``save``/``load``.
