@@ -29,9 +29,11 @@ from dataclasses import dataclass, field
 
 import control
 import numpy as np
+from tqdm.auto import tqdm
 
 from .._validation import check_positive_int
 from ..uncertainty.discretize import _check_continuous, c2d_delay, c2d_exact, c2d_uncertain
+from ..uncertainty.persist import PersistentResult
 from ..uncertainty.uss import UncertainStateSpace
 from .closedloop import ClosedLoopScaling, _check_timebases, closed_loop_points, points_h2
 from .problem import TrackFollowingWeights, _track_following
@@ -220,8 +222,8 @@ def sampled_problem(plant, Ts: float, delay: float = 0.0, weights=None) -> Sampl
     return SampledProblem(plant, float(Ts), float(delay), weights, ud, P, 1, 2, tuple(sel))
 
 
-@dataclass(frozen=True)
-class SampledH2Analysis:
+@dataclass(frozen=True, repr=False)
+class SampledH2Analysis(PersistentResult):
     """Result of :func:`sampled_h2_analysis` (discrete H2 norms, spectral radii).
 
     Parameters
@@ -298,6 +300,25 @@ class SampledH2Analysis:
         radii = [self.nominal_radius, *self.vertex_radius, *self.sample_radius]
         return bool(np.all(np.array([*radii, *self.model_radius]) < 1.0))
 
+    def summary(self) -> str:
+        """One line: the worst discrete H2 norms and whether every loop is stable.
+
+        Returns
+        -------
+        str
+            Text for ``print(result)``.
+        """
+        radii = np.array(
+            [self.nominal_radius, *self.vertex_radius, *self.sample_radius, *self.model_radius]
+        )
+        return (
+            f"SampledH2Analysis: H2 nominal {self.nominal:.6g}, worst vertex "
+            f"{self.worst_vertex:.6g}, worst of {self.sample_h2.size} samples "
+            f"{self.worst_sample:.6g}, worst of {self.model_h2.size} plants "
+            f"{self.worst_model:.6g}; largest spectral radius {radii.max():.6g} "
+            f"({'all stable' if self.stable else 'UNSTABLE points'})"
+        )
+
 
 def sampled_h2_analysis(
     problem: SampledProblem,
@@ -306,6 +327,7 @@ def sampled_h2_analysis(
     seed=0,
     models=None,
     vertices: bool = True,
+    progress: bool = False,
 ) -> SampledH2Analysis:
     """Discrete closed-loop H2 of a controller on exactly sampled plants.
 
@@ -329,11 +351,19 @@ def sampled_h2_analysis(
         Continuous plants (e.g. identified ones) in the plant's realisation.
     vertices : bool, optional
         Evaluate the ``2^k`` vertices (refused above 16 parameters).
+    progress : bool, optional
+        Show a progress bar over the two steps (exact sampled plants, closed loops).
 
     Returns
     -------
     SampledH2Analysis
         Norms and spectral radii per point.
+
+    Notes
+    -----
+    On the dual-stage HDD problem (3 parameters, 22-state sampled plant, a 22-state
+    controller with feedthrough; 2 shared cores) 1,000 samples, the 8 vertices and 15
+    plants take about 2 s, half of it building the exact sampled plants.
 
     Raises
     ------
@@ -367,6 +397,8 @@ def sampled_h2_analysis(
     k = problem.plant.n_params
     if vertices and k > 16:
         raise ValueError(f"vertices: {k} parameters give 2**{k} vertices; pass vertices=False")
+    bar = tqdm(total=2, desc="sampled_h2_analysis", unit="step", disable=not progress)
+    bar.set_postfix_str("exact sampled plants")
     t0 = time.perf_counter()
     vd = np.array(list(itertools.product((-1.0, 1.0), repeat=k))) if vertices and k else None
     vd = vd if vd is not None else np.zeros((0, k))
@@ -374,12 +406,16 @@ def sampled_h2_analysis(
     S = problem.matrices(np.vstack([np.zeros((1, k)), vd, sd]))
     Sm = problem.plant_matrices(models) if models is not None else S[:0]
     t_build = time.perf_counter() - t0
+    bar.update(1)
+    bar.set_postfix_str("closed loops")
     n, dt = problem.P.shape[0], problem.Ts
     cl = closed_loop_points(np.concatenate([S, Sm]), n, K, problem.nmeas, problem.ncon)
     n_cl = n + K.nstates
     scaling = ClosedLoopScaling.from_matrix(cl[0, :n_cl, :n_cl], True)
     h, a = points_h2(cl, n_cl, dt, scaling)
     rho = np.exp(a * dt)
+    bar.update(1)
+    bar.close()
     nv, ns = vd.shape[0], sd.shape[0]
     iv, is_, im = slice(1, 1 + nv), slice(1 + nv, 1 + nv + ns), slice(1 + nv + ns, None)
     return SampledH2Analysis(

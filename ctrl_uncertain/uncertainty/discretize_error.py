@@ -28,12 +28,13 @@ from .discretize import (
     c2d_exact,
     c2d_uncertain,
 )
+from .persist import PersistentResult
 
 __all__ = ["DiscretizationError", "discretization_error"]
 
 
-@dataclass(frozen=True)
-class DiscretizationError:
+@dataclass(frozen=True, repr=False)
+class DiscretizationError(PersistentResult):
     """Error of the affine discretisation against the exact one (:func:`discretization_error`).
 
     Every array has one entry per point (vertices first, then samples).
