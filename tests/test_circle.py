@@ -109,5 +109,6 @@ def test_bad_input():
         fit_circle([0, 1, np.nan])
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        warnings.simplefilter("default", DeprecationWarning)  # the dependencies' own
         with pytest.raises(ValueError, match="at least 8"):
             circle_fit_mode(np.arange(1.0, 6.0), np.ones(5))

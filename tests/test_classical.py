@@ -127,6 +127,7 @@ def test_validation_and_unmet_targets_warn():
         classical_design("batch")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        warnings.simplefilter("default", DeprecationWarning)  # the dependencies' own
         with pytest.raises(UserWarning, match="no candidate meets"):
             classical_design(
                 batch, crossover_hz=[5000.0], handoff_ratios=[3.0], lowpass_ratios=[4.0]

@@ -90,7 +90,9 @@ def save_uff(batch: FRFBatch, path: Path) -> None:
                 )
     with atomic_path(path, ".uff") as tmp:
         os.unlink(tmp)  # pyuff refuses to overwrite; it writes the temp name itself
-        pyuff.UFF(str(tmp)).write_sets(records, mode="add")
+        uff = pyuff.UFF(str(tmp))
+        # pyuff >= 2.6 names it write_datasets (write_sets is deprecated there)
+        getattr(uff, "write_datasets", uff.write_sets)(records, mode="add")
 
 
 def _names(sets: list[dict], ours: bool) -> list[tuple[str, str, str]]:
@@ -156,7 +158,8 @@ def load_uff(path: Path) -> tuple[dict, str]:
     """
     pyuff = _pyuff()
     try:
-        sets = pyuff.UFF(str(path)).read_sets()
+        uff = pyuff.UFF(str(path))
+        sets = getattr(uff, "read_datasets", uff.read_sets)()
     except Exception as exc:  # noqa: BLE001 - pyuff raises bare Exception on bad files
         raise ValueError(f"corrupt or unreadable UFF file ({exc})") from exc
     if isinstance(sets, dict):
