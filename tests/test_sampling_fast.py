@@ -174,3 +174,17 @@ def test_environment_variable_switches_the_kernel_off(monkeypatch):
             np.ones(1),
             np.zeros((1, 1, 1), complex),
         )
+
+
+def test_stacked_realisations_on_both_paths(monkeypatch):
+    """batch_frequency_response on stacked S: the compiled kernel equals the numpy path."""
+    if not modal_kernel.available():
+        pytest.skip("numba is not installed")
+    rng = np.random.default_rng(9)
+    uss = _uncertain(*_modal(rng, 4, position_output=False, real_poles=1), rng)
+    S = uss.matrices(uss.sample_delta(30, seed=1))
+    n = uss.shape[0]
+    monkeypatch.setattr(sampling, "_MIN_COMPILED", 0)
+    compiled = sampling.batch_frequency_response(S, n, OMEGA)
+    monkeypatch.setattr(sampling, "_MIN_COMPILED", 10**18)
+    assert _rel(compiled, sampling.batch_frequency_response(S, n, OMEGA)) < 1e-13

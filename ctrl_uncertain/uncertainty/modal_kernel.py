@@ -21,16 +21,12 @@ the first call, which compiles for a few seconds.
 
 from __future__ import annotations
 
+import importlib.util
 import os
 
 import numpy as np
 
-__all__ = ["available", "modal_response"]
-
-try:  # optional accelerator
-    import numba
-except ImportError:  # pragma: no cover - exercised where numba is not installed
-    numba = None
+__all__ = ["affine_modal_response", "available", "modal_response"]
 
 _kernel = None
 
@@ -41,55 +37,18 @@ def available() -> bool:
     Returns
     -------
     bool
-        True when numba imports and ``CTRL_UNCERTAIN_NUMBA`` is not ``"0"``.
+        True when numba is installed and ``CTRL_UNCERTAIN_NUMBA`` is not ``"0"``.
     """
-    return numba is not None and os.environ.get("CTRL_UNCERTAIN_NUMBA", "1") != "0"
+    if os.environ.get("CTRL_UNCERTAIN_NUMBA", "1") == "0":
+        return False
+    return importlib.util.find_spec("numba") is not None
 
 
 def _compile():
-    @numba.njit(parallel=True, cache=True, fastmath={"nsz", "contract"})
-    def kernel(alpha, beta, gamma, q, p, d, omega, out, hit):  # pragma: no cover - compiled
-        n_samples, n_blocks = alpha.shape
-        n_channels = q.shape[1]
-        n_freq = omega.size
-        for s in numba.prange(n_samples):
-            re = np.empty((n_channels, n_freq))
-            im = np.empty((n_channels, n_freq))
-            xr = np.empty(n_freq)
-            yr = np.empty(n_freq)
-            for c in range(n_channels):
-                for i in range(n_freq):
-                    re[c, i] = d[s, c]
-                    im[c, i] = 0.0
-            for k in range(n_blocks):
-                a, b, g = alpha[s, k], beta[s, k], gamma[k]
-                for i in range(n_freq):
-                    w = omega[i]
-                    x = a + g * w * w
-                    y = b * w
-                    den = x * x + y * y
-                    if den == 0.0:
-                        hit[s] = True
-                        den = 1.0
-                    r = 1.0 / den
-                    xr[i] = x * r
-                    yr[i] = y * r
-                for c in range(n_channels):
-                    qk, pk = q[s, c, k], p[s, c, k]
-                    if pk == 0.0:  # canonical modal form: C picks position, P_k = C_k B_k = 0
-                        for i in range(n_freq):
-                            re[c, i] += qk * xr[i]
-                            im[c, i] += qk * yr[i]
-                    else:
-                        for i in range(n_freq):
-                            wp = omega[i] * pk
-                            re[c, i] += qk * xr[i] - wp * yr[i]
-                            im[c, i] += qk * yr[i] + wp * xr[i]
-            for c in range(n_channels):
-                for i in range(n_freq):
-                    out[s, c, i] = complex(re[c, i], im[c, i])
+    # numba is optional and takes ~0.5 s to import: only on the first large batch
+    from . import _modal_kernel_numba
 
-    return kernel
+    return _modal_kernel_numba
 
 
 def modal_response(alpha, beta, gamma, Q, P, D, omega, out) -> None:
@@ -122,8 +81,88 @@ def modal_response(alpha, beta, gamma, Q, P, D, omega, out) -> None:
         raise RuntimeError("the compiled kernel needs numba (pip install numba)")
     if _kernel is None:
         _kernel = _compile()
-    hit = np.zeros(alpha.shape[0], dtype=np.bool_)
-    args = [np.ascontiguousarray(v, dtype=float) for v in (alpha, beta, gamma, Q, P, D, omega)]
-    _kernel(*args, out, hit)
-    if hit.any():
+    alpha, beta, gamma, Q, P, D, omega = (
+        np.ascontiguousarray(v, dtype=float) for v in (alpha, beta, gamma, Q, P, D, omega)
+    )
+    _check_no_pole_on_grid(alpha, beta, gamma, omega)
+    fixed, fixed_xr, fixed_yr = _fixed_rows(alpha, beta, gamma, omega)
+    _kernel.kernel(alpha, beta, gamma, fixed, fixed_xr, fixed_yr, Q, P, D, omega, out)
+
+
+def _check_no_pole_on_grid(alpha, beta, gamma, omega) -> None:
+    # a pole on the grid: x = α + γω² = 0 and y = βω = 0 exactly, i.e. an undamped block
+    # (β = 0) of a sample with α = ω² for a grid point (2×2, γ = −1; α − ω² is an exact
+    # zero only then), or α = 0 (1×1, γ = 0)
+    hits = np.isin(alpha, omega * omega) & (gamma == -1.0) | (alpha == 0.0) & (gamma == 0.0)
+    if np.any((beta == 0.0) & hits):
         raise ValueError("omega: a frequency hits an undamped pole of a sample")
+
+
+def _fixed_rows(alpha, beta, gamma, omega):
+    """Blocks whose ``A_k`` is the same in every sample, and their rows ``x r``, ``y r``."""
+    fixed = (np.ptp(alpha, axis=0) == 0) & (np.ptp(beta, axis=0) == 0)
+    x = alpha[0, :, None] + gamma[:, None] * omega**2
+    y = beta[0, :, None] * omega
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(fixed[:, None], 1.0 / (x * x + y * y), 0.0)
+    return fixed, x * r, y * r
+
+
+def affine_modal_response(delta, S0, basis, n: int, blocks, omega, out) -> None:
+    """Fill ``out`` with the responses of ``[A B; C D] = S₀ + Σ δ_i S_i``, modal ``A``.
+
+    The same sums as :func:`modal_response`, but the kernel forms each sample's
+    realisation and its block numerators itself, so no stacked ``(N, n + ny, n + nu)``
+    array or coefficient arrays are built in numpy (about a third of the time of a
+    large batch otherwise).
+
+    Parameters
+    ----------
+    delta : ndarray, shape (N, k)
+        Perturbations.
+    S0 : ndarray, shape (n + ny, n + nu)
+        Nominal ``[A B; C D]``.
+    basis : ndarray, shape (k, n + ny, n + nu)
+        ``S_i``; with ``S0`` it keeps ``A`` block diagonal with the blocks ``blocks``.
+    n : int
+        Number of states.
+    blocks : tuple of list
+        1×1 and 2×2 state blocks (from ``sampling._modal_blocks``).
+    omega : ndarray, shape (L,)
+        Frequencies, rad/s.
+    out : ndarray, complex, shape (N, ny nu, L)
+        Written in place (C-contiguous).
+
+    Raises
+    ------
+    RuntimeError
+        If numba is not available (check :func:`available` first).
+    ValueError
+        If a frequency hits an undamped pole of a sample.
+    """
+    global _kernel
+    if not available():
+        raise RuntimeError("the compiled kernel needs numba (pip install numba)")
+    if _kernel is None:
+        _kernel = _compile()
+    one = np.array([g[0] for g in blocks[0]], dtype=np.int64)
+    two = np.array(blocks[1], dtype=np.int64).reshape(-1, 2)
+    delta, S0, basis, omega = (
+        np.ascontiguousarray(v, dtype=float) for v in (delta, S0, basis, omega)
+    )
+    # det(sI − A_k) = −γ s² − β s + α per block, from the A entries only (affine in δ)
+    entry = lambda i, j: S0[i, j] + delta @ basis[:, i, j]  # noqa: E731
+    alpha = np.empty((delta.shape[0], one.size + two.shape[0]))
+    beta = np.empty_like(alpha)
+    for kk, j in enumerate(one):
+        alpha[:, kk], beta[:, kk] = -entry(j, j), -1.0
+    for kk, (i0, i1) in enumerate(two, start=one.size):
+        a, d = entry(i0, i0), entry(i1, i1)
+        alpha[:, kk] = a * d - entry(i0, i1) * entry(i1, i0)
+        beta[:, kk] = a + d
+    gamma = np.concatenate([np.zeros(one.size), -np.ones(two.shape[0])])
+    _check_no_pole_on_grid(alpha, beta, gamma, omega)
+    fixed, fixed_xr, fixed_yr = _fixed_rows(alpha, beta, gamma, omega)
+    _kernel.affine_kernel(
+        delta, S0, basis, n, one, two, alpha, beta, fixed, fixed_xr, fixed_yr, omega, out
+    )

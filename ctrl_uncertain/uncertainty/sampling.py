@@ -540,6 +540,15 @@ def _frequency_response(uss, omega, n: int | None = None, delta=None, seed=0) ->
         delta = uss.sample_delta(n, seed)
     else:
         delta = np.zeros((1, uss.n_params))
-    n = uss.shape[0]
+    n, ny, nu = uss.shape
     pattern = (uss._S0[:n, :n] != 0) | np.any(uss.basis[:, :n, :n] != 0, axis=0)
+    blocks = _modal_blocks(pattern)
+    size = delta.shape[0] * ny * nu * omega.size
+    if uss.dt == 0 and blocks is not None and size >= _MIN_COMPILED and modal_kernel.available():
+        # compiled: each sample's realisation formed inside the kernel, no stacked S
+        out = np.empty((delta.shape[0], ny, nu, omega.size), dtype=complex)
+        modal_kernel.affine_modal_response(
+            delta, uss._S0, uss.basis, n, blocks, omega, out.reshape(delta.shape[0], ny * nu, -1)
+        )
+        return out
     return batch_frequency_response(uss.matrices(delta), n, omega, uss.dt, pattern)
