@@ -1,4 +1,4 @@
-"""Modal sums: frequency response and canonical realization (paper eqs. 1, 6).
+"""Modal sums: frequency response, exact ZOH image and canonical realization (eqs. 1, 6).
 
 Shared by the synthetic data generator and the modal-model stage, so that both
 evaluate exactly the same expression
@@ -14,7 +14,14 @@ from __future__ import annotations
 import control
 import numpy as np
 
-__all__ = ["find_mode", "modal_frequency_response", "modal_statespace"]
+__all__ = [
+    "find_mode",
+    "modal_frequency_response",
+    "modal_statespace",
+    "modal_zoh_response",
+    "zoh_basis",
+    "zoh_mode_coefficients",
+]
 
 
 def find_mode(modes, name: str):
@@ -149,3 +156,103 @@ def modal_statespace(wn, zeta, residues, feedthrough=None) -> control.StateSpace
         c[:, sl] = c_k
     d = np.zeros((ny, nu)) if feedthrough is None else np.asarray(feedthrough, dtype=float)
     return control.ss(a, b, c, d)
+
+
+def zoh_mode_coefficients(wn, zeta, sample_time: float):
+    """Coefficients of the ZOH images of ``1/den(s)`` and ``s/den(s)`` (eqs. Z1–Z3).
+
+    ``den(s) = s² + 2ζωn s + ωn²``; valid for every ζ > 0 (underdamped, critically
+    damped and overdamped), vectorised over modes.
+
+    Parameters
+    ----------
+    wn : array_like, shape (N,)
+        Natural frequencies, rad/s (positive).
+    zeta : array_like, shape (N,)
+        Damping ratios (positive).
+    sample_time : float
+        Sample time T in s (same time unit as ``1/wn``); for a multirate hold
+        the hold time h = T/N (eq. M2 of :mod:`ctrl_uncertain.data.measurement`).
+
+    Returns
+    -------
+    d1, d0 : ndarray, shape (N,)
+        ``den_T(z) = z² + d1 z + d0`` (eq. Z1): ``d1 = −2a cos ωdT``, ``d0 = a²``.
+    n1, n0 : ndarray, shape (N,)
+        ``ZOH[1/den] = (n1 z + n0)/den_T`` (eq. Z2).
+    m : ndarray, shape (N,)
+        ``ZOH[s/den] = m (z − 1)/den_T`` (eq. Z3), ``m = a sin(ωdT)/ωd``.
+    """
+    wn = np.asarray(wn, dtype=float)
+    zeta = np.asarray(zeta, dtype=float)
+    t = float(sample_time)
+    sigma = zeta * wn
+    wd = wn * np.sqrt((1.0 - zeta**2).astype(complex))  # imaginary when overdamped
+    a = np.exp(-sigma * t)
+    cos = np.cos(wd * t).real
+    sin_over = (t * np.sinc(wd * t / np.pi)).real  # sin(ωd T)/ωd, → T at ζ = 1
+    d1 = -2.0 * a * cos
+    d0 = a * a
+    n1 = (1.0 - a * (cos + sigma * sin_over)) / wn**2
+    n0 = (d0 - a * (cos - sigma * sin_over)) / wn**2
+    m = a * sin_over
+    return d1, d0, n1, n0, m
+
+
+def zoh_basis(z, wn, zeta, sample_time: float):
+    """ZOH images of ``1/den(s)`` and ``s/den(s)`` on the unit circle (eqs. Z1–Z3).
+
+    Parameters
+    ----------
+    z : ndarray, shape (L,)
+        Points ``e^{jωT}``.
+    wn, zeta : array_like, shape (N,)
+        Continuous natural frequencies (rad/s) and damping ratios.
+    sample_time : float
+        Sample time T, s (the hold time h = T/N for a multirate hold, with
+        ``z = e^{jωh}``).
+
+    Returns
+    -------
+    h_b, h_a : ndarray, shape (N, L)
+        ``ZOH[1/den](z)`` and ``ZOH[s/den](z)``.
+    """
+    d1, d0, n1, n0, m = zoh_mode_coefficients(wn, zeta, sample_time)
+    z = np.asarray(z)[None]
+    den = z**2 + d1[:, None] * z + d0[:, None]
+    return (n1[:, None] * z + n0[:, None]) / den, m[:, None] * (z - 1.0) / den
+
+
+def modal_zoh_response(z, hold_time, wn, zeta, residues, feedthrough=None) -> np.ndarray:
+    """Exact ZOH image of a modal sum (eqs. Z1–Z4 of :mod:`ctrl_uncertain.modal.polish`).
+
+    Parameters
+    ----------
+    z : ndarray, shape (L,)
+        Points ``e^{jωh}`` on the unit circle.
+    hold_time : float
+        Hold time h in s.
+    wn, zeta : ndarray, shape (N,)
+        Natural frequencies (rad/s) and damping ratios; ``wn = 0`` is a rigid-body mode.
+    residues : ndarray, shape (N, ny, nu)
+        Modal constants.
+    feedthrough : ndarray, shape (ny, nu), optional
+        Constant term (unchanged by the hold).
+
+    Returns
+    -------
+    ndarray, shape (ny, nu, L)
+        ``G_h(z)``, the ZOH discretisation at h of the continuous modal sum.
+    """
+    z = np.asarray(z, complex)
+    wn, zeta = np.asarray(wn, float), np.asarray(zeta, float)
+    residues = np.asarray(residues, float)
+    rigid = wn == 0
+    cols = np.empty((wn.size, z.size), complex)
+    if np.any(~rigid):
+        cols[~rigid], _ = zoh_basis(z, wn[~rigid], zeta[~rigid], hold_time)
+    cols[rigid] = hold_time**2 * (z + 1.0) / (2.0 * (z - 1.0) ** 2)  # eq. Z4
+    out = np.einsum("kij,kl->ijl", residues, cols)
+    if feedthrough is not None:
+        out = out + np.asarray(feedthrough, float)[..., None]
+    return out

@@ -82,3 +82,90 @@ def test_shape_and_correlated_variation():
 def test_bad_arguments(kwargs, match):
     with pytest.raises(ValueError, match=match):
         cu.datasets.dual_stage_hdd(**kwargs)
+
+
+# ----------------------------------------------------------------- hard family (issue 14)
+def _peak(mode, c):
+    """Peak magnitude |b0| / (2 ζ ωn²) of a resonant mode on channel c."""
+    return abs(mode.residues[0, c]) / (2 * mode.zeta * mode.wn**2)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_hard_family_properties(seed):
+    batch, truth, modes = cu.datasets.hard_dual_stage_hdd(n_plants=15, noise=0.005, seed=seed)
+    top = batch.omega[-1]
+    plant = truth.plants[0]
+    for c in range(2):
+        on = [m for m in plant.modes if m.residues[0, c] != 0 and m.kind == "resonant"]
+        assert 10 <= len(on) <= 22, (c, len(on))
+        assert any(m.wn > top for m in on) and sum(m.wn < top for m in on) >= 6
+    zetas = [m.zeta for m in plant.modes if m.kind == "resonant"]
+    assert 0.004 <= min(zetas) and max(zetas) <= 0.061
+    mag = np.abs(batch.frf)
+    assert 20 * np.log10(mag.max() / mag.min()) >= 80
+    # the table lists only the dominant modes: rigid + 4 VCM + 2 PZT, one shared
+    assert [m.name for m in modes] == ["rigid", "coil", "torsion", "sway", "vcm_hi", "pzt_hi"]
+    assert {m.name for m in plant.modes if m.listed} == {m.name for m in modes}
+    listed = {m.name: m for m in modes}
+    assert len(listed["sway"].channels) == 2
+    # unlisted neighbours 5-20 % from a listed mode with 0.05-0.3 of its gain
+    for name in ("coil", "torsion", "sway", "vcm_hi", "pzt_hi"):
+        main = plant.mode(name)
+        c = int(np.argmax([_peak(main, j) for j in range(2)]))
+        nbs = [m for m in plant.modes if m.name.startswith(name + "_nb")]
+        assert 1 <= len(nbs) <= 2
+        for nb in nbs:
+            assert 0.04 < abs(nb.wn / main.wn - 1) < 0.23
+            assert 0.03 < _peak(nb, c) / _peak(main, c) < 0.45
+    # every plant's peak of a listed mode lies in its band (batch variation +-4-6 %)
+    for spec in modes[1:]:
+        wn = truth.parameters(spec.name, "wn")
+        assert np.all((wn > spec.band[0]) & (wn < spec.band[1])), spec.name
+        assert 0.05 < wn.max() / wn.min() - 1 < 0.14
+    # strong modes just above the band
+    above = [m for m in plant.modes if top < m.wn < 1.2 * top and _peak(m, 0) > 0]
+    assert above
+    # the listed high PZT mode at 0.8-0.9 of the sampled variant's Nyquist frequency
+    f = plant.mode("pzt_hi").wn / (2 * np.pi * 25.2e3)
+    assert 0.75 < f < 0.95
+
+
+def test_hard_family_sampled_is_the_exact_zoh_and_lists_aliases():
+    from ctrl_uncertain.measurement import zoh_response
+    from ctrl_uncertain.modal.aliasing import alias_index
+
+    batch, truth, modes = cu.datasets.hard_dual_stage_hdd(
+        n_plants=2, noise=0.0, seed=3, sampled=True, n_freq=300
+    )
+    m = batch.measurement
+    assert m.sample_time == pytest.approx(1 / 50.4e3) and m.delay == pytest.approx(0.5 / 50.4e3)
+    for p, plant in enumerate(truth.plants):  # independent: matrix exponential of the model
+        ref = zoh_response(plant.statespace(), batch.omega, m)
+        np.testing.assert_allclose(batch.frf[p], ref, rtol=1e-8)
+    aliases = [s for s in modes if s.alias]
+    assert {s.name for s in aliases} == {"vcm_above", "pzt_stiff"}
+    for s in aliases:
+        true = truth.plants[0].mode(s.name)
+        assert alias_index(true.wn * np.sqrt(1 - true.zeta**2), m.hold_time) == s.alias
+    # a multirate hold at T/4 does not alias them: then they are not listed
+    _, _, fast = cu.datasets.hard_dual_stage_hdd(
+        n_plants=2, seed=3, sampled=True, hold_divisions=4
+    )
+    assert not any(s.alias for s in fast)
+
+
+def test_hard_family_reproducible_and_bad_arguments():
+    b1, t1, m1 = cu.datasets.hard_dual_stage_hdd(n_plants=2, seed=4)
+    b2, _, m2 = cu.datasets.hard_dual_stage_hdd(n_plants=2, seed=4)
+    b3, _, _ = cu.datasets.hard_dual_stage_hdd(n_plants=2, seed=5)
+    assert b1.equals(b2) and m1 == m2 and not b1.equals(b3)
+    rel = b1.frf / t1.frequency_response(b1.omega) - 1
+    assert np.sqrt(np.mean(np.abs(rel) ** 2)) == pytest.approx(0.005, rel=0.05)
+    for kwargs, match in (
+        ({"n_plants": 0}, "n_plants"),
+        ({"noise": -1.0}, "noise"),
+        ({"f_range": (5.0, 1.0)}, "f_range"),
+        ({"sampled": True, "sample_rate": 40e3}, "Nyquist"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            cu.datasets.hard_dual_stage_hdd(**kwargs)

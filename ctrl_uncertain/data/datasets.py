@@ -31,10 +31,9 @@ from pathlib import Path
 
 import control
 import numpy as np
-import scipy.linalg
 
 from .._validation import check_frequencies, check_positive_int
-from ..modal_sum import find_mode, modal_frequency_response, modal_statespace
+from ..modal_sum import find_mode, modal_frequency_response, modal_statespace, modal_zoh_response
 from .frf import FRFBatch
 from .measurement import Measurement
 
@@ -43,6 +42,7 @@ __all__ = [
     "TruePlant",
     "BatchTruth",
     "dual_stage_hdd",
+    "hard_dual_stage_hdd",
     "DUAL_STAGE_MODES",
     "DUAL_STAGE_MODES_FILE",
     "DEMO_CONFIG_FILE",
@@ -265,22 +265,15 @@ class BatchTruth:
 
 
 def _sampled_response(plant: TruePlant, omega, ts: float, delay: float) -> np.ndarray:
-    """ZOH-equivalent response at hold time ``ts`` of the full plant, times a delay (eq. M2)."""
-    sys = plant.statespace(listed_only=False)
-    n = sys.nstates
-    # exact ZOH: expm([[A, B], [0, 0]] Ts) = [[Ad, Bd], [0, I]]
-    block = np.zeros((n + sys.ninputs, n + sys.ninputs))
-    block[:n, :n] = sys.A
-    block[:n, n:] = sys.B
-    phi = scipy.linalg.expm(block * ts)
-    ad, bd = phi[:n, :n], phi[:n, n:]
-    z = np.exp(1j * omega * ts)
-    # C (zI - Ad)^-1 Bd + D for every z at once: solve a stacked system
-    eye = np.eye(n)
-    resolvent = np.linalg.solve(
-        z[:, None, None] * eye - ad, np.broadcast_to(bd, (z.size, n, bd.shape[1]))
-    )
-    resp = np.einsum("ik,lkj->ijl", sys.C, resolvent) + sys.D[..., None]
+    """ZOH-equivalent response at hold time ``ts`` of the full plant, times a delay (eq. M2).
+
+    Mode by mode: the exact ZOH image of a modal sum is the sum of its modes' images
+    (the modal realization is block diagonal), eqs. Z1-Z4 of
+    :mod:`ctrl_uncertain.modal.polish`.
+    """
+    _, wn, zeta, res = plant._arrays(listed_only=False)
+    z = np.exp(1j * np.asarray(omega, float) * ts)
+    resp = modal_zoh_response(z, ts, wn, zeta, res, plant.feedthrough)
     return resp * np.exp(-1j * omega * delay)
 
 
@@ -424,3 +417,7 @@ def dual_stage_hdd(
         measurement=measurement,
     )
     return batch, truth
+
+
+# the hard family lives in the data stage and builds on the truth classes above
+from .hard_family import hard_dual_stage_hdd  # noqa: E402

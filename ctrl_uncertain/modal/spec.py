@@ -24,6 +24,12 @@ Mode file layout (TOML)::
     band = [5600, 6600]
     channels = [["y", "vcm"], ["y", "pzt"]]   # (output, input): names or 0-based indices
 
+    [[mode]]
+    name = "stiff"
+    band = [5000, 8000]          # where its image appears in sampled data
+    channels = [["y", "pzt"]]
+    alias = 1                    # optional: image of a mode above Nyquist (ModeSpec.alias)
+
 Keys other than these are errors (a typo must not be ignored silently).
 """
 
@@ -54,7 +60,7 @@ __all__ = ["ModeSpec", "check_modes", "load_modes", "save_modes", "modes_table"]
 _TWO_PI = 2.0 * np.pi
 _KINDS = ("resonant", "rigid")
 _UNITS = {"hz": _TWO_PI, "rad/s": 1.0}
-_MODE_KEYS = ("name", "band", "channels", "kind")
+_MODE_KEYS = ("name", "band", "channels", "kind", "alias")
 
 
 def _is_index(value) -> bool:
@@ -107,6 +113,13 @@ class ModeSpec:
         mode for data fusion (common ωn, ζ; own b0 per channel, paper eqs. 7-10).
     kind : {"resonant", "rigid"}, optional
         ``b0 / (s² + 2ζωn s + ωn²)`` or the rigid-body ``b0 / s²``.
+    alias : int, optional
+        0 (default): an ordinary mode, its natural frequency inside the band. ``n >= 1``
+        (sampled data only, ``batch.measurement.sample_time`` set): the band holds the
+        image of a continuous mode above the Nyquist frequency of the hold, whose damped
+        frequency lies in ``(n π/h, (n + 1) π/h)`` (h the hold time): the mode is fitted
+        and exported as that continuous mode (eq. A1 of
+        :mod:`ctrl_uncertain.modal.aliasing`).
 
     Raises
     ------
@@ -126,6 +139,7 @@ class ModeSpec:
     band: tuple[float, float]
     channels: tuple[tuple[str | int, str | int], ...]
     kind: str = "resonant"
+    alias: int = 0
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.strip():
@@ -141,6 +155,11 @@ class ModeSpec:
             raise ValueError(f"{who}: band must satisfy 0 <= lo < hi, finite; got {band!r}")
         if lo == 0.0 and self.kind != "rigid":
             raise ValueError(f"{who}: band starts at 0, allowed only for a rigid mode")
+        if not _is_index(self.alias) or self.alias < 0:
+            raise ValueError(f"{who}: alias must be an integer >= 0, got {self.alias!r}")
+        if self.alias and self.kind != "resonant":
+            raise ValueError(f"{who}: only a resonant mode can be an alias")
+        object.__setattr__(self, "alias", int(self.alias))
         chans = self.channels
         if not _seq(chans) or len(chans) == 0:
             raise ValueError(f"{who}: channels must be a non-empty list of pairs, got {chans!r}")
@@ -208,7 +227,8 @@ def check_modes(
     Checks, reporting every problem at once: duplicate names; unknown channels; a band
     entirely outside the measured range (a band partly outside is clipped to it); fewer than
     ``min_points`` measured frequencies in the (clipped) band; two resonant modes sharing a
-    channel whose bands overlap (touching is allowed); more than one rigid mode on a channel.
+    channel whose bands overlap (touching is allowed); more than one rigid mode on a channel;
+    an aliased mode (``alias >= 1``) on data without a sample time.
     Whether a band really holds a resonance is left to the circle fit.
 
     Parameters
@@ -264,6 +284,11 @@ def check_modes(
             problems.append(
                 f"mode {m.name!r}: band {_hz(m.band)} outside the data {_hz((w0, w1))}"
             )
+        elif m.alias and (batch.measurement is None or not batch.measurement.sampled):
+            problems.append(
+                f"mode {m.name!r}: alias={m.alias} needs sampled data "
+                "(batch.measurement with a sample_time)"
+            )
         elif n_in < min_points:
             problems.append(
                 f"mode {m.name!r}: band holds {n_in} measured frequencies, need "
@@ -298,7 +323,8 @@ def load_modes(path: str | os.PathLike) -> list[ModeSpec]:
     The file holds an optional top-level ``unit`` (``"Hz"`` or ``"rad/s"``, default
     ``"rad/s"``, applied to every band) and one ``[[mode]]`` table per mode with keys
     ``name`` (string), ``band`` (``[lo, hi]``), ``channels`` (list of ``[output, input]``,
-    names or 0-based indices) and optionally ``kind`` (``"resonant"`` or ``"rigid"``)::
+    names or 0-based indices) and optionally ``kind`` (``"resonant"`` or ``"rigid"``) and
+    ``alias`` (an integer, :attr:`ModeSpec.alias`)::
 
         unit = "Hz"
         [[mode]]
@@ -373,12 +399,15 @@ def load_modes(path: str | os.PathLike) -> list[ModeSpec]:
         for key in ("name", "kind"):
             if not isinstance(table.get(key, ""), str):
                 raise ValueError(f"{label}: key {key!r} must be a string, got {table[key]!r}")
+        if not _is_index(table.get("alias", 0)):
+            raise ValueError(f"{label}: key 'alias' must be an integer, got {table['alias']!r}")
         if not isinstance(table["channels"], list):
             raise ValueError(f"{label}: key 'channels' must be a list, got {table['channels']!r}")
         try:
             band = (band[0] * scale, band[1] * scale)
             kind = table.get("kind", "resonant")
-            modes.append(ModeSpec(table["name"], band, table["channels"], kind))
+            alias = table.get("alias", 0)
+            modes.append(ModeSpec(table["name"], band, table["channels"], kind, alias))
         except ValueError as exc:
             raise ValueError(f"{label}: {exc}") from exc
     return modes
@@ -436,6 +465,7 @@ def save_modes(modes: Iterable[ModeSpec], path: str | os.PathLike, unit: str = "
         lines.append(
             f"\n[[mode]]\nname = {_toml_value(m.name)}\nband = [{band}]\n"
             f"channels = [{chans}]\nkind = {_toml_value(m.kind)}"
+            + (f"\nalias = {m.alias}" if m.alias else "")
         )
     path = Path(path)
     try:  # temp file + rename, with the umask's permissions (mkstemp alone gives 0600)
@@ -477,7 +507,8 @@ def modes_table(modes: Iterable[ModeSpec]) -> str:
             raise ValueError(f"modes[{k}]: expected a ModeSpec, got {type(m).__name__}")
         lo, hi = m.band_hz
         chans = ", ".join(f"{o}/{i}" for o, i in m.channels)
-        rows.append((m.name, m.kind, f"{lo:.2f} - {hi:.2f}", chans))
+        kind = m.kind if not m.alias else f"alias {m.alias}"
+        rows.append((m.name, kind, f"{lo:.2f} - {hi:.2f}", chans))
     widths = [max(len(r[c]) for r in rows) for c in range(3)]
     return "\n".join(
         "  ".join(r[c].ljust(widths[c]) for c in range(3)) + "  " + r[3] for r in rows
