@@ -15,18 +15,29 @@ the noise (0.1 for P = 40, L = 4000), which is what makes the resampled points
 useful. (AAA interpolates: at an rtol below the noise it needs ~80 terms and
 returns spurious pole–zero doublets; see notes/findings.md.)
 
-The order is either given or chosen by the Bayesian information criterion over
-a short range of pole counts.
+The order is either given or grown until the fit's residual is white at the noise
+level (:mod:`ctrl_uncertain.modal.whiteness`, eqs. W1–W2): the noise σ comes from the
+data alone (:func:`ctrl_uncertain.data.noise.estimate_noise`), never from the fit's
+own misfit, so a fit that misses resonances cannot pass its misfit off as noise. Each
+round adds a pole pair at the centre of every window where the normalised residual is
+coherent beyond the white-noise level, and keeps the larger fit only if it lowers
+``χ² = Σ |F − G|² / (σ|F|)²`` by more than the Bayesian information criterion's
+``ln(2L)`` per added real parameter (σ known): so every resonance that stands above the
+noise gets a pole pair, and growth stops at what the data can tell apart.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
 
 from .._validation import as_finite_array, check_frequencies, check_positive_int
+from ..data.noise import estimate_noise
+from ._lstsq import Gram, lstsq
+from .whiteness import WhitenessTest, whiteness_test
 
 __all__ = ["NominalFit", "fit_nominal", "vector_fit"]
 
@@ -50,6 +61,11 @@ class NominalFit:
     rigid_constant : float, optional
         Coefficient r of a known double pole at the origin, ``r / s^2`` (a
         rigid-body mode), 0 when the fit has none.
+    noise : float, optional
+        The data-only relative noise level σ the order was chosen against (NaN when
+        the order was given).
+    whiteness : WhitenessTest, optional
+        The final residual's whiteness test (None when the order was given).
     """
 
     poles: np.ndarray
@@ -57,6 +73,8 @@ class NominalFit:
     feedthrough: float
     rms_relative_error: float
     rigid_constant: float = 0.0
+    noise: float = float("nan")
+    whiteness: WhitenessTest | None = None
 
     def __call__(self, omega) -> np.ndarray:
         """Evaluate the fit at ``omega`` (rad/s).
@@ -112,14 +130,24 @@ def _basis(s: np.ndarray, poles: np.ndarray) -> np.ndarray:
     1/(s − a) + 1/(s − ā) and j/(s − a) − j/(s − ā), so that the coefficients
     (c', c'') of the residue c = c' + j c'' are real.
     """
-    cols = []
-    for a in poles:
-        if a.imag == 0:
-            cols.append(1.0 / (s - a.real))
-        else:
-            p, q = 1.0 / (s - a), 1.0 / (s - np.conj(a))
-            cols += [p + q, 1j * p - 1j * q]
-    return np.stack(cols, axis=1)
+    poles = np.asarray(poles, complex)
+    complex_pole = poles.imag != 0
+    # s = jω on the axis: 1/(jω − α − jβ) = (x − jy)/(x² + y²), x = −α, y = ω − β, in
+    # real arithmetic (several times faster than complex division)
+    w = np.asarray(s).imag[:, None]
+    x = -poles.real[None]
+    y1, y2 = w - poles.imag[None], w + poles.imag[None]
+    d1, d2 = 1.0 / (x * x + y1 * y1), 1.0 / (x * x + y2 * y2)
+    re1, im1, re2, im2 = x * d1, -y1 * d1, x * d2, -y2 * d2
+    first = np.where(complex_pole, (re1 + re2) + 1j * (im1 + im2), re1 + 1j * im1)
+    second = -(im1 - im2) + 1j * (re1 - re2)  # j (p − q)
+    # columns in pole order: real pole → one column, complex pair → two
+    width = np.where(complex_pole, 2, 1)
+    out = np.empty((s.size, int(width.sum())), complex)
+    starts = np.concatenate([[0], np.cumsum(width)[:-1]])
+    out[:, starts] = first
+    out[:, starts[complex_pole] + 1] = second[:, complex_pole]
+    return out
 
 
 def _real_form(poles: np.ndarray, coeffs: np.ndarray):
@@ -146,10 +174,7 @@ def _real_form(poles: np.ndarray, coeffs: np.ndarray):
 
 def _lstsq_scaled(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     """Least squares with unit-norm columns (the basis spans many decades)."""
-    norms = np.linalg.norm(matrix, axis=0)
-    norms[norms == 0] = 1.0
-    sol, *_ = scipy.linalg.lstsq(matrix / norms, rhs, lapack_driver="gelsy", check_finite=False)
-    return sol / norms
+    return lstsq(matrix, rhs)
 
 
 def _stack(complex_rows: np.ndarray) -> np.ndarray:
@@ -165,6 +190,7 @@ def vector_fit(
     rigid: bool = False,
     n_iter: int = 20,
     tol: float = 1e-10,
+    noise: float | None = None,
 ) -> NominalFit:
     """Relaxed vector fitting of one FRF with a fixed number of poles.
 
@@ -186,6 +212,10 @@ def vector_fit(
         Maximum number of pole relocations.
     tol : float, optional
         Stop when the poles move less than ``tol`` relative.
+    noise : float, optional
+        Relative noise level σ of the data (with the default weight): also stop when an
+        iteration lowers ``χ² = Σ |F − G|² / (σ|F|)²`` by less than 1, a change the
+        noise cannot tell from none.
 
     Returns
     -------
@@ -211,29 +241,16 @@ def vector_fit(
     poles = np.where(poles.imag < 0, np.conj(poles), poles)
     n_rows = omega.size
     fixed = (1.0 / s**2)[:, None] if rigid else np.zeros((n_rows, 0))
-    n_fixed = fixed.shape[1]
-    for _ in range(n_iter):
+    best = (np.inf, poles)
+    for _ in range(n_iter + 1):
         phi = _basis(s, poles)
-        n = phi.shape[1]
-        # Sanathanan–Koerner linearisation: (Φc + d + r/s²) − f (Φc̃ + d̃) = 0, weighted
-        lhs = (
-            np.concatenate(
-                [phi, np.ones((n_rows, 1)), fixed, -fs[:, None] * phi, -fs[:, None]], axis=1
-            )
-            * w[:, None]
-        )
-        rows = _stack(lhs)
-        # relaxation (Gustavsen 2006): Re Σ_l σ(s_l) = L fixes the scale of σ
-        relax = np.concatenate([np.zeros(n + 1 + n_fixed), phi.real.sum(0), [n_rows]])
-        relax_weight = np.linalg.norm(w * fs) / n_rows
-        rows = np.vstack([rows, relax_weight * relax])
-        rhs = np.zeros(rows.shape[0])
-        rhs[-1] = relax_weight * n_rows
-        sol = _lstsq_scaled(rows, rhs)
-        c_sigma, d_sigma = sol[n + 1 + n_fixed : -1], sol[-1]
-        if abs(d_sigma) < 1e-8:
-            d_sigma = np.copysign(1e-8, d_sigma)
-        a_mat, b_vec, _ = _real_form(poles, np.zeros(n))
+        rss, c_sigma, d_sigma, rounding = _sk_step(phi, fixed, fs, w)
+        settled = noise is not None and best[0] - rss < noise**2
+        if rss <= best[0] + rounding:  # later iterates win ties
+            best = (rss, poles)  # VF is not monotone: keep the best iterate (σ-free fit)
+        if _ == n_iter or settled:
+            break
+        a_mat, b_vec, _r = _real_form(poles, np.zeros(phi.shape[1]))
         # zeros of σ(s) = d̃ + c̃ᵀ(sI − A)⁻¹b are the eigenvalues of A − b c̃ᵀ / d̃
         new = np.linalg.eigvals(a_mat - np.outer(b_vec, c_sigma) / d_sigma)
         new = np.where(new.real > 0, -new.real + 1j * new.imag, new)  # flip unstable
@@ -241,7 +258,12 @@ def vector_fit(
         moved = _pole_change(poles, new)
         poles = new
         if moved < tol:
+            phi = _basis(s, poles)
+            rss, _c, _d, rounding = _sk_step(phi, fixed, fs, w)
+            if rss <= best[0] + rounding:
+                best = (rss, poles)
             break
+    poles = best[1]
     phi = _basis(s, poles)
     n = phi.shape[1]
     lhs = np.concatenate([phi, np.ones((n_rows, 1)), fixed], axis=1) * w[:, None]
@@ -253,6 +275,50 @@ def vector_fit(
     rel = np.abs(f - fit(omega)) * w
     rms = float(np.sqrt(np.mean(rel**2)))
     return NominalFit(fit.poles, fit.residues, fit.feedthrough, rms, rigid_constant)
+
+
+def _sk_step(phi, fixed, fs, w):
+    """One Sanathanan–Koerner step of relaxed vector fitting, and the current fit.
+
+    Unknowns: numerator coefficients x1 of ``[Φ, 1, fixed]`` and σ coefficients
+    ``x2 = (c̃, d̃)`` of ``[Φ, 1]``; rows ``(Φ x1 − f Φ x2) w = 0`` plus the relaxation
+    ``Re Σ_l σ(s_l) = L`` (Gustavsen 2006). The Gram matrix G of the stacked,
+    column-scaled system also gives, for free, the weighted residual of the residue fit
+    at the current poles: ``rss = yᵀy − b1ᵀ G11⁻¹ b1`` with ``y = f w``, which is minus
+    the last σ column (so ``b1`` is minus its block of G). Returns (rss, c̃, d̃).
+    """
+    n_rows, n = phi.shape
+    n_fixed = fixed.shape[1]
+    k = n + 1 + n_fixed
+    fw = fs * w
+    rows = np.zeros((2 * n_rows + 1, k + n + 1))  # [Re; Im; relaxation] of [A1, A2]
+    for col, block in (
+        (0, phi * w[:, None]),
+        (n + 1, fixed * w[:, None]),
+        (k, -phi * fw[:, None]),
+    ):
+        rows[:n_rows, col : col + block.shape[1]] = block.real
+        rows[n_rows:-1, col : col + block.shape[1]] = block.imag
+    rows[:n_rows, n] = w
+    rows[:n_rows, -1], rows[n_rows:-1, -1] = -fw.real, -fw.imag
+    lam = np.linalg.norm(fw) / n_rows
+    rows[-1, k:-1] = lam * phi.real.sum(0)
+    rows[-1, -1] = lam * n_rows
+    rhs = np.zeros(rows.shape[0])
+    rhs[-1] = lam * n_rows
+    gram = Gram(rows)
+    sol = gram.solve(rhs)
+    g11, g1y = gram.gram[:k, :k], -gram.gram[:k, -1]  # the relaxation row: negligible here
+    try:
+        x1 = scipy.linalg.cho_solve(scipy.linalg.cho_factor(g11, check_finite=False), g1y)
+    except np.linalg.LinAlgError:
+        x1 = np.linalg.pinv(g11, hermitian=True) @ g1y
+    rss = float(gram.norms[-1] ** 2 * max(1.0 - g1y @ x1, 0.0))
+    c_sigma, d_sigma = sol[k:-1], sol[-1]
+    if abs(d_sigma) < 1e-8:
+        d_sigma = np.copysign(1e-8, d_sigma)
+    # rss is a difference of O(||y||²) terms: below 1e-12 ||y||² it is rounding
+    return rss, c_sigma, d_sigma, 1e-12 * gram.norms[-1] ** 2
 
 
 def _unique_poles(eigs: np.ndarray) -> np.ndarray:
@@ -280,6 +346,89 @@ def _starting_poles(omega, n_pairs: int, anchors=()) -> np.ndarray:
     return -0.01 * beta + 1j * beta
 
 
+def _local_pole(omega, misfit, weight, a: int, b: int) -> complex:
+    """One pole pair fitted to the misfit around lines ``[a, b)`` (the window tripled)."""
+    w = b - a
+    lo, hi = max(a - w, 0), min(b + w, omega.size)
+    centre = 0.5 * (omega[a] + omega[b - 1])
+    zeta = float(np.clip((omega[b - 1] - omega[a]) / (2.0 * centre), 1e-3, 0.3))
+    start = [centre * (-zeta + 1j * np.sqrt(1.0 - zeta**2))]
+    sub = vector_fit(omega[lo:hi], misfit[lo:hi], start, weight=weight[lo:hi], n_iter=10)
+    pairs = sub.poles[sub.poles.imag > 0]
+    if pairs.size == 0 or not omega[lo] <= abs(pairs[0]) <= omega[hi - 1]:
+        return complex(start[0])  # the local fit wandered off: keep the window's centre
+    return complex(pairs[0])
+
+
+def _new_poles(omega, f, model, test: WhitenessTest, limit: int) -> np.ndarray:
+    """A starting pole for each of the ``limit`` most significant non-white regions.
+
+    Each is a one-pair vector fit of the misfit ``F − G`` around its region, so that it
+    starts at the missed resonance's own frequency and damping; poles closer to each
+    other than their half-power widths are one.
+    """
+    misfit = f - model
+    weight = 1.0 / np.abs(f)
+    poles: list[complex] = []
+    for a, b in test.regions:
+        if len(poles) == limit:
+            break
+        p = _local_pole(omega, misfit, weight, a, b)
+        if all(abs(p - q) > max(-p.real, -q.real) for q in poles):
+            poles.append(p)
+    return np.array(poles, complex)
+
+
+def _prune(omega, f, poles, rigid: bool, sigma: float) -> np.ndarray:
+    """Drop, one at a time, the pole that explains least, while it explains too little.
+
+    With the poles fixed the residues are a linear least-squares solution; removing the
+    columns S of one pole raises χ² by exactly ``x_Sᵀ (G⁻¹)_SS⁻¹ x_S`` (G the Gram
+    matrix of the σ-weighted basis). A pole is kept only if that exceeds the Bayesian
+    information criterion's ``ln(2L)`` per real parameter it carries (pole and
+    residue: 4 for a pair, 2 for a real pole).
+    """
+    scale = omega[-1]
+    s = 1j * omega / scale
+    w = 1.0 / (sigma * np.abs(f))
+    rhs = _stack(f * w)
+    poles = np.asarray(poles, complex) / scale
+    fixed = [np.ones((omega.size, 1))] + ([(1.0 / s**2)[:, None]] if rigid else [])
+    penalty = np.log(2 * omega.size)
+    while poles.size > 1:
+        a = _stack(np.concatenate([_basis(s, poles), *fixed], axis=1) * w[:, None])
+        norms = np.linalg.norm(a, axis=0)
+        a = a / norms
+        gram_inv = np.linalg.pinv(a.T @ a, hermitian=True)
+        x = gram_inv @ (a.T @ rhs)
+        cost, k = [], 0
+        for p in poles:
+            idx = slice(k, k + (1 if p.imag == 0 else 2))
+            k = idx.stop
+            block = np.linalg.pinv(np.atleast_2d(gram_inv[idx, idx]), hermitian=True)
+            gain = float(x[idx] @ block @ x[idx])  # χ² lost without this pole
+            cost.append(gain / ((2 if p.imag == 0 else 4) * penalty))
+        worst = int(np.argmin(cost))
+        if cost[worst] >= 1.0:
+            break
+        poles = np.delete(poles, worst)
+    return poles * scale
+
+
+def _chi2(fit: NominalFit, omega, f, sigma) -> float:
+    """Σ |F − G|² / (σ |F|)²: the Gaussian log-likelihood with the noise known."""
+    return float(np.sum(np.abs(1.0 - fit(omega) / f) ** 2) / sigma**2)
+
+
+def _bic(fit: NominalFit, omega, f, sigma) -> float:
+    """Bayesian information criterion with σ known: χ² + (real parameters) ln(2L)."""
+    return _chi2(fit, omega, f, sigma) + fit.n_parameters * np.log(2 * omega.size)
+
+
+def _whiteness(fit: NominalFit, omega, f, sigma, alpha) -> WhitenessTest:
+    return whiteness_test((f - fit(omega)) / (sigma * f), alpha)  # eq. W1
+
+
 def fit_nominal(
     omega,
     response,
@@ -287,10 +436,12 @@ def fit_nominal(
     n_pairs: int | None = None,
     anchors=(),
     rigid: bool = False,
-    max_extra: int = 4,
+    noise: float | None = None,
+    alpha: float = 0.01,
+    max_pairs: int | None = None,
     n_iter: int = 8,
 ) -> NominalFit:
-    """Nominal curve of one FRF by vector fitting (paper §II.B).
+    """Nominal curve of one FRF by vector fitting (paper §II.B), order by whiteness.
 
     Parameters
     ----------
@@ -299,15 +450,21 @@ def fit_nominal(
     response : array_like of complex, shape (L,)
         Measured FRF.
     n_pairs : int, optional
-        Number of complex pole pairs. Default: chosen by the Bayesian information
-        criterion among ``len(anchors) + 1`` … ``len(anchors) + max_extra`` pairs.
+        Number of complex pole pairs. Default: grown from ``len(anchors) + 2`` until the
+        residual is white at the noise level (module docstring).
     anchors : sequence of float, optional
         Frequencies (rad/s) where starting poles are placed, e.g. the centres of
         the mode bands.
     rigid : bool, optional
         Model a rigid-body mode exactly by a known double pole at the origin.
-    max_extra : int, optional
-        Largest number of pairs beyond the anchors tried by the automatic choice.
+    noise : float, optional
+        Relative noise level σ of the data; default
+        :func:`~ctrl_uncertain.data.noise.estimate_noise` of ``response``.
+    alpha : float, optional
+        Probability that a white residual is taken for unmodelled dynamics (eq. W2).
+    max_pairs : int, optional
+        Safety limit on the number of pairs; default ``L // 20`` (at least 20 lines per
+        pole pair).
     n_iter : int, optional
         Vector-fitting iterations per order (the poles settle to the noise level in
         about 5 relocations on HDD-like data; more do not change the fit).
@@ -315,7 +472,7 @@ def fit_nominal(
     Returns
     -------
     NominalFit
-        The chosen fit.
+        The chosen fit, with the noise level and the final whiteness test.
 
     Raises
     ------
@@ -333,21 +490,52 @@ def fit_nominal(
     True
     """
     omega = check_frequencies(omega, "omega", min_points=4)
+    f = as_finite_array(response, "response", dtype=complex, ndim=1)
     if n_pairs is not None:
         n_pairs = check_positive_int(n_pairs, "n_pairs")
-        orders = [n_pairs]
-    else:
-        base = max(len(anchors), 1)
-        orders = list(range(base + 1, base + max_extra + 1))
-    best, best_bic = None, np.inf
-    for order in orders:
-        if 4 * order + 1 >= 2 * omega.size:
-            raise ValueError(f"n_pairs: {order} pole pairs need more than {omega.size} points")
-        start = _starting_poles(omega, order, anchors)
-        fit = vector_fit(omega, response, start, rigid=rigid, n_iter=n_iter)
-        # BIC for Gaussian residuals: 2L log(rss) + k log(2L)
-        n_obs = 2 * omega.size
-        bic = n_obs * np.log(fit.rms_relative_error**2 + 1e-300) + fit.n_parameters * np.log(n_obs)
-        if bic < best_bic:
-            best, best_bic = fit, bic
-    return best
+        if 4 * n_pairs + 1 >= 2 * omega.size:
+            raise ValueError(f"n_pairs: {n_pairs} pole pairs need more than {omega.size} points")
+        start = _starting_poles(omega, n_pairs, anchors)
+        return vector_fit(omega, f, start, rigid=rigid, n_iter=n_iter)
+    sigma = float(estimate_noise(f, omega)) if noise is None else float(noise)
+    if not (np.isfinite(sigma) and sigma > 0):
+        raise ValueError(f"noise: must be a positive relative level, got {noise!r}")
+    if max_pairs is None:
+        max_pairs = omega.size // 20
+    max_pairs = check_positive_int(max_pairs, "max_pairs")
+    order = min(max(len(anchors), 1) + 2, max_pairs)
+    # the poles only need to settle well below the noise: they start the joint polish
+    vf = functools.partial(vector_fit, rigid=rigid, n_iter=n_iter, noise=sigma)
+    fit = vf(omega, f, _starting_poles(omega, order, anchors))
+    test = _whiteness(fit, omega, f, sigma, alpha)
+    score = _bic(fit, omega, f, sigma)
+    while not test.white:
+        # at most half as many new pairs as there are: a misfit far above the noise
+        # everywhere shows more peaks than missing modes; relocation sorts the rest out
+        limit = min(max(2, fit.poles.size // 2), max_pairs - fit.poles.size)
+        new = _new_poles(omega, f, fit(omega), test, limit) if limit > 0 else np.array([])
+        best = None
+        for candidate in (new, new[:1]) if new.size > 1 else (new,):
+            if candidate.size == 0:
+                continue
+            trial = vf(omega, f, np.concatenate([fit.poles, candidate]))
+            kept = _prune(omega, f, trial.poles, rigid, sigma)
+            if kept.size < trial.poles.size:
+                trial = vf(omega, f, kept)
+            trial_score = _bic(trial, omega, f, sigma)
+            if trial_score < score:
+                best = trial, trial_score
+                break
+        if best is None:  # no larger model pays for its parameters
+            break
+        fit, score = best
+        test = _whiteness(fit, omega, f, sigma, alpha)
+    return NominalFit(
+        fit.poles,
+        fit.residues,
+        fit.feedthrough,
+        fit.rms_relative_error,
+        fit.rigid_constant,
+        sigma,
+        test,
+    )
