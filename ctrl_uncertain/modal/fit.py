@@ -26,20 +26,20 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..data.frf import FRFBatch
+from ..data.noise import estimate_noise
 from ..data.parallel import map_plants
 from ..data.store import FRFStore
-from ._nuisance import aliased_nuisance_groups, nuisance_groups
 from ._sampled import _hold_response, _zoh_modal_response
-from .circle import CircleFit, circle_fit_mode, rigid_body_constant
-from .fusion import FusedMode, fuse_circle_fits, tangential_variance
+from .circle import CircleFit
+from .fusion import FusedMode
 from .model import ModalModel, Mode, NuisanceTerm
 from .nominal import fit_nominal
-from .polish import ModeGroup, polish_plant
+from .plant_circle import channel_label, circle_modes, claims_of_plant
+from .plant_polish import polish_modes
+from .quality import check_exported
 from .spec import ModeSpec, check_modes
 
 __all__ = ["ModalFit", "fit_modal", "fit_plant"]
-
-_N_DENSE = 2000  # dense nominal points per band (§II.B: "arbitrary density")
 
 
 @dataclass(frozen=True)
@@ -132,84 +132,22 @@ class ModalFit:
 
 
 def _channel_label(batch: FRFBatch, c: tuple[int, int]) -> str:
-    return f"{batch.outputs[c[0]]}/{batch.inputs[c[1]]}"
+    return channel_label(batch.outputs, batch.inputs, c)
 
 
-def _nominal_fits(batch, p, checked) -> dict:
+def _nominal_fits(omega, frf, checked, noise) -> dict:
+    """Nominal curve of every used channel, order by whiteness against its noise level."""
     used = sorted({c for _, chans in checked for c in chans})
     fits = {}
     for c in used:
         anchors = [
-            0.5 * (max(spec.band[0], batch.omega[0]) + min(spec.band[1], batch.omega[-1]))
+            0.5 * (spec.band[0] + spec.band[1])
             for spec, chans in checked
             if c in chans and spec.kind == "resonant"
         ]
         rigid = any(c in chans and spec.kind == "rigid" for spec, chans in checked)
-        fits[c] = fit_nominal(batch.omega, batch.frf[p][c], anchors=anchors, rigid=rigid)
+        fits[c] = fit_nominal(omega, frf[c], anchors=anchors, rigid=rigid, noise=noise[c])
     return fits
-
-
-def _circle(spec, c, omega_dense, nominal, batch, where) -> CircleFit:
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            fit = circle_fit_mode(omega_dense, nominal(omega_dense), data_omega=batch.omega)
-        except ValueError as exc:
-            raise ValueError(f"mode {spec.name!r} ({where}): {exc}") from exc
-    for w in caught:
-        warnings.warn(f"mode {spec.name!r} ({where}): {w.message}", stacklevel=4)
-    return fit
-
-
-def _diag(fit: CircleFit) -> dict:
-    return {
-        "arc_span_deg": float(np.degrees(fit.arc_span)),
-        "circle_residual": fit.residual,
-        "n_points": int(fit.omega.size),
-        "n_data_points": fit.n_data_points,
-        "circle": fit,
-    }
-
-
-def _circle_modes(batch, p, checked, nominal, fuse) -> list[Mode]:
-    ny, nu = batch.n_outputs, batch.n_inputs
-    omega, frf = batch.omega, batch.frf[p]
-    modes = []
-    for spec, chans in checked:
-        lo, hi = max(spec.band[0], omega[0]), min(spec.band[1], omega[-1])
-        in_band = (omega >= lo) & (omega <= hi)
-        if spec.kind == "rigid":
-            res = np.zeros((ny, nu))
-            for c in chans:
-                res[c], _ = rigid_body_constant(omega[in_band], frf[c][in_band])
-            modes.append(Mode(spec.name, 0.0, 0.0, res, "rigid"))
-            continue
-        dense = np.linspace(lo, hi, _N_DENSE)
-        where = f"plant {batch.plants[p]!r}"
-        fits = {c: _circle(spec, c, dense, nominal[c], batch, where) for c in chans}
-        if fuse and len(chans) > 1:
-            variances = [
-                tangential_variance(frf[c][in_band], nominal[c](omega[in_band]), fits[c].center)
-                for c in chans
-            ]
-            fused = fuse_circle_fits([fits[c] for c in chans], variances)
-            res = np.zeros((ny, nu))
-            for c, b0 in zip(chans, fused.b0, strict=True):
-                res[c] = b0
-            diag = {_channel_label(batch, c): _diag(fits[c]) for c in chans}
-            diag["fusion_weights"] = dict(
-                zip([_channel_label(batch, c) for c in chans], fused.weights, strict=True)
-            )
-            diag["fused"] = fused
-            modes.append(Mode(spec.name, fused.wn, fused.zeta, res, "resonant", diag))
-        else:
-            for c in chans:
-                res = np.zeros((ny, nu))
-                res[c] = fits[c].b0
-                name = spec.name if len(chans) == 1 else f"{spec.name}[{_channel_label(batch, c)}]"
-                diag = {_channel_label(batch, c): _diag(fits[c])}
-                modes.append(Mode(name, fits[c].wn, fits[c].zeta, res, "resonant", diag))
-    return modes
 
 
 def _feedthrough(omega, frf, modes, channels, hold_time=None) -> np.ndarray:
@@ -231,30 +169,21 @@ def _feedthrough(omega, frf, modes, channels, hold_time=None) -> np.ndarray:
     return d
 
 
-def _polish(batch, p, checked, modes, nominal, delay=False, measurement=None):
-    groups = [
-        ModeGroup(tuple(map(tuple, np.argwhere(m.residues != 0))), m.wn, m.zeta, m.kind)
-        for m in modes
-    ]
+def _polish(batch, p, checked, modes, nominal, claims, noise, delay, measurement):
     sampled = measurement is not None and measurement.sampled
-    if not sampled:
-        nuisance = nuisance_groups(batch.omega, checked, nominal)
-    else:
-        nuisance = aliased_nuisance_groups(
-            batch.omega,
-            checked,
-            nominal,
-            measurement.hold_time,
-            above_band=measurement.hold_divisions > 1,
-        )
-    result = polish_plant(
+    result, groups = polish_modes(
         batch.omega,
         batch.frf[p],
-        groups + nuisance,
-        channels=list(nominal),
+        checked,
+        modes,
+        nominal,
+        claims,
+        noise,
         delay=delay,
+        hold_time=measurement.hold_time if sampled else None,
         sample_time=measurement.sample_time if sampled else None,
         hold_divisions=measurement.hold_divisions if sampled else 1,
+        plant=batch.plants[p],
     )
     polished = []
     for k, m in enumerate(modes):
@@ -267,7 +196,7 @@ def _polish(batch, p, checked, modes, nominal, delay=False, measurement=None):
             Mode(m.name, float(result.wn[k]), float(result.zeta[k]), res, m.kind, diag)
         )
     terms = []
-    for k in range(len(modes), len(modes) + len(nuisance)):
+    for k in range(len(modes), len(groups)):
         for c, (a, b) in result.coefficients[k].items():
             terms.append(NuisanceTerm(c, float(result.wn[k]), float(result.zeta[k]), (a, b)))
     return polished, tuple(terms), result
@@ -343,19 +272,23 @@ def fit_plant(
         if not isinstance(delay, bool):
             delay = False
     checked = check_modes(modes, batch)
-    start = batch
-    if h is not None:
-        # nominal and circle fits on the data with the hold divided out (approximate)
-        held = batch.frf[p] / _hold_response(batch.omega, h)
-        start = FRFBatch(batch.omega, held, batch.inputs, batch.outputs, [batch.plants[p]])
-    ps = 0 if start is not batch else p
-    nominal = _nominal_fits(start, ps, checked)
-    found = _circle_modes(start, ps, checked, nominal, fuse)
+    omega, frf = batch.omega, batch.frf[p]
+    # data-only noise level per channel (ctrl_uncertain.data.noise): no model can bias it
+    used = sorted({c for _, chans in checked for c in chans})
+    noise = {c: float(estimate_noise(frf[c], omega)) for c in used}
+    # nominal and circle fits on the data with the hold divided out (approximate)
+    start = frf if h is None else frf / _hold_response(omega, h)
+    nominal = _nominal_fits(omega, start, checked, noise)
+    claims = claims_of_plant(checked, nominal, omega, batch.plants[p])
+    names = (batch.inputs, batch.outputs)
+    found = circle_modes(omega, start, checked, nominal, claims, fuse, names, batch.plants[p], h)
     terms, fitted_delay, fit_feed = (), 0.0, None
     if polish:
-        found, terms, result = _polish(batch, p, checked, found, nominal, delay, measurement)
+        found, terms, result = _polish(
+            batch, p, checked, found, nominal, claims, noise, delay, measurement
+        )
         fitted_delay, fit_feed = result.delay, result.feedthrough
-    feed = _feedthrough(batch.omega, batch.frf[p], found, list(nominal), h)
+    feed = _feedthrough(omega, frf, found, used, h)
     model = ModalModel(
         tuple(found),
         feed,
@@ -366,58 +299,22 @@ def fit_plant(
         delay=fitted_delay + known_delay,
         nuisance_feedthrough=fit_feed,
     )
-    _check_quality(batch, p, model, nominal, polish, fitted=delay, hold_time=h)
+    if polish:
+        _report_delay(model, omega, fitted=delay)
+        labels = {c: _channel_label(batch, c) for c in used}
+        check_exported(model, omega, frf, noise, labels, hold_time=h, fitted_delay=delay)
     return model, nominal
 
 
-def _check_quality(batch, p, model, nominal, polished, fitted=False, hold_time=None) -> None:
-    """Warn about a fitted pure delay, and when the model misses the data.
-
-    With a fitted delay (``fit_plant(..., delay=True)``) a delay whose phase at the
-    top frequency exceeds 0.01 rad is reported: the state-space model leaves it
-    out. The nominal fit's relative RMS error estimates the noise; a model several
-    times worse than that is missing dynamics. When the phase of the misfit is
-    close to linear in ω the likely cause is a pure delay, and the warning gives
-    its estimate (slope of the phase). With ``hold_time`` the model's exact ZOH
-    image (eqs. M1, M2) is compared with the (delay-compensated) data.
-    """
-    if not polished:
-        return
-    plant = batch.plants[p]
-    top = batch.omega[-1]
+def _report_delay(model, omega, fitted) -> None:
+    """Warn about a fitted pure delay whose phase at the top exceeds 0.01 rad."""
+    top = omega[-1]
     if fitted and abs(model.delay) * top > 1e-2:
         warnings.warn(
-            f"plant {plant!r}: the data show a pure delay of {model.delay:.4g} s "
+            f"plant {model.name!r}: the data show a pure delay of {model.delay:.4g} s "
             f"({np.degrees(model.delay * top):.3g} deg of phase at {top / (2 * np.pi):.4g} Hz);"
             " the modes were fitted with it, the state-space model leaves it out "
             "(ModalModel.delay)",
-            stacklevel=3,
-        )
-    if hold_time is None:
-        response = model.frequency_response(batch.omega, nuisance=True, delay=fitted)
-    else:
-        response = _zoh_modal_response(model, batch.omega, hold_time, nuisance=True)
-        if fitted and model.delay:
-            response = response * np.exp(-1j * batch.omega * model.delay)
-    for c, nom in nominal.items():
-        ratio = batch.frf[p][c] / response[c]
-        rel = np.sqrt(np.mean(np.abs(ratio - 1) ** 2))
-        if rel <= 3.0 * nom.rms_relative_error + 1e-3:
-            continue
-        hint = ""
-        phase = np.unwrap(np.angle(ratio))
-        slope, offset = np.polyfit(batch.omega, phase, 1)
-        linear = phase - (slope * batch.omega + offset)
-        if np.std(linear) < 0.2 * np.std(phase) and slope < 0:
-            hint = (
-                f"; its phase falls linearly with frequency, as from a pure delay of about "
-                f"{-slope:.3g} s: fit with delay=True or remove the delay from the data"
-            )
-        warnings.warn(
-            f"plant {plant!r}, channel {_channel_label(batch, c)}: the modal model misses "
-            f"the data by {100 * rel:.2g} % RMS while the noise is about "
-            f"{100 * nom.rms_relative_error:.2g} %: dynamics outside the model form "
-            f"(unlisted modes, complex residues of non-proportional damping, sampling){hint}",
             stacklevel=3,
         )
 

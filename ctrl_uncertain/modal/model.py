@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import control
 import numpy as np
+import scipy.linalg
 
 from ..modal_sum import find_mode, modal_frequency_response, modal_statespace
 
@@ -60,9 +61,10 @@ class Mode:
 class NuisanceTerm:
     """A second-order term that stands in for modes outside the mode table.
 
-    ``(a s + b) / (s² + 2ζωn s + ωn²)`` on one channel. Used while fitting so
-    that out-of-band modes do not bias the listed ones (notes/findings.md); not
-    part of the exported model.
+    ``(a s + b) / (s² + 2ζωn s + ωn²)`` on one channel. It stands for modes outside
+    the mode table (unlisted, out-of-band, aliased) so that they do not bias the
+    listed ones (notes/findings.md); exported as two extra states by
+    ``ModalModel.to_statespace(nuisance=True)``.
 
     Parameters
     ----------
@@ -174,15 +176,22 @@ class ModalModel:
             response = response * np.exp(-s * self.delay)
         return response
 
-    def to_statespace(self) -> ModalStateSpace:
+    def to_statespace(self, *, nuisance: bool = False) -> ModalStateSpace:
         """Canonical modal realization (DESIGN.md; eq. 6), one block per mode.
+
+        Parameters
+        ----------
+        nuisance : bool, optional
+            Also realize the nuisance terms, one 2×2 block each after the modes (with
+            ``nuisance_feedthrough`` as D): the model that reproduces the data over
+            the whole band. Default: the listed modes only.
 
         Returns
         -------
         ModalStateSpace
             ``G(s) = C (sI − A)⁻¹ B + D`` with the modes attached.
         """
-        return ModalStateSpace.from_model(self)
+        return ModalStateSpace.from_model(self, nuisance=nuisance)
 
     def parameters(self) -> tuple[list[str], np.ndarray]:
         """Names and values of the modal parameters of this plant.
@@ -231,13 +240,15 @@ class ModalStateSpace(control.StateSpace):
         self.modes = tuple(modes)
 
     @classmethod
-    def from_model(cls, model: ModalModel) -> ModalStateSpace:
+    def from_model(cls, model: ModalModel, *, nuisance: bool = False) -> ModalStateSpace:
         """Realize a :class:`ModalModel` (eq. 6).
 
         Parameters
         ----------
         model : ModalModel
             Identified model of one plant.
+        nuisance : bool, optional
+            Append the nuisance terms as states (see :meth:`ModalModel.to_statespace`).
 
         Returns
         -------
@@ -249,10 +260,27 @@ class ModalStateSpace(control.StateSpace):
         zeta = np.array([m.zeta for m in model.modes])
         res = np.array([m.residues for m in model.modes]).reshape(len(model.modes), ny, nu)
         sys = modal_statespace(wn, zeta, res, model.feedthrough)
+        a, b, c, d = sys.A, sys.B, sys.C, sys.D
+        if nuisance and model.nuisance:
+            blocks_a, blocks_b, blocks_c = [a], [b], [c]
+            for term in model.nuisance:
+                w, z = term.wn, term.zeta
+                na, nb = term.numerator
+                bk, ck = np.zeros((2, nu)), np.zeros((ny, 2))
+                # (a s + b)/den with C = [1, 0]: B = [a, b − 2ζωn a] (first row of (sI−A)⁻¹)
+                bk[:, term.channel[1]] = [na, nb - 2.0 * z * w * na]
+                ck[term.channel[0], 0] = 1.0
+                blocks_a.append(np.array([[0.0, 1.0], [-(w**2), -2.0 * z * w]]))
+                blocks_b.append(bk)
+                blocks_c.append(ck)
+            a = scipy.linalg.block_diag(*blocks_a)
+            b, c = np.vstack(blocks_b), np.hstack(blocks_c)
+            if model.nuisance_feedthrough is not None:
+                d = np.asarray(model.nuisance_feedthrough, float)
         kwargs = {"inputs": list(model.inputs), "outputs": list(model.outputs)}
         if model.name:
             kwargs["name"] = model.name
-        return cls(sys.A, sys.B, sys.C, sys.D, modes=model.modes, **kwargs)
+        return cls(a, b, c, d, modes=model.modes, **kwargs)
 
     @classmethod
     def from_frd(cls, data, modes, fuse: bool = True, polish: bool = True) -> ModalStateSpace:

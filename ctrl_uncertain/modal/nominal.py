@@ -355,12 +355,14 @@ def _local_pole(omega, misfit, weight, a: int, b: int) -> complex:
     start = [centre * (-zeta + 1j * np.sqrt(1.0 - zeta**2))]
     sub = vector_fit(omega[lo:hi], misfit[lo:hi], start, weight=weight[lo:hi], n_iter=10)
     pairs = sub.poles[sub.poles.imag > 0]
-    if pairs.size == 0 or not omega[lo] <= abs(pairs[0]) <= omega[hi - 1]:
+    # a misfit at the top of the band may come from a mode above it (up to 3x the top)
+    top = omega[-1] * (3.0 if hi == omega.size else 1.0) if hi == omega.size else omega[hi - 1]
+    if pairs.size == 0 or not omega[lo] <= abs(pairs[0]) <= top:
         return complex(start[0])  # the local fit wandered off: keep the window's centre
     return complex(pairs[0])
 
 
-def _new_poles(omega, f, model, test: WhitenessTest, limit: int) -> np.ndarray:
+def misfit_poles(omega, f, model, test: WhitenessTest, limit: int) -> np.ndarray:
     """A starting pole for each of the ``limit`` most significant non-white regions.
 
     Each is a one-pair vector fit of the misfit ``F − G`` around its region, so that it
@@ -513,7 +515,7 @@ def fit_nominal(
         # at most half as many new pairs as there are: a misfit far above the noise
         # everywhere shows more peaks than missing modes; relocation sorts the rest out
         limit = min(max(2, fit.poles.size // 2), max_pairs - fit.poles.size)
-        new = _new_poles(omega, f, fit(omega), test, limit) if limit > 0 else np.array([])
+        new = misfit_poles(omega, f, fit(omega), test, limit) if limit > 0 else np.array([])
         best = None
         for candidate in (new, new[:1]) if new.size > 1 else (new,):
             if candidate.size == 0:

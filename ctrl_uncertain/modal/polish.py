@@ -46,10 +46,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.optimize
 
 from ..modal_sum import zoh_basis, zoh_mode_coefficients
 from .._validation import check_positive_int
+from ._varpro import VarPro, levenberg_marquardt
 
 __all__ = ["ModeGroup", "PolishResult", "polish_plant", "zoh_mode_coefficients", "zoh_basis"]
 
@@ -109,169 +109,29 @@ class PolishResult:
     delay: float = 0.0
 
 
-class _Problem:
-    """Variable-projection residual of the joint fit (all frequencies at once)."""
-
-    def __init__(self, omega, frf, groups, channels, delay=False, hold_time=None):
-        self.scale = float(omega[-1])  # s/ω_max keeps every column O(1)
-        self.s = 1j * omega / self.scale
-        # sampled data: h̃ = h ω_s in the same scaled time unit, z = e^{jωh} = e^{s̃ h̃}
-        # (h = T for a plain ZOH, T/N for a multirate hold, eq. M2)
-        self.ts = None if hold_time is None else float(hold_time) * self.scale
-        self.z = None if hold_time is None else np.exp(self.s * self.ts)
-        self.groups = list(groups)
-        self.channels = list(channels)
-        self.data = {c: frf[c] for c in self.channels}
-        self.weight = {c: 1.0 / np.maximum(np.abs(frf[c]), np.finfo(float).tiny) for c in channels}
-        self.free = [k for k, g in enumerate(self.groups) if g.kind != "rigid"]
-        self.delay = delay
-        self.last = None
-
-    def pack(self):
-        wn = np.array([self.groups[k].wn for k in self.free]) / self.scale
-        zeta = np.array([self.groups[k].zeta for k in self.free])
-        return np.concatenate([np.log(wn), np.log(zeta), [0.0] if self.delay else []])
-
-    def unpack(self, x):
-        n = len(self.free)
-        wn = np.zeros(len(self.groups))
-        zeta = np.zeros(len(self.groups))
-        wn[self.free] = np.exp(x[:n])
-        zeta[self.free] = np.exp(x[n : 2 * n])
-        return wn, zeta
-
-    def _evaluate(self, x):
-        """Projected residual and Kaufman's variable-projection Jacobian at ``x``."""
-        if self.last is not None and np.array_equal(self.last[0], x):
-            return self.last
-        wn, zeta = self.unpack(x)
-        s = self.s
-        basis_b, basis_a, d_basis = self._basis(wn, zeta)
-        n_free = len(self.free)
-        position = {k: i for i, k in enumerate(self.free)}
-        # a delay e^{-sτ} on the model is e^{+sτ} on the data; t = τ ω_s in s̃ units
-        shift = np.exp(s * x[-1]) if self.delay else 1.0
-        n_cols = 2 * n_free + int(self.delay)
-        residuals, jacobians, solutions = [], [], {}
-        for c in self.channels:
-            cols, parts = [], []
-            for k, g in enumerate(self.groups):
-                if c not in g.channels:
-                    continue
-                if g.kind == "rigid":
-                    cols.append(self._rigid())
-                    parts.append((k, "b"))
-                    continue
-                cols.append(basis_b[k])
-                parts.append((k, "b"))
-                if g.kind == "nuisance":
-                    cols.append(basis_a[k])
-                    parts.append((k, "a"))
-            w = self.weight[c]
-            basis = np.column_stack(cols + [np.ones_like(s)]) * w[:, None]
-            rows = np.concatenate([basis.real, basis.imag])
-            shifted = self.data[c] * w * shift
-            rhs = np.concatenate([shifted.real, shifted.imag])
-            norms = np.linalg.norm(rows, axis=0)
-            norms[norms == 0] = 1.0
-            q, r = np.linalg.qr(rows / norms)
-            coef = np.linalg.solve(r, q.T @ rhs) / norms
-            residual = rows @ coef - rhs
-            # Kaufman (1975): J_k ≈ P⊥ (∂Φ/∂θ_k) c, with P⊥ = I − Q Qᵀ
-            jac = np.zeros((rows.shape[0], n_cols))
-            for (k, part), value in zip(parts, coef[:-1], strict=True):
-                if k not in position:
-                    continue
-                for offset, key in ((0, "u"), (n_free, "v")):
-                    dcol = value * d_basis[part, key][k] * w
-                    jac[:, offset + position[k]] += np.concatenate([dcol.real, dcol.imag])
-            if self.delay:
-                # r = −P⊥ y(t) with y = F w e^{s̃ t}: ∂r/∂t = −P⊥ s̃ y (exact, not Kaufman)
-                d_rhs = s * shifted
-                jac[:, -1] = -np.concatenate([d_rhs.real, d_rhs.imag])
-            jac -= q @ (q.T @ jac)
-            residuals.append(residual)
-            jacobians.append(jac)
-            solutions[c] = (parts, coef)
-        self.last = (
-            x.copy(),
-            np.concatenate(residuals),
-            np.vstack(jacobians),
-            wn,
-            zeta,
-            solutions,
-        )
-        return self.last
-
-    def _rigid(self):
-        """Rigid-body column: 1/s̃², or its ZOH image T̃²(z + 1)/(2(z − 1)²) (eq. Z4)."""
-        if self.z is None:
-            return 1.0 / self.s**2
-        return self.ts**2 * (self.z + 1.0) / (2.0 * (self.z - 1.0) ** 2)
-
-    def _basis(self, wn, zeta):
-        """Columns 1/den, s/den (or their ZOH images) and their log-ωn / log-ζ derivatives."""
-        s = self.s
-        if self.z is None:
-            den = s[None] ** 2 + 2 * (zeta * wn)[:, None] * s[None] + (wn**2)[:, None]
-            inv_den = 1.0 / den
-            # with u = log ωn, v = log ζ: ∂den/∂u = 2ζωn s + 2ωn², ∂den/∂v = 2ζωn s
-            dd = {
-                "u": 2 * (zeta * wn)[:, None] * s[None] + 2 * (wn**2)[:, None],
-                "v": 2 * (zeta * wn)[:, None] * s[None],
-            }
-            d_basis = {}
-            for key, d in dd.items():
-                d_basis["b", key] = -d * inv_den**2
-                d_basis["a", key] = -s[None] * d * inv_den**2
-            return inv_den, s[None] * inv_den, d_basis
-        # sampled: exact ZOH images (eqs. Z1-Z3); rigid groups (wn = 0) get a dummy pole
-        live = wn > 0
-        w_ = np.where(live, wn, 1.0)
-        z_ = np.where(live, zeta, 0.5)
-        h_b, h_a = zoh_basis(self.z, w_, z_, self.ts)
-        # derivatives of the (scalar) coefficients by central differences in log space;
-        # they only steer the optimiser (the solution is that of the exact residual)
-        step = 1e-6
-        d_basis = {}
-        for key in ("u", "v"):
-            fu = np.exp(step) if key == "u" else 1.0
-            fv = np.exp(step) if key == "v" else 1.0
-            hp_b, hp_a = zoh_basis(self.z, w_ * fu, z_ * fv, self.ts)
-            hm_b, hm_a = zoh_basis(self.z, w_ / fu, z_ / fv, self.ts)
-            d_basis["b", key] = (hp_b - hm_b) / (2 * step)
-            d_basis["a", key] = (hp_a - hm_a) / (2 * step)
-        return h_b, h_a, d_basis
-
-    def residual(self, x):
-        return self._evaluate(x)[1]
-
-    def jacobian(self, x):
-        return self._evaluate(x)[2]
-
-    def result(self, x, cost, initial_cost, nfev):
-        _, _, _, wn, zeta, solutions = self._evaluate(x)
-        ny = 1 + max(c[0] for c in self.channels)
-        nu = 1 + max(c[1] for c in self.channels)
-        coefficients = [dict() for _ in self.groups]
-        feedthrough = np.zeros((ny, nu))
-        sc = self.scale
-        for c, (parts, coef) in solutions.items():
-            for (k, part), value in zip(parts, coef[:-1], strict=True):
-                # undo s̃ = s/ω_s: b/(s̃² + …) = ω_s² b/(s² + …); a s̃/(…) = ω_s a s/(…)
-                factor = sc**2 if part == "b" else sc
-                if self.groups[k].kind == "nuisance":
-                    a, b = coefficients[k].get(c, (0.0, 0.0))
-                    coefficients[k][c] = (
-                        (value * factor, b) if part == "a" else (a, value * factor)
-                    )
-                else:
-                    coefficients[k][c] = value * factor
-            feedthrough[c] = coef[-1]
-        delay = float(x[-1] / sc) if self.delay else 0.0
-        return PolishResult(
-            wn * sc, zeta, coefficients, feedthrough, cost, initial_cost, nfev, delay
-        )
+def _result(problem: VarPro, x, cost, initial_cost, nfev) -> PolishResult:
+    """Physical poles and coefficients from the scaled parameters (undo s̃ = s/ω_s)."""
+    _, _, _, solutions = problem.evaluate(x, jacobian=False)
+    wn, zeta = problem.unpack(x)
+    ny = 1 + max(c[0] for c in problem.channels)
+    nu = 1 + max(c[1] for c in problem.channels)
+    coefficients = [dict() for _ in problem.groups]
+    feedthrough = np.zeros((ny, nu))
+    sc = problem.scale
+    for c, (parts, coef) in solutions.items():
+        for (k, part), value in zip(parts, coef, strict=True):
+            if k is None:
+                feedthrough[c] = value
+                continue
+            # b/(s̃² + …) = ω_s² b/(s² + …); a s̃/(…) = ω_s a s/(…)
+            factor = sc**2 if part == "b" else sc
+            if problem.groups[k].kind == "nuisance":
+                a, b = coefficients[k].get(c, (0.0, 0.0))
+                coefficients[k][c] = (value * factor, b) if part == "a" else (a, value * factor)
+            else:
+                coefficients[k][c] = value * factor
+    delay = float(x[-1] / sc) if problem.delay else 0.0
+    return PolishResult(wn * sc, zeta, coefficients, feedthrough, cost, initial_cost, nfev, delay)
 
 
 def polish_plant(
@@ -283,8 +143,9 @@ def polish_plant(
     delay: bool = False,
     sample_time: float | None = None,
     hold_divisions: int = 1,
+    noise=None,
     max_nfev: int | None = 200,
-    xtol: float = 1e-12,
+    xtol: float = 1e-10,
 ) -> PolishResult:
     """Joint weighted least-squares fit of every mode of one plant (variable projection).
 
@@ -312,12 +173,15 @@ def polish_plant(
         :mod:`ctrl_uncertain.data.measurement`): the basis is the ZOH at ``h = T/N``
         evaluated at ``z = e^{jωh}``; the Nyquist limit stays π/T. Default 1
         (plain ZOH); ignored without ``sample_time``.
+    noise : dict, optional
+        Channel → relative noise level σ_c: the weights become ``1/(σ_c |F|)`` and the
+        costs are χ² (maximum likelihood for relative Gaussian noise). Default: 1/|F|.
     max_nfev : int, optional
         Limit on residual evaluations. A fit that converges needs 10–40 on HDD-like
         data; one whose model form misses the data (see the misfit warning of
         :func:`~ctrl_uncertain.fit_modal`) can crawl, hence the cap. None: no cap.
     xtol : float, optional
-        Relative step tolerance of the optimiser.
+        Relative cost decrease (and step, in log units) below which the optimiser stops.
 
     Returns
     -------
@@ -352,29 +216,24 @@ def polish_plant(
             raise ValueError(f"groups[{k}]: starting wn and zeta must be positive")
     if channels is None:
         channels = sorted({c for g in groups for c in g.channels})
-    problem = _Problem(omega, np.asarray(frf), groups, channels, delay, hold_time)
+    problem = VarPro(omega, np.asarray(frf), groups, channels, noise, delay, hold_time)
     x0 = problem.pack()
-    r0 = problem.residual(x0)
-    initial_cost = float(r0 @ r0)
     if x0.size == 0:
-        return problem.result(x0, initial_cost, initial_cost, 1)
+        cost = problem.evaluate(x0, jacobian=False)[0]
+        return _result(problem, x0, cost, cost, 1)
     n = len(problem.free)
-    # listed modes may move ±30 % in ωn; damping between 1e-5 and 2 (nuisance may be overdamped);
+    # listed modes may move ±30 % in ωn; damping up to 2 (nuisance pairs may be overdamped:
+    # up to twice their start) and down to a half-power width of one line spacing, the
+    # narrowest resonance the grid resolves (a narrower pole only fits one line's noise);
     # a delay of at most a few periods of the top frequency
+    zmax = np.array([max(2.0, 2.0 * groups[k].zeta) for k in problem.free])
+    wn0 = np.exp(x0[:n]) * problem.scale
+    spacing = np.interp(wn0, omega[1:], np.diff(omega))
+    zmin = np.minimum(np.maximum(0.5 * spacing / wn0, 1e-5), 0.5 * np.exp(x0[n : 2 * n]))
     extra = [np.pi * 8] if delay else []
-    lower = np.concatenate([x0[:n] - 0.3, np.full(n, np.log(1e-5)), -np.array(extra)])
-    upper = np.concatenate([x0[:n] + 0.3, np.full(n, np.log(2.0)), extra])
-    x0 = np.clip(x0, lower + 1e-9, upper - 1e-9)
-    sol = scipy.optimize.least_squares(
-        problem.residual,
-        x0,
-        jac=problem.jacobian,
-        bounds=(lower, upper),
-        method="trf",
-        x_scale="jac",
-        xtol=xtol,
-        ftol=1e-12,
-        gtol=1e-12,
-        max_nfev=max_nfev,
+    lower = np.concatenate([x0[:n] - 0.3, np.log(zmin), -np.array(extra)])
+    upper = np.concatenate([x0[:n] + 0.3, np.log(zmax), extra])
+    x, cost, initial_cost, nfev = levenberg_marquardt(
+        problem, x0, lower, upper, max_iter=max_nfev or 10**6, tol=xtol
     )
-    return problem.result(sol.x, float(2 * sol.cost), initial_cost, int(sol.nfev))
+    return _result(problem, x, cost, initial_cost, nfev)

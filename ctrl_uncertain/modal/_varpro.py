@@ -1,0 +1,331 @@
+"""Variable projection and its Levenberg–Marquardt solver, for the joint polish.
+
+The joint polish (:mod:`ctrl_uncertain.modal.polish`) is a separable least-squares
+problem: for given poles (ωn, ζ of every group) the modal constants, nuisance
+numerators and constants enter linearly. Per channel c, with ``w_c = 1/(σ_c |F_c|)``,
+
+    r_c(θ) = P⊥_c(θ) y_c,   P⊥_c = I − Φ_c (Φ_cᵀ Φ_c)⁻¹ Φ_cᵀ,                      (V1)
+
+where ``Φ_c`` holds the real and imaginary parts of the weighted basis columns of the
+groups present on c (plus a constant) and ``y_c = F_c w_c``. The Jacobian is Kaufman's
+``J_c ≈ −P⊥_c (∂Φ_c/∂θ) x_c`` (x_c the linear solution), sign folded into
+``r = Φ x − y``. Channels share only the poles of the groups they have in common, so
+``JᵀJ = Σ_c J_cᵀ J_c`` is assembled from small per-channel blocks and the damped
+Gauss–Newton step solves a system of the size of θ: no SVD of the full Jacobian.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..modal_sum import zoh_basis
+from ._lstsq import Gram
+
+__all__: list[str] = []
+
+
+def _stack(z: np.ndarray) -> np.ndarray:
+    return np.concatenate([z.real, z.imag], axis=0)
+
+
+class VarPro:
+    """Projected residual, Jacobian products and linear solution of the polish (eq. V1).
+
+    Parameters
+    ----------
+    omega : ndarray, shape (L,)
+        Frequencies, rad/s.
+    frf : ndarray, shape (ny, nu, L)
+        Data of one plant.
+    groups : sequence of ModeGroup
+        Pole groups (kind "resonant", "rigid" or "nuisance").
+    channels : sequence of (int, int)
+        Channels fitted.
+    noise : dict, optional
+        Channel → relative noise σ_c (weights ``1/(σ_c |F|)``); default 1 for all.
+    delay : bool, optional
+        Fit a common pure delay.
+    hold_time : float, optional
+        ZOH hold time h of sampled data (eqs. Z1–Z4), else continuous.
+    """
+
+    def __init__(self, omega, frf, groups, channels, noise=None, delay=False, hold_time=None):
+        self.scale = float(omega[-1])  # s/ω_max keeps every column O(1)
+        self.w = np.asarray(omega, float) / self.scale
+        self.s = 1j * self.w
+        self.ts = None if hold_time is None else float(hold_time) * self.scale
+        self.z = None if hold_time is None else np.exp(self.s * self.ts)
+        self.groups = list(groups)
+        self.channels = [tuple(c) for c in channels]
+        noise = noise or {}
+        self.weight = {
+            c: 1.0 / (noise.get(c, 1.0) * np.maximum(np.abs(frf[c]), np.finfo(float).tiny))
+            for c in self.channels
+        }
+        self.data = {c: frf[c] * self.weight[c] for c in self.channels}
+        self.free = [k for k, g in enumerate(self.groups) if g.kind != "rigid"]
+        self.position = {k: i for i, k in enumerate(self.free)}
+        self.delay = bool(delay)
+        self.n_params = 2 * len(self.free) + int(self.delay)
+        # per channel: the groups present, in column order
+        self.members = {
+            c: [k for k, g in enumerate(self.groups) if c in g.channels] for c in self.channels
+        }
+        self._cache = None
+
+    # ------------------------------------------------------------------ parameters
+    def pack(self) -> np.ndarray:
+        """Starting parameters ``[log ω̃n, log ζ, (τ̃)]``."""
+        wn = np.array([self.groups[k].wn for k in self.free]) / self.scale
+        zeta = np.array([self.groups[k].zeta for k in self.free])
+        return np.concatenate([np.log(wn), np.log(zeta), [0.0] if self.delay else []])
+
+    def unpack(self, x):
+        """(wn, zeta) per group in scaled units (0 for rigid groups)."""
+        n = len(self.free)
+        wn, zeta = np.zeros(len(self.groups)), np.zeros(len(self.groups))
+        wn[self.free], zeta[self.free] = np.exp(x[:n]), np.exp(x[n : 2 * n])
+        return wn, zeta
+
+    # ------------------------------------------------------------------ basis
+    def _basis(self, wn, zeta, derivatives: bool):
+        """Columns 1/den and s/den of the free groups (or their ZOH images), and their
+        derivatives in log ωn and log ζ, shape (G_free, L)."""
+        wf, zf = wn[self.free], zeta[self.free]
+        if self.z is None:
+            # den = (ωn² − ω²) + j 2ζωn ω on the axis, inverted in real arithmetic
+            re = (wf**2)[:, None] - self.w[None] ** 2
+            im = 2.0 * (zf * wf)[:, None] * self.w[None]
+            inv = (re - 1j * im) / (re * re + im * im)
+            b, a = inv, self.s[None] * inv
+            if not derivatives:
+                return b, a, None
+            # ∂den/∂log ωn = 2ωn² + 2ζωn s, ∂den/∂log ζ = 2ζωn s; ∂(1/den) = −∂den / den²
+            inv2 = inv * inv
+            d_v = 2.0 * (zf * wf)[:, None] * self.s[None]
+            d_u = 2.0 * (wf**2)[:, None] + d_v
+            db_u, db_v = -d_u * inv2, -d_v * inv2
+            return b, a, {"b": (db_u, db_v), "a": (self.s * db_u, self.s * db_v)}
+        b, a = zoh_basis(self.z, wf, zf, self.ts)
+        if not derivatives:
+            return b, a, None
+        # derivatives of the ZOH coefficients by central differences in log space; they
+        # only steer the optimiser (the solution is that of the exact residual)
+        step = 1e-6
+        fu, fv = np.exp(step), 1.0
+        bp_u, ap_u = zoh_basis(self.z, wf * fu, zf, self.ts)
+        bm_u, am_u = zoh_basis(self.z, wf / fu, zf, self.ts)
+        fv = np.exp(step)
+        bp_v, ap_v = zoh_basis(self.z, wf, zf * fv, self.ts)
+        bm_v, am_v = zoh_basis(self.z, wf, zf / fv, self.ts)
+        h = 2 * step
+        return (
+            b,
+            a,
+            {
+                "b": ((bp_u - bm_u) / h, (bp_v - bm_v) / h),
+                "a": ((ap_u - am_u) / h, (ap_v - am_v) / h),
+            },
+        )
+
+    def _rigid(self):
+        """Rigid-body column: 1/s̃², or its ZOH image T̃²(z + 1)/(2(z − 1)²) (eq. Z4)."""
+        if self.z is None:
+            return 1.0 / self.s**2
+        return self.ts**2 * (self.z + 1.0) / (2.0 * (self.z - 1.0) ** 2)
+
+    def _columns(self, c, b, a):
+        """Weighted complex columns of channel c and their (group, part) labels."""
+        cols, parts = [], []
+        for k in self.members[c]:
+            g = self.groups[k]
+            if g.kind == "rigid":
+                cols.append(self._rigid())
+                parts.append((k, "b"))
+                continue
+            i = self.position[k]
+            cols.append(b[i])
+            parts.append((k, "b"))
+            if g.kind == "nuisance":
+                cols.append(a[i])
+                parts.append((k, "a"))
+        cols.append(np.ones_like(self.s))
+        parts.append((None, "d"))
+        return np.array(cols).T * self.weight[c][:, None], parts
+
+    # ------------------------------------------------------------------ evaluation
+    def evaluate(self, x, jacobian: bool = True):
+        """Residual (and Gauss–Newton blocks) at ``x``.
+
+        Returns
+        -------
+        cost : float
+            ``Σ_c ||r_c||²`` (χ² when the noise levels were given).
+        gradient, hessian : ndarray or None
+            ``Jᵀr`` and ``JᵀJ`` (eq. V1, Kaufman's Jacobian).
+        solutions : dict
+            Channel → (parts, linear coefficients).
+        """
+        wn, zeta = self.unpack(x)
+        b, a, d = self._basis(wn, zeta, jacobian)
+        tau = x[-1] if self.delay else 0.0
+        shift = np.exp(self.s * tau) if self.delay else None
+        cost = 0.0
+        grad = np.zeros(self.n_params) if jacobian else None
+        hess = np.zeros((self.n_params, self.n_params)) if jacobian else None
+        solutions = {}
+        n_free = len(self.free)
+        for c in self.channels:
+            cols, parts = self._columns(c, b, a)
+            rows = _stack(cols)
+            y_c = self.data[c] * shift if self.delay else self.data[c]
+            rhs = _stack(y_c)
+            gram = Gram(rows)
+            coef = gram.solve(rhs)
+            r = rows @ coef - rhs
+            cost += float(r @ r)
+            solutions[c] = (parts, coef)
+            if not jacobian:
+                continue
+            idx, dcols = [], []
+            for (k, part), value in zip(parts, coef, strict=True):
+                if k is None or k not in self.position:
+                    continue
+                i = self.position[k]
+                for offset, which in ((0, 0), (n_free, 1)):
+                    if offset + i not in idx:
+                        idx.append(offset + i)
+                        dcols.append(np.zeros(self.s.size, complex))
+                    dcols[idx.index(offset + i)] += value * d[part][which][i]
+            dmat = (
+                np.array(dcols).T * self.weight[c][:, None]
+                if dcols
+                else np.zeros((self.s.size, 0))
+            )
+            jac = gram.project_out(_stack(dmat)) if dcols else np.zeros((rows.shape[0], 0))
+            if self.delay:
+                # r = Φx − P(y e^{s̃τ}) ... ∂r/∂τ = −P⊥ s̃ y (exact, y depends on τ)
+                col = -gram.project_out(_stack(self.s * y_c)[:, None])
+                jac = np.concatenate([jac, col], axis=1)
+                idx = idx + [self.n_params - 1]
+            idx = np.array(idx, int)
+            grad[idx] += jac.T @ r
+            hess[np.ix_(idx, idx)] += jac.T @ jac
+        return cost, grad, hess, solutions
+
+    def significance(self, x) -> np.ndarray:
+        """χ² lost, per group, when that group alone is removed with the poles fixed.
+
+        For fixed poles the linear coefficients are a least-squares solution; removing
+        the columns S of a group raises the cost by exactly ``x_Sᵀ (G⁻¹)_SS⁻¹ x_S`` per
+        channel (G the Gram matrix of the unit-norm columns, x their coefficients).
+
+        Parameters
+        ----------
+        x : ndarray
+            Parameters.
+
+        Returns
+        -------
+        ndarray, shape (n_groups,)
+            Summed over the group's channels.
+        """
+        wn, zeta = self.unpack(x)
+        b, a, _ = self._basis(wn, zeta, False)
+        shift = np.exp(self.s * x[-1]) if self.delay else 1.0
+        out = np.zeros(len(self.groups))
+        for c in self.channels:
+            cols, parts = self._columns(c, b, a)
+            rows = _stack(cols)
+            gram = Gram(rows)
+            coef = gram.solve(_stack(self.data[c] * shift)) * gram.norms  # unit-norm units
+            inv = np.linalg.pinv(gram.gram, hermitian=True)
+            labels = [k for k, _ in parts]
+            for k in set(labels) - {None}:
+                idx = [i for i, lab in enumerate(labels) if lab == k]
+                block = np.linalg.pinv(inv[np.ix_(idx, idx)], hermitian=True)
+                out[k] += float(coef[idx] @ block @ coef[idx])
+        return out
+
+    def relative_residuals(self, x, frf) -> dict:
+        """Channel → ``(F − G)/(σ F)`` at ``x`` (eq. W1 of :mod:`.whiteness`).
+
+        Parameters
+        ----------
+        x : ndarray
+            Parameters.
+        frf : ndarray, shape (ny, nu, L)
+            The data the problem was built on.
+
+        Returns
+        -------
+        dict
+            Complex normalised residual per channel.
+        """
+        wn, zeta = self.unpack(x)
+        b, a, _ = self._basis(wn, zeta, False)
+        shift = np.exp(self.s * x[-1]) if self.delay else 1.0
+        out = {}
+        for c in self.channels:
+            cols, _ = self._columns(c, b, a)
+            y = self.data[c] * shift
+            rows = _stack(cols)
+            coef = Gram(rows).solve(_stack(y))
+            # y − Φx = (F e^{sτ} − G)/(σ|F|): divide by the data's phase (and the shift)
+            out[c] = (y - cols @ coef) * np.abs(frf[c]) / (frf[c] * shift)
+        return out
+
+
+def levenberg_marquardt(problem: VarPro, x0, lower, upper, *, max_iter: int = 100, tol=1e-10):
+    """Box-constrained Levenberg–Marquardt on a :class:`VarPro` problem.
+
+    Damped Gauss–Newton steps ``(JᵀJ + λ diag(JᵀJ)) δ = −Jᵀr`` on the free parameters
+    (those at a bound whose gradient pushes outwards are held), projected onto the box,
+    accepted when they lower the cost (λ then shrinks, else grows). Stops when an
+    accepted step lowers the cost by less than ``tol`` (relative, or absolute 1e-4),
+    when the last five accepted steps together lowered it by less than 1 (the costs are
+    χ² values: the optimiser is crawling along a direction the noise cannot resolve), or
+    after ``max_iter`` evaluations.
+
+    Returns
+    -------
+    x : ndarray
+        Final parameters.
+    cost, initial_cost : float
+        Final and starting cost.
+    n_evaluations : int
+        Residual evaluations used.
+    """
+    x = np.clip(np.asarray(x0, float), lower, upper)
+    cost, grad, hess, _ = problem.evaluate(x)
+    initial = cost
+    n_eval = 1
+    lam = 1e-3
+    history = [cost]
+    while n_eval < max_iter and x.size:
+        held = ((x <= lower) & (grad > 0)) | ((x >= upper) & (grad < 0))
+        free = ~held
+        h = hess[np.ix_(free, free)]
+        diag = np.maximum(np.diag(h), 1e-12 * max(np.diag(h).max(initial=0.0), 1e-300))
+        step = np.zeros_like(x)
+        try:
+            step[free] = np.linalg.solve(h + lam * np.diag(diag), -grad[free])
+        except np.linalg.LinAlgError:
+            lam *= 10.0
+            continue
+        trial = np.clip(x + step, lower, upper)
+        trial_cost = problem.evaluate(trial, jacobian=False)[0]
+        n_eval += 1
+        if trial_cost < cost:
+            gain = cost - trial_cost
+            x, lam = trial, max(lam / 3.0, 1e-9)
+            cost, grad, hess, _ = problem.evaluate(x)
+            n_eval += 1
+            history.append(cost)
+            if gain < max(tol * cost, 1e-4) or (len(history) > 5 and history[-6] - cost < 1.0):
+                break
+        else:
+            lam *= 4.0
+            if lam > 1e12:
+                break
+    return x, cost, initial, n_eval

@@ -1,0 +1,229 @@
+"""The paper's estimate of one plant's listed modes: circle fits and fusion (eqs. 2–10).
+
+Per listed mode and channel, on dense points of the nominal curve (§II.B) around the
+pole the mode claims on this plant (:mod:`ctrl_uncertain.modal.poles`), so the band
+follows the plant. The SDOF assumption behind the circle (one mode plus a constant)
+is made true before the fit rather than assumed: the terms of the nominal fit's other
+poles inside the mode's band (unlisted neighbours) are subtracted from the curve, so a
+second resonance in the band is fitted together with the mode, not into it. Modes on
+several channels are fused (eqs. 7–10). On sampled data the curve is that of the data
+with the hold divided out; a mode declared as an alias is mapped to its continuous pole
+(eq. A1) and its modal constant is the projection of the arc on the ZOH image of a unit
+mode there (eqs. Z1–Z2).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from ..modal_sum import zoh_basis
+from .aliasing import continuous_pole
+from .circle import CircleFit, circle_fit_mode, fit_circle, rigid_body_constant
+from .fusion import fuse_circle_fits, tangential_variance
+from .model import Mode
+from .poles import claim, plant_band
+
+__all__: list[str] = []
+
+_N_DENSE = 2000  # dense nominal points per band (§II.B: "arbitrary density")
+
+
+def channel_label(outputs, inputs, c) -> str:
+    """``"output/input"`` of channel c."""
+    return f"{outputs[c[0]]}/{inputs[c[1]]}"
+
+
+def isolated_curve(nominal, keep: int, band):
+    """The nominal curve minus the terms of its other poles inside ``band``."""
+    poles, res = nominal.poles, nominal.residues
+    wn = np.abs(poles)
+    drop = [i for i in range(poles.size) if i != keep and band[0] <= wn[i] <= band[1]]
+
+    def curve(omega):
+        s = 1j * np.asarray(omega, float)
+        out = nominal(omega)
+        for i in drop:
+            term = res[i] / (s - poles[i])
+            if poles[i].imag != 0:
+                term = term + np.conj(res[i]) / (s - np.conj(poles[i]))
+            out = out - term
+        return out
+
+    return curve
+
+
+def _circle(name, dense, curve, data_omega, where, widen: bool) -> CircleFit:
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            fit = circle_fit_mode(dense, curve(dense), data_omega=data_omega)
+        except ValueError as exc:
+            raise ValueError(f"mode {name!r} ({where}): {exc}") from exc
+    for w in caught:
+        text = str(w.message)
+        if not widen:  # the band ends at a neighbour or the data: widening cannot help
+            text = text.replace("; widen the band", " (the band cannot be wider here)")
+        warnings.warn(f"mode {name!r} ({where}): {text}", stacklevel=5)
+    return fit
+
+
+def _diag(fit: CircleFit) -> dict:
+    return {
+        "arc_span_deg": float(np.degrees(fit.arc_span)),
+        "circle_residual": fit.residual,
+        "n_points": int(fit.omega.size),
+        "n_data_points": fit.n_data_points,
+        "circle": fit,
+    }
+
+
+def _alias_b0(fit: CircleFit, wn, zeta, hold_time) -> float:
+    """Modal constant of the continuous mode behind an aliased arc (eqs. Z1–Z2)."""
+    z = np.exp(1j * fit.omega * hold_time)
+    x = fit.omega * hold_time
+    hold = np.exp(-0.5j * x) * np.sinc(x / (2.0 * np.pi))  # the data had the hold divided out
+    unit = zoh_basis(z, [wn], [zeta], hold_time)[0][0] / hold
+    centre, _ = fit_circle(unit)
+    u, g = unit - centre, fit.points - fit.center
+    return float(np.real(np.vdot(u, g)) / np.real(np.vdot(u, u)))
+
+
+def _resonant(spec, chans, claims, omega, frf, nominal, fuse, ny, nu, names, where, h):
+    """Circle-fit (and fused) modes of one listed resonant mode."""
+    inputs, outputs = names
+    label = {c: channel_label(outputs, inputs, c) for c in chans}
+    lead = max(chans, key=lambda c: claims[c].prominence)
+    lo, hi = claims["band"]
+    dense = np.linspace(lo, hi, _N_DENSE)
+    # "widen the band" only helps where the table's band (not the plant's own ± 3ζ, a
+    # neighbour or the end of the data) cut the arc
+    eps = 1e-9
+    widen = (lo <= spec.band[0] * (1 + eps) and spec.band[0] > omega[0] * (1 + eps)) or (
+        hi >= spec.band[1] * (1 - eps) and spec.band[1] < omega[-1] * (1 - eps)
+    )
+    fits = {
+        c: _circle(
+            spec.name,
+            dense,
+            isolated_curve(nominal[c], claims[c].index, spec.band),
+            omega,
+            where,
+            widen,
+        )
+        for c in chans
+    }
+
+    def physical(fit_wn, fit_zeta, fit, b0):
+        if not spec.alias:
+            return fit_wn, fit_zeta, b0
+        wn, zeta = continuous_pole(fit_wn, fit_zeta, spec.alias, h)
+        return wn, zeta, _alias_b0(fit, wn, zeta, h)
+
+    in_band = (omega >= lo) & (omega <= hi)
+    if fuse and len(chans) > 1:
+        variances = [
+            tangential_variance(frf[c][in_band], nominal[c](omega[in_band]), fits[c].center)
+            if in_band.sum() >= 2
+            else 1.0
+            for c in chans
+        ]
+        fused = fuse_circle_fits([fits[c] for c in chans], variances)
+        res = np.zeros((ny, nu))
+        wn = zeta = None
+        for c, b0 in zip(chans, fused.b0, strict=True):
+            wn, zeta, res[c] = physical(fused.wn, fused.zeta, fits[c], b0)
+        diag = {label[c]: _diag(fits[c]) for c in chans}
+        diag["fusion_weights"] = dict(zip(label.values(), fused.weights, strict=True))
+        diag["fused"] = fused
+        diag["plant_band"] = (lo, hi)
+        return [Mode(spec.name, wn, zeta, res, "resonant", diag)]
+    out = []
+    for c in chans:
+        res = np.zeros((ny, nu))
+        wn, zeta, res[c] = physical(fits[c].wn, fits[c].zeta, fits[c], fits[c].b0)
+        name = spec.name if len(chans) == 1 else f"{spec.name}[{label[c]}]"
+        diag = {label[c]: _diag(fits[c]), "plant_band": (lo, hi), "lead": c == lead}
+        out.append(Mode(name, wn, zeta, res, "resonant", diag))
+    return out
+
+
+def circle_modes(
+    omega, frf, checked, nominal, claims, fuse, names, plant, hold_time=None
+) -> list[Mode]:
+    """Circle-fit modes of one plant (eqs. 2–10), bands following its nominal poles.
+
+    Parameters
+    ----------
+    omega : ndarray
+        Frequencies, rad/s.
+    frf : ndarray, shape (ny, nu, L)
+        The data (hold divided out on sampled data).
+    checked : list
+        ``check_modes`` output.
+    nominal : dict
+        Channel → NominalFit.
+    claims : dict
+        Mode name → {channel: Claim, "band": (lo, hi)}.
+    fuse : bool
+        Fuse modes on several channels.
+    names : (inputs, outputs)
+        Channel names.
+    plant : str
+        Plant name for messages.
+    hold_time : float, optional
+        Hold time of sampled data (aliased modes).
+
+    Returns
+    -------
+    list of Mode
+        In table order (a non-fused shared mode gives one mode per channel).
+    """
+    ny, nu = frf.shape[:2]
+    where = f"plant {plant!r}"
+    out = []
+    for spec, chans in checked:
+        if spec.kind == "rigid":
+            in_band = (omega >= spec.band[0]) & (omega <= spec.band[1])
+            res = np.zeros((ny, nu))
+            for c in chans:
+                res[c], _ = rigid_body_constant(omega[in_band], frf[c][in_band])
+            out.append(Mode(spec.name, 0.0, 0.0, res, "rigid"))
+            continue
+        out += _resonant(
+            spec, chans, claims[spec.name], omega, frf, nominal, fuse, ny, nu, names, where,
+            hold_time,
+        )  # fmt: skip
+    return out
+
+
+def claims_of_plant(checked, nominal, omega, plant) -> dict:
+    """Claims of every listed resonant mode (and its plant band); ValueError if none."""
+    out: dict = {}
+    for spec, chans in checked:
+        if spec.kind != "resonant":
+            continue
+        per = {}
+        for c in chans:
+            got = claim(spec, c, nominal[c], omega)
+            if got is None:
+                raise ValueError(
+                    f"mode {spec.name!r} (plant {plant!r}): the nominal fit has no resonance "
+                    f"inside the band {spec.band_hz[0]:.6g}-{spec.band_hz[1]:.6g} Hz on "
+                    f"channel {c}: no resonance inside the band"
+                )
+            per[c] = got
+        out[spec.name] = per
+    for spec, chans in checked:
+        if spec.kind != "resonant":
+            continue
+        per = out[spec.name]
+        lead = max(chans, key=lambda c: per[c].prominence)
+        others = [
+            out[o.name][lead].wn
+            for o, oc in checked
+            if o.kind == "resonant" and o.name != spec.name and lead in oc
+        ]
+        per["band"] = plant_band(spec, per[lead], others, omega)
+    return out

@@ -1,0 +1,256 @@
+"""The joint polish of one plant: what it fits, where it starts, and its guards.
+
+The polish (:func:`~ctrl_uncertain.modal.polish.polish_plant`) fits every listed mode
+together with a nuisance pair for every nominal pole the listed modes do not claim
+(:mod:`ctrl_uncertain.modal.poles`), weighted by ``1/(σ_c |F|)`` with σ_c the data-only
+noise level of each channel, so that its cost is χ² (maximum likelihood for relative
+Gaussian noise). Around it:
+
+* **start**: the better (lower χ²) of the circle-fit values (the paper's estimate) and
+  the claimed nominal poles; the optimiser only goes down from there;
+* **guards**: a nuisance pair may not sit on a listed mode of its channel (poles closer
+  than the narrower half-power width, ``|p_n − p_l| < min(σ_n, σ_l)``, σ = ζωn, so
+  the two are one resonance; a broad unlisted mode under a sharp listed one is not
+  that): the two would trade
+  huge opposite residues (seen: ±7.5e12 on a listed mode, exported model error 1e5).
+  Such a pair is removed and the polish rerun;
+* **pairs by criterion**: nuisance pairs that do not pay for their four parameters
+  (χ² lost without them, poles fixed, below the Bayesian information criterion's
+  ``4 ln(2L)``) are dropped; then, while a channel's residual is not white
+  (:mod:`ctrl_uncertain.modal.whiteness`), a pair is added at each non-white misfit —
+  above the band when the misfit is at its top — and kept if it lowers χ² by more
+  than ``4 ln(2L)`` per pair. The listed modes' constraints (real modal constants,
+  shared poles) can leave a misfit the free nominal fit did not (a broad unlisted mode
+  under a listed one): this is where it gets its pair;
+* **never worse than the start**: if the result fits worse than the circle-fit start
+  (it can only after a guard removed a pair), the start is returned with a warning
+  that says why.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import replace
+
+import numpy as np
+
+from .nominal import misfit_poles
+from ._varpro import VarPro
+from .poles import group_start, nuisance_groups
+from .polish import ModeGroup, PolishResult, polish_plant
+from .whiteness import whiteness_test
+
+__all__: list[str] = []
+
+
+def _listed_groups(modes, checked, claims, hold_time, use_claims: bool) -> list[ModeGroup]:
+    specs = {spec.name: spec for spec, _ in checked}
+    out = []
+    for m in modes:
+        chans = tuple(tuple(int(i) for i in c) for c in np.argwhere(m.residues != 0))
+        wn, zeta = m.wn, m.zeta
+        base = m.name.split("[")[0]
+        if use_claims and m.kind == "resonant":
+            per = {c: v for c, v in claims[base].items() if c in chans}
+            wn, zeta = group_start(specs[base], per, hold_time)
+        out.append(ModeGroup(chans, float(wn), float(zeta), m.kind))
+    return out
+
+
+def _duplicates(result: PolishResult, groups, n_listed: int, hold_time) -> list[int]:
+    """Nuisance groups whose pole sits on a listed mode of the same channel."""
+    from .aliasing import apparent_pole
+
+    def pole(k):
+        wn, zeta = result.wn[k], result.zeta[k]
+        if hold_time is not None:  # compare where the data see them
+            wn, zeta = apparent_pole(wn, zeta, hold_time)
+        wn, zeta = float(wn), float(zeta)
+        return complex(-zeta * wn, wn * np.sqrt(max(1.0 - zeta**2, 0.0))), zeta * wn
+
+    bad = []
+    for k in range(n_listed, len(groups)):
+        pn, sn = pole(k)
+        for j in range(n_listed):
+            shared = set(groups[j].channels) & set(groups[k].channels)
+            if groups[j].kind != "resonant" or not shared:
+                continue
+            pl, sl = pole(j)
+            if abs(pn - pl) < min(sn, sl):
+                bad.append(k)
+                break
+    return bad
+
+
+def _restart(groups, result: PolishResult, drop=()) -> list[ModeGroup]:
+    """The groups at the result's poles, without the dropped ones."""
+    out = []
+    for k, g in enumerate(groups):
+        if k in drop:
+            continue
+        if g.kind == "rigid":
+            out.append(g)
+        else:
+            out.append(replace(g, wn=float(result.wn[k]), zeta=float(result.zeta[k])))
+    return out
+
+
+def _problem(omega, frf, groups, result, channels, noise, delay, hold_time):
+    """The polish problem at the result's poles (and delay)."""
+    problem = VarPro(omega, frf, _restart(groups, result), channels, noise, delay, hold_time)
+    x = problem.pack()
+    if delay:
+        x[-1] = result.delay * problem.scale
+    return problem, x
+
+
+def _misfit_groups(problem: VarPro, x, omega, frf, noise) -> list[ModeGroup]:
+    """A nuisance pair at each misfit where a channel's polished residual is not white.
+
+    As in the nominal fit's growth (:func:`~ctrl_uncertain.nominal.misfit_poles`): one
+    pole pair fitted locally to the misfit of each non-white region, at most as many
+    per channel as half its pairs; a misfit at the top of the band may give a pair
+    above it.
+    """
+    extra = []
+    for c, rel in problem.relative_residuals(x, frf).items():
+        test = whiteness_test(rel)
+        if test.white:
+            continue
+        misfit = rel * noise[c] * frf[c]  # F − G
+        limit = max(2, sum(c in g.channels for g in problem.groups) // 2)
+        for p in misfit_poles(omega, frf[c], frf[c] - misfit, test, limit):
+            wn = float(abs(p))
+            extra.append(ModeGroup((c,), wn, float(max(-p.real / wn, 1e-4)), "nuisance"))
+    return extra
+
+
+def _insignificant(problem: VarPro, x, n_listed: int, penalty: float) -> list[int]:
+    """Nuisance groups that do not pay for their 4 parameters, dropped one at a time.
+
+    The least significant nuisance pair (χ² lost without it, poles fixed) goes while
+    it explains less than the information criterion's price; then the rest are
+    re-assessed without it.
+    """
+    dropped: list[int] = []
+    groups = list(problem.groups)
+    keep = list(range(len(groups)))
+    while True:
+        sub = VarPro.__new__(VarPro)
+        sub.__dict__.update(problem.__dict__)
+        sub.groups = [groups[k] for k in keep]
+        sub.free = [i for i, g in enumerate(sub.groups) if g.kind != "rigid"]
+        sub.position = {k: i for i, k in enumerate(sub.free)}
+        sub.members = {
+            c: [i for i, g in enumerate(sub.groups) if c in g.channels] for c in sub.channels
+        }
+        sub.n_params = 2 * len(sub.free) + int(sub.delay)
+        n_free = len(problem.free)
+        idx = [problem.position[k] for k in keep if groups[k].kind != "rigid"]
+        xs = np.concatenate([x[:n_free][idx], x[n_free : 2 * n_free][idx], x[2 * n_free :]])
+        gain = sub.significance(xs)
+        candidates = [i for i, k in enumerate(keep) if k >= n_listed]
+        if not candidates:
+            return dropped
+        worst = min(candidates, key=lambda i: gain[i])
+        if gain[worst] >= penalty:
+            return dropped
+        dropped.append(keep.pop(worst))
+
+
+def polish_modes(
+    omega, frf, checked, modes, nominal, claims, noise, *, delay, hold_time, sample_time,
+    hold_divisions, plant,
+):  # fmt: skip
+    """Joint polish of one plant's listed modes with every unclaimed nominal pole.
+
+    Parameters
+    ----------
+    omega, frf : ndarray
+        Frequencies (rad/s) and the plant's data (known delay removed).
+    checked : list
+        ``check_modes`` output.
+    modes : list of Mode
+        The circle-fit modes (the paper's estimate, and one start).
+    nominal : dict
+        Channel → NominalFit (on the data with the hold divided out when sampled).
+    claims : dict
+        Mode name → {channel: Claim, "band": ...} (:mod:`~ctrl_uncertain.modal.plant_circle`).
+    noise : dict
+        Channel → data-only noise level σ_c.
+    delay : bool
+        Fit a pure delay.
+    hold_time, sample_time : float or None
+        Sampled data: hold time h and sample time T.
+    hold_divisions : int
+        Multirate hold N.
+    plant : str
+        Plant name for messages.
+
+    Returns
+    -------
+    result : PolishResult
+        Groups in the order ``groups``.
+    groups : list of ModeGroup
+        The listed groups (as ``modes``) followed by the nuisance groups.
+    """
+    nyquist = np.inf if hold_time is None else np.pi / hold_time
+    claimed = {}
+    for per in claims.values():
+        for c, v in per.items():
+            if c != "band":
+                claimed.setdefault(c, set()).add(v.index)
+    nuisance = nuisance_groups(nominal, claimed, nyquist)
+    channels = list(nominal)
+    kw = dict(
+        channels=channels, delay=delay, sample_time=sample_time, hold_divisions=hold_divisions,
+        noise=noise,
+    )  # fmt: skip
+    circle_start = _listed_groups(modes, checked, claims, hold_time, use_claims=False)
+    claim_start = _listed_groups(modes, checked, claims, hold_time, use_claims=True)
+    n_listed = len(circle_start)
+
+    def cost_at(groups):
+        problem = VarPro(omega, frf, groups, channels, noise, delay, hold_time)
+        return problem.evaluate(problem.pack(), jacobian=False)[0]
+
+    circle_cost = cost_at(circle_start + nuisance)
+    start = circle_start if circle_cost <= cost_at(claim_start + nuisance) else claim_start
+
+    def guarded(groups):
+        """Polish, then drop nuisance pairs sitting on listed modes until none does."""
+        result = polish_plant(omega, frf, groups, **kw)
+        for _ in range(len(groups)):
+            bad = _duplicates(result, groups, n_listed, hold_time)
+            if not bad:
+                break
+            groups = _restart(groups, result, drop=bad)
+            result = polish_plant(omega, frf, groups, **kw)
+        return groups, result
+
+    groups, result = guarded(start + nuisance)
+    penalty = 4.0 * np.log(2 * omega.size)  # BIC price of a pair: 2 pole, 2 numerator
+    problem, x = _problem(omega, frf, groups, result, channels, noise, delay, hold_time)
+    drop = _insignificant(problem, x, n_listed, penalty)
+    if drop:  # nuisance pairs that only fit noise (the polish moved them there)
+        groups, result = guarded(_restart(groups, result, drop=drop))
+    for _ in range(omega.size // 20):  # nuisance pairs while a residual is not white
+        problem, x = _problem(omega, frf, groups, result, channels, noise, delay, hold_time)
+        extra = _misfit_groups(problem, x, omega, frf, noise)
+        if not extra:
+            break
+        trial_groups, trial = guarded(_restart(groups, result) + extra)
+        added = len(trial_groups) - len(groups)
+        if added <= 0 or result.cost - trial.cost <= penalty * added:
+            break
+        groups, result = trial_groups, trial
+    if result.cost > circle_cost:
+        warnings.warn(
+            f"plant {plant!r}: the joint polish ended at χ² {result.cost:.6g}, above its "
+            f"circle-fit start ({circle_cost:.6g}), after the guards removed nuisance pairs "
+            "that sat on listed modes; keeping the circle-fit values",
+            stacklevel=3,
+        )
+        groups = circle_start + nuisance
+        result = polish_plant(omega, frf, groups, max_nfev=1, **kw)
+    return result, groups
