@@ -104,6 +104,7 @@ def test_hard_family_properties(seed):
     mag = np.abs(batch.frf)
     assert 20 * np.log10(mag.max() / mag.min()) >= 80
     # the table lists only the dominant modes: rigid + 4 VCM + 2 PZT, one shared
+    modes = [cu.ModeSpec(**m) for m in modes]
     assert [m.name for m in modes] == ["rigid", "coil", "torsion", "sway", "vcm_hi", "pzt_hi"]
     assert {m.name for m in plant.modes if m.listed} == {m.name for m in modes}
     listed = {m.name: m for m in modes}
@@ -131,8 +132,8 @@ def test_hard_family_properties(seed):
 
 
 def test_hard_family_sampled_is_the_exact_zoh_and_lists_aliases():
-    from ctrl_uncertain.measurement import zoh_response
-    from ctrl_uncertain.modal.aliasing import alias_index
+    from ctrl_uncertain.data.measurement import zoh_response
+    from ctrl_uncertain.modal_sum import alias_index
 
     batch, truth, modes = cu.datasets.hard_dual_stage_hdd(
         n_plants=2, noise=0.0, seed=3, sampled=True, n_freq=300
@@ -142,6 +143,7 @@ def test_hard_family_sampled_is_the_exact_zoh_and_lists_aliases():
     for p, plant in enumerate(truth.plants):  # independent: matrix exponential of the model
         ref = zoh_response(plant.statespace(), batch.omega, m)
         np.testing.assert_allclose(batch.frf[p], ref, rtol=1e-8)
+    modes = [cu.ModeSpec(**m) for m in modes]
     aliases = [s for s in modes if s.alias]
     assert {s.name for s in aliases} == {"vcm_above", "pzt_stiff"}
     for s in aliases:
@@ -151,7 +153,7 @@ def test_hard_family_sampled_is_the_exact_zoh_and_lists_aliases():
     _, _, fast = cu.datasets.hard_dual_stage_hdd(
         n_plants=2, seed=3, sampled=True, hold_divisions=4
     )
-    assert not any(s.alias for s in fast)
+    assert not any(s["alias"] for s in fast)
 
 
 def test_hard_family_reproducible_and_bad_arguments():

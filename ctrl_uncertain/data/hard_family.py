@@ -19,7 +19,8 @@ seed draws a new drive design and a batch of it:
   to ±25 %;
 * relative complex noise ``F = G (1 + noise e)``, ``E|e|² = 1``.
 
-The mode table returned with the batch lists only the dominant modes, as a user reading
+The mode table returned with the batch (plain records with the fields of
+:class:`~ctrl_uncertain.modal.spec.ModeSpec`) lists only the dominant modes, as a user reading
 the plot would; its bands hold every plant's peak (from the batch extremes ± 3 ζ), split
 where two listed modes of a channel would overlap, so they also hold unlisted
 neighbours. For sampled data it also lists the two strong modes above the Nyquist
@@ -31,9 +32,10 @@ from __future__ import annotations
 import numpy as np
 
 from .._validation import check_positive_int
-from .datasets import BatchTruth, TrueMode, TruePlant
+from ..modal_sum import apparent_pole
 from .frf import FRFBatch
 from .measurement import Measurement
+from .truth import BatchTruth, TrueMode, TruePlant
 
 __all__ = ["hard_dual_stage_hdd"]
 
@@ -154,16 +156,12 @@ def _draw_plants(rng, design, n_plants, hold_time, static_feed) -> list[TruePlan
 def _apparent(wn, zeta, hold_time):
     if hold_time is None:
         return wn, zeta
-    from ..modal.aliasing import apparent_pole
-
     wa, za = apparent_pole(wn, zeta, hold_time)
     return float(wa), float(za)
 
 
 def _mode_table(design, plants, omega, hold_time):
     """Bands of the listed modes from the batch extremes (± 3 ζ), split where they overlap."""
-    from ..modal.spec import ModeSpec
-
     inputs = ("vcm", "pzt")
     rows = []
     for k, m in enumerate(design):
@@ -191,7 +189,13 @@ def _mode_table(design, plants, omega, hold_time):
         if r[3] == "rigid":  # the -40 dB/decade line, up to a third of the first resonance
             r[1][1] = first / 3.0
     return [
-        ModeSpec(r[0], tuple(float(b) for b in r[1]), [("y", c) for c in r[2]], r[3], r[4])
+        {
+            "name": r[0],
+            "band": tuple(float(b) for b in r[1]),
+            "channels": [("y", c) for c in r[2]],
+            "kind": r[3],
+            "alias": int(r[4]),
+        }
         for r in rows
     ]
 
@@ -225,7 +229,7 @@ def hard_dual_stage_hdd(
         Measure through the servo's sampled-data loop: the exact ZOH discretisation at
         ``1 / (sample_rate · hold_divisions)`` of the full plant (modes above the Nyquist
         frequency alias into the band), times ``delay`` (eqs. M1, M2 of
-        :mod:`ctrl_uncertain.measurement`).
+        :mod:`ctrl_uncertain.data.measurement`).
     n_freq : int, optional
         Number of linearly spaced frequencies.
     f_range : tuple of float, optional
@@ -244,9 +248,12 @@ def hard_dual_stage_hdd(
         Output ``("y",)``, inputs ``("vcm", "pzt")``; sampled: with its ``measurement``.
     truth : BatchTruth
         Every mode of every plant; ``TrueMode.listed`` marks the modes of the table.
-    modes : list of ModeSpec
+    modes : list of dict
         The suggested mode table: the dominant modes only (and, sampled, the two strong
-        aliases with ``alias=1``).
+        aliases with ``alias=1``), one dict per mode with the fields of
+        :class:`~ctrl_uncertain.modal.spec.ModeSpec` (``name``, ``band`` in rad/s,
+        ``channels``, ``kind``, ``alias``), as in a mode file: ``[cu.ModeSpec(**m) for m
+        in modes]`` (the data stage does not depend on the modal stage).
 
     Raises
     ------
@@ -257,7 +264,7 @@ def hard_dual_stage_hdd(
     --------
     >>> import ctrl_uncertain as cu
     >>> batch, truth, modes = cu.datasets.hard_dual_stage_hdd(n_plants=3, seed=1)
-    >>> batch.frf.shape, [m.name for m in modes]
+    >>> batch.frf.shape, [m["name"] for m in modes]
     ((3, 1, 2, 4000), ['rigid', 'coil', 'torsion', 'sway', 'vcm_hi', 'pzt_hi'])
     >>> sum(m.listed for m in truth.plants[0].modes) < len(truth.plants[0].modes) // 2
     True

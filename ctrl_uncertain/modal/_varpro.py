@@ -276,16 +276,18 @@ class VarPro:
         return out
 
 
-def levenberg_marquardt(problem: VarPro, x0, lower, upper, *, max_iter: int = 100, tol=1e-10):
+def levenberg_marquardt(
+    problem: VarPro, x0, lower, upper, *, max_iter: int = 100, tol=1e-10, unit: float | None = None
+):
     """Box-constrained Levenberg–Marquardt on a :class:`VarPro` problem.
 
     Damped Gauss–Newton steps ``(JᵀJ + λ diag(JᵀJ)) δ = −Jᵀr`` on the free parameters
     (those at a bound whose gradient pushes outwards are held), projected onto the box,
     accepted when they lower the cost (λ then shrinks, else grows). Stops when an
-    accepted step lowers the cost by less than ``tol`` (relative, or absolute 1e-4),
-    when the last five accepted steps together lowered it by less than 1 (the costs are
-    χ² values: the optimiser is crawling along a direction the noise cannot resolve), or
-    after ``max_iter`` evaluations.
+    accepted step lowers the cost by less than ``tol`` (relative), when the costs are χ²
+    values (``unit`` = 1, the cost of one unit of noise) and a step lowers it by less than
+    1e-4 units or the last five together by less than one (the optimiser is crawling
+    along a direction the noise cannot resolve), or after ``max_iter`` evaluations.
 
     Returns
     -------
@@ -322,7 +324,11 @@ def levenberg_marquardt(problem: VarPro, x0, lower, upper, *, max_iter: int = 10
             cost, grad, hess, _ = problem.evaluate(x)
             n_eval += 1
             history.append(cost)
-            if gain < max(tol * cost, 1e-4) or (len(history) > 5 and history[-6] - cost < 1.0):
+            if gain < tol * cost:
+                break
+            if unit is not None and (
+                gain < 1e-4 * unit or (len(history) > 5 and history[-6] - cost < unit)
+            ):
                 break
         else:
             lam *= 4.0

@@ -41,6 +41,8 @@ from .spec import ModeSpec, check_modes
 
 __all__ = ["ModalFit", "fit_modal", "fit_plant"]
 
+_NOISE_FLOOR = float(np.sqrt(np.finfo(float).eps))
+
 
 @dataclass(frozen=True)
 class ModalFit:
@@ -275,7 +277,8 @@ def fit_plant(
     omega, frf = batch.omega, batch.frf[p]
     # data-only noise level per channel (ctrl_uncertain.data.noise): no model can bias it
     used = sorted({c for _, chans in checked for c in chans})
-    noise = {c: float(estimate_noise(frf[c], omega)) for c in used}
+    # (at least √eps: below that, exact data differ from any fit by rounding only)
+    noise = {c: max(float(estimate_noise(frf[c], omega)), _NOISE_FLOOR) for c in used}
     # nominal and circle fits on the data with the hold divided out (approximate)
     start = frf if h is None else frf / _hold_response(omega, h)
     nominal = _nominal_fits(omega, start, checked, noise)

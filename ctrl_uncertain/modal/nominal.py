@@ -381,6 +381,17 @@ def misfit_poles(omega, f, model, test: WhitenessTest, limit: int) -> np.ndarray
     return np.array(poles, complex)
 
 
+def above_band_pole(omega) -> complex:
+    """A starting pole above the band: 1.3 times the top frequency, ζ = 0.05.
+
+    A mode above the measured band shows in it as a smooth trend over its top (notes/
+    findings.md: a mode 1 kHz above the top bends the in-band residual); one pair a
+    third of the band's top above it, moderately damped, lets the fit place it.
+    """
+    zeta = 0.05
+    return complex(1.3 * omega[-1] * (-zeta + 1j * np.sqrt(1.0 - zeta**2)))
+
+
 def _prune(omega, f, poles, rigid: bool, sigma: float) -> np.ndarray:
     """Drop, one at a time, the pole that explains least, while it explains too little.
 
@@ -517,7 +528,10 @@ def fit_nominal(
         limit = min(max(2, fit.poles.size // 2), max_pairs - fit.poles.size)
         new = misfit_poles(omega, f, fit(omega), test, limit) if limit > 0 else np.array([])
         best = None
-        for candidate in (new, new[:1]) if new.size > 1 else (new,):
+        # candidates: every new pole, the most significant one, or a pair above the band
+        # (the misfit of a mode above the band spreads over the top of the band)
+        above = np.array([above_band_pole(omega)])
+        for candidate in ((new, new[:1]) if new.size > 1 else (new,)) + (above,):
             if candidate.size == 0:
                 continue
             trial = vf(omega, f, np.concatenate([fit.poles, candidate]))

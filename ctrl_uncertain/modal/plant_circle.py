@@ -18,8 +18,7 @@ import warnings
 
 import numpy as np
 
-from ..modal_sum import zoh_basis
-from .aliasing import continuous_pole
+from ..modal_sum import continuous_pole, zoh_basis
 from .circle import CircleFit, circle_fit_mode, fit_circle, rigid_body_constant
 from .fusion import fuse_circle_fits, tangential_variance
 from .model import Mode

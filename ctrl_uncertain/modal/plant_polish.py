@@ -34,8 +34,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from .nominal import misfit_poles
 from ._varpro import VarPro
+from .nominal import above_band_pole, misfit_poles
 from .poles import group_start, nuisance_groups
 from .polish import ModeGroup, PolishResult, polish_plant
 from .whiteness import whiteness_test
@@ -59,7 +59,7 @@ def _listed_groups(modes, checked, claims, hold_time, use_claims: bool) -> list[
 
 def _duplicates(result: PolishResult, groups, n_listed: int, hold_time) -> list[int]:
     """Nuisance groups whose pole sits on a listed mode of the same channel."""
-    from .aliasing import apparent_pole
+    from ..modal_sum import apparent_pole
 
     def pole(k):
         wn, zeta = result.wn[k], result.zeta[k]
@@ -104,6 +104,11 @@ def _problem(omega, frf, groups, result, channels, noise, delay, hold_time):
     return problem, x
 
 
+def _polar(p: complex) -> tuple[float, float]:
+    wn = float(abs(p))
+    return wn, float(max(-p.real / wn, 1e-4))
+
+
 def _misfit_groups(problem: VarPro, x, omega, frf, noise) -> list[ModeGroup]:
     """A nuisance pair at each misfit where a channel's polished residual is not white.
 
@@ -120,8 +125,7 @@ def _misfit_groups(problem: VarPro, x, omega, frf, noise) -> list[ModeGroup]:
         misfit = rel * noise[c] * frf[c]  # F − G
         limit = max(2, sum(c in g.channels for g in problem.groups) // 2)
         for p in misfit_poles(omega, frf[c], frf[c] - misfit, test, limit):
-            wn = float(abs(p))
-            extra.append(ModeGroup((c,), wn, float(max(-p.real / wn, 1e-4)), "nuisance"))
+            extra.append(ModeGroup((c,), *_polar(p), "nuisance"))
     return extra
 
 
@@ -239,11 +243,21 @@ def polish_modes(
         extra = _misfit_groups(problem, x, omega, frf, noise)
         if not extra:
             break
-        trial_groups, trial = guarded(_restart(groups, result) + extra)
-        added = len(trial_groups) - len(groups)
-        if added <= 0 or result.cost - trial.cost <= penalty * added:
+        grown = None
+        # candidates: the pairs at the misfits, or one pair above the band per channel
+        above = [
+            ModeGroup(g.channels, *_polar(above_band_pole(omega)), "nuisance")
+            for g in {g.channels: g for g in extra}.values()
+        ]
+        for candidate in (extra, above):
+            trial_groups, trial = guarded(_restart(groups, result) + candidate)
+            added = len(trial_groups) - len(groups)
+            if added > 0 and result.cost - trial.cost > penalty * added:
+                grown = trial_groups, trial
+                break
+        if grown is None:
             break
-        groups, result = trial_groups, trial
+        groups, result = grown
     if result.cost > circle_cost:
         warnings.warn(
             f"plant {plant!r}: the joint polish ended at χ² {result.cost:.6g}, above its "

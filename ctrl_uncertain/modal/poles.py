@@ -1,6 +1,6 @@
 """Whose is each pole of the nominal fit: listed modes claim theirs, the rest are nuisance.
 
-The nominal fit of a channel (:func:`ctrl_uncertain.nominal.fit_nominal`) has a pole pair
+The nominal fit of a channel (:func:`ctrl_uncertain.modal.nominal.fit_nominal`) has a pole pair
 for every resonance that stands above the noise, listed or not. Per plant and channel:
 
 * each listed mode claims the pole of its band (the band of the mode table, which holds
@@ -16,7 +16,7 @@ for every resonance that stands above the noise, listed or not. Per plant and ch
 
 On sampled data the bands are where the resonances appear (below the Nyquist frequency
 π/h); a mode declared ``alias=n`` is the continuous mode behind its image (eq. A1 of
-:mod:`ctrl_uncertain.modal.aliasing`).
+:mod:`ctrl_uncertain.modal_sum`).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .aliasing import continuous_pole
+from ..modal_sum import continuous_pole
 from .polish import ModeGroup
 
 __all__: list[str] = []

@@ -47,8 +47,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..modal_sum import zoh_basis, zoh_mode_coefficients
 from .._validation import check_positive_int
+from ..modal_sum import zoh_basis, zoh_mode_coefficients
 from ._varpro import VarPro, levenberg_marquardt
 
 __all__ = ["ModeGroup", "PolishResult", "polish_plant", "zoh_mode_coefficients", "zoh_basis"]
@@ -234,6 +234,12 @@ def polish_plant(
     lower = np.concatenate([x0[:n] - 0.3, np.log(zmin), -np.array(extra)])
     upper = np.concatenate([x0[:n] + 0.3, np.log(zmax), extra])
     x, cost, initial_cost, nfev = levenberg_marquardt(
-        problem, x0, lower, upper, max_iter=max_nfev or 10**6, tol=xtol
+        problem,
+        x0,
+        lower,
+        upper,
+        max_iter=max_nfev or 10**6,
+        tol=xtol,
+        unit=1.0 if noise else None,
     )
     return _result(problem, x, cost, initial_cost, nfev)

@@ -5,7 +5,8 @@ nuisance terms as states (:meth:`ModalModel.to_statespace` with ``nuisance=True`
 the model a controller is designed on (DESIGN.md) — is evaluated from its state-space
 matrices (through the exact ZOH at the hold time on sampled data, eqs. M1–M2) and
 compared with the data by the whiteness test of :mod:`ctrl_uncertain.modal.whiteness`
-against the data-only noise level. A failure is reported with the figures: RMS misfit
+against the data-only noise level, at a false-alarm probability of 1e-4 per channel
+(:data:`ALPHA`). A failure is reported with the figures: RMS misfit
 against the noise, the worst frequency, and the misfit of the listed modes alone; a
 phase of the misfit falling linearly with frequency points at a pure delay.
 """
@@ -20,6 +21,11 @@ from ..data.measurement import Measurement, zoh_response
 from .whiteness import whiteness_test
 
 __all__: list[str] = []
+
+#: probability that white noise is reported as a misfit: about one false warning per
+#: 10,000 channels (the fits themselves test at 1 %, where a false alarm only costs a
+#: rejected trial)
+ALPHA = 1e-4
 
 
 def _response(sys, omega, hold_time):
@@ -75,7 +81,7 @@ def check_exported(model, omega, frf, noise, labels, *, hold_time=None, fitted_d
         ratio = frf[c] / full[c]
         rel = float(np.sqrt(np.mean(np.abs(ratio - 1) ** 2)))
         out[c] = rel
-        test = whiteness_test((frf[c] - full[c]) / (sigma * frf[c]))  # eq. W1
+        test = whiteness_test((frf[c] - full[c]) / (sigma * frf[c]), ALPHA)  # eq. W1
         if test.white:
             continue
         a, b = test.regions[0]

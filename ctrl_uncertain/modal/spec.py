@@ -119,7 +119,7 @@ class ModeSpec:
         image of a continuous mode above the Nyquist frequency of the hold, whose damped
         frequency lies in ``(n π/h, (n + 1) π/h)`` (h the hold time): the mode is fitted
         and exported as that continuous mode (eq. A1 of
-        :mod:`ctrl_uncertain.modal.aliasing`).
+        :mod:`ctrl_uncertain.modal_sum`).
 
     Raises
     ------
