@@ -38,6 +38,7 @@ __all__ = [
     "modal_frequency_response",
     "modal_statespace",
     "modal_zoh_response",
+    "realization_response",
     "zoh_basis",
     "zoh_mode_coefficients",
 ]
@@ -363,3 +364,76 @@ def continuous_pole(wn_a, zeta_a, alias: int, hold_time: float) -> tuple[float, 
     wd = (alias + 1) * half - wa if alias % 2 else alias * half + wa  # eq. A1
     wn, zeta = _polar(wd, sigma)
     return float(wn), float(zeta)
+
+
+def _blocks(a: np.ndarray) -> list[slice] | None:
+    """The diagonal blocks (1×1 or 2×2) of a block-diagonal A, or None if it is not."""
+    n = a.shape[0]
+    out, k = [], 0
+    while k < n:
+        size = 2 if k + 1 < n and (a[k, k + 1] != 0 or a[k + 1, k] != 0) else 1
+        out.append(slice(k, k + size))
+        k += size
+    mask = np.zeros_like(a, dtype=bool)
+    for sl in out:
+        mask[sl, sl] = True
+    return out if not np.any(a[~mask]) else None
+
+
+def realization_response(a, b, c, d, omega, hold_time: float | None = None) -> np.ndarray:
+    """``C (xI − A)⁻¹ B + D`` of a (block-diagonal) realization at ``x = jω`` or its ZOH.
+
+    For a block-diagonal A (1×1 and 2×2 blocks, as the modal realizations of this
+    package) every block is evaluated in closed form, vectorised over frequencies;
+    otherwise by a stacked solve. With ``hold_time`` the realization is first discretised
+    exactly (ZOH, ``A_h = e^{Ah}``, ``B_h = ∫₀ʰ e^{At} dt B``, block by block) and
+    evaluated at ``z = e^{jωh}`` (eqs. M1, M2 of :mod:`ctrl_uncertain.data.measurement`).
+
+    Parameters
+    ----------
+    a, b, c, d : ndarray
+        State-space matrices.
+    omega : ndarray, shape (L,)
+        Frequencies, rad/s.
+    hold_time : float, optional
+        Hold time h of a sampled-data measurement.
+
+    Returns
+    -------
+    ndarray, shape (ny, nu, L)
+        The response (no delay).
+    """
+    import scipy.linalg
+
+    a, b, c, d = (np.asarray(m, float) for m in (a, b, c, d))
+    omega = np.asarray(omega, float)
+    x = 1j * omega if hold_time is None else np.exp(1j * omega * hold_time)
+    out = np.broadcast_to(d[..., None], d.shape + (omega.size,)).astype(complex)
+    blocks = _blocks(a) if a.size else []
+    if blocks is None:
+        blocks = [slice(0, a.shape[0])]
+    nu = b.shape[1]
+    for sl in blocks:
+        ak, bk, ck = a[sl, sl], b[sl], c[:, sl]
+        if hold_time is not None:
+            m = ak.shape[0]
+            big = np.zeros((m + nu, m + nu))
+            big[:m, :m], big[:m, m:] = ak, bk
+            phi = scipy.linalg.expm(big * hold_time)
+            ak, bk = phi[:m, :m], phi[:m, m:]
+        if ak.shape == (2, 2):
+            # (xI − A)⁻¹ = adj / det, adj = [[x − a22, a12], [a21, x − a11]]
+            det = (x - ak[0, 0]) * (x - ak[1, 1]) - ak[0, 1] * ak[1, 0]
+            r00, r11 = (x - ak[1, 1]) / det, (x - ak[0, 0]) / det
+            r01, r10 = ak[0, 1] / det, ak[1, 0] / det
+            res = np.array([[r00, r01], [r10, r11]])  # (2, 2, L)
+            out = out + np.einsum("ik,klL,lj->ijL", ck, res, bk)
+        elif ak.shape == (1, 1):
+            out = out + np.einsum("i,j,L->ijL", ck[:, 0], bk[0], 1.0 / (x - ak[0, 0]))
+        else:
+            eye = np.eye(ak.shape[0])
+            sol = np.linalg.solve(
+                x[:, None, None] * eye - ak, np.broadcast_to(bk, (x.size,) + bk.shape)
+            )
+            out = out + np.einsum("ik,Lkj->ijL", ck, sol)
+    return out

@@ -71,7 +71,32 @@ class VarPro:
         self.members = {
             c: [k for k, g in enumerate(self.groups) if c in g.channels] for c in self.channels
         }
-        self._cache = None
+        self._layouts = {}
+
+    def subset(self, keep) -> VarPro:
+        """The same problem with only the groups ``keep`` (indices, in order).
+
+        Parameters
+        ----------
+        keep : sequence of int
+            Groups to keep.
+
+        Returns
+        -------
+        VarPro
+            A problem sharing the data and weights.
+        """
+        sub = VarPro.__new__(VarPro)
+        sub.__dict__.update(self.__dict__)
+        sub.groups = [self.groups[k] for k in keep]
+        sub.free = [i for i, g in enumerate(sub.groups) if g.kind != "rigid"]
+        sub.position = {k: i for i, k in enumerate(sub.free)}
+        sub.members = {
+            c: [i for i, g in enumerate(sub.groups) if c in g.channels] for c in sub.channels
+        }
+        sub.n_params = 2 * len(sub.free) + int(sub.delay)
+        sub._layouts = {}
+        return sub
 
     # ------------------------------------------------------------------ parameters
     def pack(self) -> np.ndarray:
@@ -96,15 +121,15 @@ class VarPro:
             # den = (ωn² − ω²) + j 2ζωn ω on the axis, inverted in real arithmetic
             re = (wf**2)[:, None] - self.w[None] ** 2
             im = 2.0 * (zf * wf)[:, None] * self.w[None]
-            inv = (re - 1j * im) / (re * re + im * im)
+            mag = 1.0 / (re * re + im * im)
+            inv = (re * mag) - 1j * (im * mag)
             b, a = inv, self.s[None] * inv
             if not derivatives:
                 return b, a, None
-            # ∂den/∂log ωn = 2ωn² + 2ζωn s, ∂den/∂log ζ = 2ζωn s; ∂(1/den) = −∂den / den²
+            # ∂den/∂log ζ = 2ζωn s = j·im, ∂den/∂log ωn = 2ωn² + j·im; ∂(1/den) = −∂den/den²
             inv2 = inv * inv
-            d_v = 2.0 * (zf * wf)[:, None] * self.s[None]
-            d_u = 2.0 * (wf**2)[:, None] + d_v
-            db_u, db_v = -d_u * inv2, -d_v * inv2
+            db_v = -1j * im * inv2
+            db_u = db_v - 2.0 * (wf**2)[:, None] * inv2
             return b, a, {"b": (db_u, db_v), "a": (self.s * db_u, self.s * db_v)}
         b, a = zoh_basis(self.z, wf, zf, self.ts)
         if not derivatives:
@@ -134,24 +159,35 @@ class VarPro:
             return 1.0 / self.s**2
         return self.ts**2 * (self.z + 1.0) / (2.0 * (self.z - 1.0) ** 2)
 
+    def _layout(self, c):
+        """Column layout of channel c: free-group positions of the 1/den and s/den
+        columns, rigid groups, and the (group, part) label of every column."""
+        if c not in self._layouts:
+            b_groups = [k for k in self.members[c] if self.groups[k].kind != "rigid"]
+            a_groups = [k for k in b_groups if self.groups[k].kind == "nuisance"]
+            rigid = [k for k in self.members[c] if self.groups[k].kind == "rigid"]
+            parts = (
+                [(k, "b") for k in b_groups]
+                + [(k, "a") for k in a_groups]
+                + [(k, "b") for k in rigid]
+                + [(None, "d")]
+            )
+            b_pos = np.array([self.position[k] for k in b_groups], int)
+            a_pos = np.array([self.position[k] for k in a_groups], int)
+            # row of each 1/den column in b_pos that also has an s/den column
+            a_in_b = np.array([b_groups.index(k) for k in a_groups], int)
+            self._layouts[c] = (b_pos, a_pos, a_in_b, len(rigid), parts)
+        return self._layouts[c]
+
     def _columns(self, c, b, a):
-        """Weighted complex columns of channel c and their (group, part) labels."""
-        cols, parts = [], []
-        for k in self.members[c]:
-            g = self.groups[k]
-            if g.kind == "rigid":
-                cols.append(self._rigid())
-                parts.append((k, "b"))
-                continue
-            i = self.position[k]
-            cols.append(b[i])
-            parts.append((k, "b"))
-            if g.kind == "nuisance":
-                cols.append(a[i])
-                parts.append((k, "a"))
-        cols.append(np.ones_like(self.s))
-        parts.append((None, "d"))
-        return np.array(cols).T * self.weight[c][:, None], parts
+        """Weighted complex columns (L, m) of channel c and their (group, part) labels."""
+        b_pos, a_pos, _, n_rigid, parts = self._layout(c)
+        blocks = [b[b_pos], a[a_pos]]
+        if n_rigid:
+            blocks.append(np.broadcast_to(self._rigid(), (n_rigid, self.s.size)))
+        blocks.append(np.ones((1, self.s.size)))
+        cols = np.concatenate(blocks, axis=0).T * self.weight[c][:, None]
+        return cols, parts
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(self, x, jacobian: bool = True):
@@ -187,22 +223,18 @@ class VarPro:
             solutions[c] = (parts, coef)
             if not jacobian:
                 continue
-            idx, dcols = [], []
-            for (k, part), value in zip(parts, coef, strict=True):
-                if k is None or k not in self.position:
-                    continue
-                i = self.position[k]
-                for offset, which in ((0, 0), (n_free, 1)):
-                    if offset + i not in idx:
-                        idx.append(offset + i)
-                        dcols.append(np.zeros(self.s.size, complex))
-                    dcols[idx.index(offset + i)] += value * d[part][which][i]
-            dmat = (
-                np.array(dcols).T * self.weight[c][:, None]
-                if dcols
-                else np.zeros((self.s.size, 0))
-            )
-            jac = gram.project_out(_stack(dmat)) if dcols else np.zeros((rows.shape[0], 0))
+            b_pos, a_pos, a_in_b, _, _ = self._layout(c)
+            nb = b_pos.size
+            coef_b, coef_a = coef[:nb], coef[nb : nb + a_pos.size]
+            # ∂(Φx)/∂θ for θ = log ωn, log ζ of each free group of the channel (Kaufman)
+            du = coef_b[:, None] * d["b"][0][b_pos]
+            dv = coef_b[:, None] * d["b"][1][b_pos]
+            if a_pos.size:
+                du[a_in_b] += coef_a[:, None] * d["a"][0][a_pos]
+                dv[a_in_b] += coef_a[:, None] * d["a"][1][a_pos]
+            dmat = np.concatenate([du, dv], axis=0).T * self.weight[c][:, None]
+            idx = list(b_pos) + list(b_pos + n_free)
+            jac = gram.project_out(_stack(dmat)) if nb else np.zeros((rows.shape[0], 0))
             if self.delay:
                 # r = Φx − P(y e^{s̃τ}) ... ∂r/∂τ = −P⊥ s̃ y (exact, y depends on τ)
                 col = -gram.project_out(_stack(self.s * y_c)[:, None])

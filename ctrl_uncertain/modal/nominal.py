@@ -518,7 +518,9 @@ def fit_nominal(
     max_pairs = check_positive_int(max_pairs, "max_pairs")
     order = min(max(len(anchors), 1) + 2, max_pairs)
     # the poles only need to settle well below the noise: they start the joint polish
-    vf = functools.partial(vector_fit, rigid=rigid, n_iter=n_iter, noise=sigma)
+    # while growing, a few relocations per trial suffice to rank it; the final fit
+    # relocates fully
+    vf = functools.partial(vector_fit, rigid=rigid, n_iter=max(n_iter // 2, 1), noise=sigma)
     fit = vf(omega, f, _starting_poles(omega, order, anchors))
     test = _whiteness(fit, omega, f, sigma, alpha)
     score = _bic(fit, omega, f, sigma)
@@ -545,6 +547,10 @@ def fit_nominal(
         if best is None:  # no larger model pays for its parameters
             break
         fit, score = best
+        test = _whiteness(fit, omega, f, sigma, alpha)
+    final = vector_fit(omega, f, fit.poles, rigid=rigid, n_iter=n_iter, noise=sigma)
+    if _bic(final, omega, f, sigma) < score:
+        fit = final
         test = _whiteness(fit, omega, f, sigma, alpha)
     return NominalFit(
         fit.poles,

@@ -140,15 +140,7 @@ def _insignificant(problem: VarPro, x, n_listed: int, penalty: float) -> list[in
     groups = list(problem.groups)
     keep = list(range(len(groups)))
     while True:
-        sub = VarPro.__new__(VarPro)
-        sub.__dict__.update(problem.__dict__)
-        sub.groups = [groups[k] for k in keep]
-        sub.free = [i for i, g in enumerate(sub.groups) if g.kind != "rigid"]
-        sub.position = {k: i for i, k in enumerate(sub.free)}
-        sub.members = {
-            c: [i for i, g in enumerate(sub.groups) if c in g.channels] for c in sub.channels
-        }
-        sub.n_params = 2 * len(sub.free) + int(sub.delay)
+        sub = problem.subset(keep)
         n_free = len(problem.free)
         idx = [problem.position[k] for k in keep if groups[k].kind != "rigid"]
         xs = np.concatenate([x[:n_free][idx], x[n_free : 2 * n_free][idx], x[2 * n_free :]])

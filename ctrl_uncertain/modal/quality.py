@@ -17,7 +17,7 @@ import warnings
 
 import numpy as np
 
-from ..data.measurement import Measurement, zoh_response
+from ..modal_sum import realization_response
 from .whiteness import whiteness_test
 
 __all__: list[str] = []
@@ -29,9 +29,8 @@ ALPHA = 1e-4
 
 
 def _response(sys, omega, hold_time):
-    if hold_time is None:
-        return zoh_response(sys, omega, Measurement())
-    return zoh_response(sys, omega, Measurement(sample_time=hold_time))
+    """The realization's response from its matrices (block by block, closed form)."""
+    return realization_response(sys.A, sys.B, sys.C, sys.D, omega, hold_time)
 
 
 def _delay_hint(omega, ratio) -> str:
