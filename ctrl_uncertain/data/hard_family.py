@@ -52,11 +52,11 @@ _SCATTER = 0.1  # independent scatter, fraction of each spread
 _DOMINANT = (
     ("coil", (3.5e3, 5.5e3), (0.01, 0.04), ((3, 8), 0), "arm", ("vcm",), 0),
     ("torsion", (6.5e3, 9.0e3), (0.006, 0.03), ((3, 8), (0.1, 0.4)), "arm", ("vcm",), 0),
-    ("sway", (11.0e3, 13.5e3), (0.008, 0.03), ((2, 5), (5, 15)), "suspension", ("vcm", "pzt"), 0),
+    ("sway", (12.0e3, 14.0e3), (0.008, 0.03), ((2, 5), (5, 15)), "suspension", ("vcm", "pzt"), 0),
     ("vcm_hi", (15.5e3, 18.0e3), (0.006, 0.03), ((3, 8), 0), "arm", ("vcm",), 0),
     ("pzt_hi", None, (0.006, 0.03), (0, (2, 5)), "suspension", ("pzt",), 0),
     ("vcm_above", (27.0e3, 29.5e3), (0.01, 0.03), ((3, 8), 0), "arm", (), 1),
-    ("pzt_stiff", (43.0e3, 46.0e3), (0.01, 0.03), (0, None), "suspension", (), 1),
+    ("pzt_stiff", (42.0e3, 44.5e3), (0.005, 0.015), (0, None), "suspension", (), 1),
 )
 
 

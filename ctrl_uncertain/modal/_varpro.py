@@ -279,6 +279,36 @@ class VarPro:
                 out[k] += float(coef[idx] @ block @ coef[idx])
         return out
 
+    def determination(self, x) -> dict:
+        """Channel → (parts, t-values, correlations) of the linear coefficients at ``x``.
+
+        With χ² costs the coefficients' covariance is ``G⁻¹`` (G the Gram matrix of the
+        weighted columns, unit-norm scaled), so ``t = |x| / sqrt((G⁻¹)_ii)`` says how many
+        standard errors each coefficient is from zero, and G itself holds the columns'
+        correlations (1 for collinear columns).
+
+        Parameters
+        ----------
+        x : ndarray
+            Parameters.
+
+        Returns
+        -------
+        dict
+            Channel → (list of (group, part), ndarray t, ndarray correlations).
+        """
+        wn, zeta = self.unpack(x)
+        b, a, _ = self._basis(wn, zeta, False)
+        shift = np.exp(self.s * x[-1]) if self.delay else 1.0
+        out = {}
+        for c in self.channels:
+            cols, parts = self._columns(c, b, a)
+            gram = Gram(_stack(cols))
+            coef = gram.solve(_stack(self.data[c] * shift)) * gram.norms
+            se = np.sqrt(np.maximum(np.diag(np.linalg.pinv(gram.gram, hermitian=True)), 0.0))
+            out[c] = (parts, np.abs(coef) / np.maximum(se, np.finfo(float).tiny), gram.gram)
+        return out
+
     def relative_residuals(self, x, frf) -> dict:
         """Channel → ``(F − G)/(σ F)`` at ``x`` (eq. W1 of :mod:`.whiteness`).
 

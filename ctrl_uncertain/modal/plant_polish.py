@@ -8,10 +8,10 @@ Gaussian noise). Around it:
 
 * **start**: the better (lower χ²) of the circle-fit values (the paper's estimate) and
   the claimed nominal poles; the optimiser only goes down from there;
-* **guards**: a nuisance pair may not sit on a listed mode of its channel (poles closer
-  than the narrower half-power width, ``|p_n − p_l| < min(σ_n, σ_l)``, σ = ζωn, so
-  the two are one resonance; a broad unlisted mode under a sharp listed one is not
-  that): the two would trade
+* **guards**: a nuisance pair may not cancel a listed mode of its channel (make its
+  modal constant undetermined: less than one standard error from zero, through
+  columns collinear with it) nor duplicate it (a statistically indistinct pole the
+  data do not need): the two would trade
   huge opposite residues (seen: ±7.5e12 on a listed mode, exported model error 1e5).
   Such a pair is removed and the polish rerun;
 * **pairs by criterion**: nuisance pairs that do not pay for their four parameters
@@ -34,6 +34,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..modal_sum import apparent_pole
 from ._varpro import VarPro
 from .nominal import above_band_pole, misfit_poles
 from .poles import group_start, nuisance_groups
@@ -57,18 +58,73 @@ def _listed_groups(modes, checked, claims, hold_time, use_claims: bool) -> list[
     return out
 
 
-def _duplicates(result: PolishResult, groups, n_listed: int, hold_time) -> list[int]:
-    """Nuisance groups whose pole sits on a listed mode of the same channel."""
-    from ..modal_sum import apparent_pole
+def _apparent(u, v, hold_time) -> complex:
+    """Pole where the data see it, from log ωn and log ζ (apparent when sampled)."""
+    wn, zeta = np.exp(u), np.exp(v)
+    if hold_time is not None and zeta < 1.0:
+        wn, zeta = apparent_pole(wn, zeta, hold_time)
+    wn, zeta = float(wn), float(zeta)
+    return complex(-zeta * wn, wn * np.sqrt(max(1.0 - zeta**2, 0.0)))
+
+
+def _indistinct(problem: VarPro, x, cov, j: int, k: int, hold_time) -> bool:
+    """Are the poles of groups j and k the same within their statistical uncertainty?
+
+    Wald test of ``p_j = p_k`` (apparent poles, as the data see them): the squared
+    distance in units of the covariance of the difference, from the polish's
+    Gauss–Newton covariance ``(JᵀJ)⁻¹`` (χ² costs), against the 99 % point of χ² with
+    2 degrees of freedom. A duplicated resonance has a near-singular information matrix
+    and passes; two modes the data tell apart do not, however much they overlap.
+    """
+    n = len(problem.free)
+    ij = [problem.position[j], problem.position[k]]
+    cols = [ij[0], ij[0] + n, ij[1], ij[1] + n]
+    sc = np.log(problem.scale)
+    u = [x[ij[0]] + sc, x[ij[1]] + sc]
+    v = [x[ij[0] + n], x[ij[1] + n]]
+    diff = _apparent(u[0], v[0], hold_time) - _apparent(u[1], v[1], hold_time)
+    grad = np.zeros((2, 4))
+    step = 1e-7
+    for q in range(4):
+        du = [0.0, 0.0, 0.0, 0.0]
+        du[q] = step
+        shifted = _apparent(u[0] + du[0], v[0] + du[1], hold_time) - _apparent(
+            u[1] + du[2], v[1] + du[3], hold_time
+        )
+        d = (shifted - diff) / step
+        grad[:, q] = [d.real, d.imag]
+    var = grad @ cov[np.ix_(cols, cols)] @ grad.T
+    delta = np.array([diff.real, diff.imag])
+    stat = float(delta @ np.linalg.pinv(var, hermitian=True) @ delta)
+    return stat < -2.0 * np.log(0.01)  # χ²₂ at 99 %: P(X > t) = e^{−t/2}
+
+
+def _on_listed(problem, x, result: PolishResult, groups, n_listed, hold_time):
+    """Nuisance groups that duplicate a listed mode, or make its modal constant moot.
+
+    Poles compared where the data see them (apparent poles on sampled data), with
+    half-power widths σ = ζωn:
+
+    * duplicates: a nuisance pole within the wider half-power width of a listed one
+      and statistically the same pole (:func:`_indistinct`) — candidates, dropped only
+      if the data do not need them;
+    * cancelling: a listed modal constant no longer determined by the data — less than
+      one standard error from zero — because a nuisance pair's columns are collinear
+      with the listed one (a near-coincident pole trading huge opposite residues; seen:
+      ±7.5e12 on a listed mode, exported model error 1e5): the nuisance pair most
+      correlated with it goes, always. A genuine neighbour, however much it overlaps,
+      leaves the listed constant determined and stays.
+
+    Returns (duplicates, cancelling): lists of group indices.
+    """
+    _, _, hess, _ = problem.evaluate(x)
+    cov = np.linalg.pinv(hess, hermitian=True)
 
     def pole(k):
-        wn, zeta = result.wn[k], result.zeta[k]
-        if hold_time is not None:  # compare where the data see them
-            wn, zeta = apparent_pole(wn, zeta, hold_time)
-        wn, zeta = float(wn), float(zeta)
-        return complex(-zeta * wn, wn * np.sqrt(max(1.0 - zeta**2, 0.0))), zeta * wn
+        p = _apparent(np.log(result.wn[k]), np.log(result.zeta[k]), hold_time)
+        return p, -p.real
 
-    bad = []
+    duplicates = []
     for k in range(n_listed, len(groups)):
         pn, sn = pole(k)
         for j in range(n_listed):
@@ -76,10 +132,20 @@ def _duplicates(result: PolishResult, groups, n_listed: int, hold_time) -> list[
             if groups[j].kind != "resonant" or not shared:
                 continue
             pl, sl = pole(j)
-            if abs(pn - pl) < min(sn, sl):
-                bad.append(k)
+            if abs(pn - pl) < max(sn, sl) and _indistinct(problem, x, cov, j, k, hold_time):
+                duplicates.append(k)
                 break
-    return bad
+    cancelling = []
+    for parts, t, corr in problem.determination(x).values():
+        for i, (j, _) in enumerate(parts):
+            if j is None or j >= n_listed or groups[j].kind != "resonant" or t[i] >= 1.0:
+                continue
+            nuis = [q for q, (k, _) in enumerate(parts) if k is not None and k >= n_listed]
+            if nuis:
+                q = max(nuis, key=lambda q: abs(corr[i, q]))
+                if parts[q][0] not in cancelling:
+                    cancelling.append(parts[q][0])
+    return duplicates, cancelling
 
 
 def _restart(groups, result: PolishResult, drop=()) -> list[ModeGroup]:
@@ -213,19 +279,29 @@ def polish_modes(
     circle_cost = cost_at(circle_start + nuisance)
     start = circle_start if circle_cost <= cost_at(claim_start + nuisance) else claim_start
 
+    penalty = 4.0 * np.log(2 * omega.size)  # BIC price of a pair: 2 pole, 2 numerator
+
     def guarded(groups):
-        """Polish, then drop nuisance pairs sitting on listed modes until none does."""
+        """Polish, then drop nuisance pairs that cancel listed modes (always) or duplicate
+        them (when the data do not need them: χ² rises by less than their BIC price)."""
         result = polish_plant(omega, frf, groups, **kw)
         for _ in range(len(groups)):
-            bad = _duplicates(result, groups, n_listed, hold_time)
-            if not bad:
+            problem, x = _problem(omega, frf, groups, result, channels, noise, delay, hold_time)
+            dup, cancel = _on_listed(problem, x, result, groups, n_listed, hold_time)
+            if cancel:
+                groups = _restart(groups, result, drop=cancel)
+                result = polish_plant(omega, frf, groups, **kw)
+                continue
+            if not dup:
                 break
-            groups = _restart(groups, result, drop=bad)
-            result = polish_plant(omega, frf, groups, **kw)
+            trial_groups = _restart(groups, result, drop=dup)
+            trial = polish_plant(omega, frf, trial_groups, **kw)
+            if trial.cost - result.cost > penalty * len(dup):
+                break  # distinct after all: the data need them
+            groups, result = trial_groups, trial
         return groups, result
 
     groups, result = guarded(start + nuisance)
-    penalty = 4.0 * np.log(2 * omega.size)  # BIC price of a pair: 2 pole, 2 numerator
     problem, x = _problem(omega, frf, groups, result, channels, noise, delay, hold_time)
     drop = _insignificant(problem, x, n_listed, penalty)
     if drop:  # nuisance pairs that only fit noise (the polish moved them there)
