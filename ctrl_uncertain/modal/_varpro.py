@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..modal_sum import zoh_basis
+from ..modal_sum import zoh_mode_coefficients
 from ._lstsq import Gram
 
 __all__: list[str] = []
@@ -131,27 +131,28 @@ class VarPro:
             db_v = -1j * im * inv2
             db_u = db_v - 2.0 * (wf**2)[:, None] * inv2
             return b, a, {"b": (db_u, db_v), "a": (self.s * db_u, self.s * db_v)}
-        b, a = zoh_basis(self.z, wf, zf, self.ts)
+        # sampled: exact ZOH images (eqs. Z1-Z3), h_b = (n1 z + n0)/D, h_a = m (z − 1)/D,
+        # D = z² + d1 z + d0; derivatives from those of the scalar coefficients (central
+        # differences in log space, cheap) by the quotient rule
+        z = self.z[None]
+        d1, d0, n1, n0, m = (c[:, None] for c in zoh_mode_coefficients(wf, zf, self.ts))
+        inv = 1.0 / (z * (z + d1) + d0)
+        b = (n1 * z + n0) * inv
+        a = m * (z - 1.0) * inv
         if not derivatives:
             return b, a, None
-        # derivatives of the ZOH coefficients by central differences in log space; they
-        # only steer the optimiser (the solution is that of the exact residual)
         step = 1e-6
-        fu, fv = np.exp(step), 1.0
-        bp_u, ap_u = zoh_basis(self.z, wf * fu, zf, self.ts)
-        bm_u, am_u = zoh_basis(self.z, wf / fu, zf, self.ts)
-        fv = np.exp(step)
-        bp_v, ap_v = zoh_basis(self.z, wf, zf * fv, self.ts)
-        bm_v, am_v = zoh_basis(self.z, wf, zf / fv, self.ts)
-        h = 2 * step
-        return (
-            b,
-            a,
-            {
-                "b": ((bp_u - bm_u) / h, (bp_v - bm_v) / h),
-                "a": ((ap_u - am_u) / h, (ap_v - am_v) / h),
-            },
-        )
+        out = {"b": [], "a": []}
+        for fu, fv in ((np.exp(step), 1.0), (1.0, np.exp(step))):
+            hi = zoh_mode_coefficients(wf * fu, zf * fv, self.ts)
+            lo = zoh_mode_coefficients(wf / fu, zf / fv, self.ts)
+            dd1, dd0, dn1, dn0, dm = (
+                (up - down)[:, None] / (2 * step) for up, down in zip(hi, lo, strict=True)
+            )
+            q = (dd1 * z + dd0) * inv
+            out["b"].append((dn1 * z + dn0) * inv - b * q)
+            out["a"].append(dm * (z - 1.0) * inv - a * q)
+        return b, a, {"b": tuple(out["b"]), "a": tuple(out["a"])}
 
     def _rigid(self):
         """Rigid-body column: 1/s̃², or its ZOH image T̃²(z + 1)/(2(z − 1)²) (eq. Z4)."""

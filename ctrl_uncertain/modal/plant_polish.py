@@ -34,7 +34,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..modal_sum import apparent_pole
+from ..modal_sum import apparent_pole, continuous_pole, zoh_basis
 from ._varpro import VarPro
 from .nominal import above_band_pole, misfit_poles
 from .poles import group_start, nuisance_groups
@@ -148,6 +148,47 @@ def _on_listed(problem, x, result: PolishResult, groups, n_listed, hold_time):
     return duplicates, cancelling
 
 
+def _peak(result: PolishResult, k: int, c, hold_time) -> tuple[float, float]:
+    """(apparent peak frequency, magnitude of group k's term there) on channel c."""
+    wn, zeta = float(result.wn[k]), float(result.zeta[k])
+    p = _apparent(np.log(wn), np.log(zeta), hold_time)
+    w = abs(p.imag) or abs(p)
+    value = result.coefficients[k].get(c, 0.0)
+    a, b = value if isinstance(value, tuple) else (0.0, value)
+    if hold_time is None:
+        s = 1j * w
+        return w, float(abs((a * s + b) / (s * s + 2.0 * zeta * wn * s + wn * wn)))
+    h_b, h_a = zoh_basis(np.exp([1j * w * hold_time]), [wn], [zeta], hold_time)
+    return w, float(abs(a * h_a[0, 0] + b * h_b[0, 0]))
+
+
+def _swapped(result: PolishResult, groups, n_listed: int, bands, hold_time):
+    """(listed, nuisance) pairs where a nuisance resonance dominates a listed mode's band.
+
+    A listed mode is the dominant resonance of its band (that is how it claimed its
+    pole); if after the polish a nuisance pair on the same channel peaks inside that band
+    higher than the listed mode does, the two have traded roles in a local optimum.
+    """
+    out = []
+    for j in range(n_listed):
+        if groups[j].kind != "resonant" or bands[j] is None:
+            continue
+        lo, hi = bands[j]
+        for c in groups[j].channels:
+            _, listed = _peak(result, j, c, hold_time)
+            best = None
+            for k in range(n_listed, len(groups)):
+                if c not in groups[k].channels:
+                    continue
+                w, mag = _peak(result, k, c, hold_time)
+                if lo <= w <= hi and mag > listed and (best is None or mag > best[1]):
+                    best = (k, mag)
+            if best is not None:
+                out.append((j, best[0]))
+                break
+    return out
+
+
 def _restart(groups, result: PolishResult, drop=()) -> list[ModeGroup]:
     """The groups at the result's poles, without the dropped ones."""
     out = []
@@ -168,6 +209,14 @@ def _problem(omega, frf, groups, result, channels, noise, delay, hold_time):
     if delay:
         x[-1] = result.delay * problem.scale
     return problem, x
+
+
+def _listed_pole(nuisance: ModeGroup, spec, hold_time) -> tuple[float, float]:
+    """Start of a listed mode at a nuisance pair's resonance (its continuous image if the
+    mode is an alias)."""
+    if hold_time is None or not spec.alias:
+        return nuisance.wn, nuisance.zeta
+    return continuous_pole(nuisance.wn, nuisance.zeta, spec.alias, hold_time)
 
 
 def _polar(p: complex) -> tuple[float, float]:
@@ -302,6 +351,26 @@ def polish_modes(
         return groups, result
 
     groups, result = guarded(start + nuisance)
+    specs = {spec.name: spec for spec, _ in checked}
+    bands = [specs[m.name.split("[")[0]].band if m.kind == "resonant" else None for m in modes]
+    for _ in range(n_listed):  # listed modes keep the dominant resonance of their bands
+        swaps = _swapped(result, groups, n_listed, bands, hold_time)
+        if not swaps:
+            break
+        trial_groups = _restart(groups, result)
+        for j, k in swaps:
+            gj, gk = trial_groups[j], trial_groups[k]
+            wj, zj = _listed_pole(gk, specs[modes[j].name.split("[")[0]], hold_time)
+            trial_groups[j] = replace(gj, wn=wj, zeta=zj)
+            trial_groups[k] = replace(gk, wn=gj.wn, zeta=gj.zeta)
+            if hold_time is not None and specs[modes[j].name.split("[")[0]].alias:
+                # the nuisance pair takes the alias's image (where the data see it)
+                wa, za = _polar(_apparent(np.log(gj.wn), np.log(gj.zeta), hold_time))
+                trial_groups[k] = replace(gk, wn=wa, zeta=za)
+        trial_groups, trial = guarded(trial_groups)
+        if trial.cost > result.cost + penalty:
+            break
+        groups, result = trial_groups, trial
     problem, x = _problem(omega, frf, groups, result, channels, noise, delay, hold_time)
     drop = _insignificant(problem, x, n_listed, penalty)
     if drop:  # nuisance pairs that only fit noise (the polish moved them there)
