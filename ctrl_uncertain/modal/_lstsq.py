@@ -5,8 +5,9 @@ thousand rows and tens of columns. Householder QR of such a matrix is BLAS-2 bou
 about 10x slower than forming the Gram matrix (one BLAS-3 product). With the columns
 scaled to unit norm the Gram matrix of these bases is well enough conditioned, and one
 step of iterative refinement on the true residual (semi-normal equations) recovers
-the accuracy a QR solve would give for condition numbers up to about 1e7; beyond that,
-or when the Cholesky factorisation fails, the solve falls back to a pivoted QR.
+the accuracy a QR solve would give for condition numbers up to about 1e7; beyond that
+the Gram matrix gets a ridge of 1e-14 (the residual is still right to about 1e-7), and
+only if even that fails the solve falls back to a pivoted QR.
 """
 
 from __future__ import annotations
@@ -43,6 +44,15 @@ class Gram:
                 self.factor = factor
         except np.linalg.LinAlgError:
             pass
+        if self.factor is None:
+            # nearly collinear columns: a ridge of 1/cond² on the unit diagonal leaves the
+            # residual (what the fits use) unchanged to O(1/cond), and the coefficients of
+            # the collinear directions are undetermined by the data anyway
+            ridge = gram + np.eye(gram.shape[0]) / _MAX_CONDITION**2
+            try:
+                self.factor = scipy.linalg.cho_factor(ridge, check_finite=False)
+            except np.linalg.LinAlgError:
+                self.factor = None
 
     def _at(self, b: np.ndarray) -> np.ndarray:
         """(A D⁻¹)ᵀ b, D the column norms."""

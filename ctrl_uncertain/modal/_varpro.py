@@ -339,6 +339,16 @@ class VarPro:
         return out
 
 
+def _predicted_gain(grad, hess, x, lower, upper) -> float:
+    """χ² decrease a full Gauss–Newton step would still bring (free parameters only)."""
+    held = ((x <= lower) & (grad > 0)) | ((x >= upper) & (grad < 0))
+    g = grad[~held]
+    if g.size == 0:
+        return 0.0
+    step = np.linalg.lstsq(hess[np.ix_(~held, ~held)], -g, rcond=1e-12)[0]
+    return float(-(g @ step))  # cost = rᵀr: decrease 2gᵀδ − δᵀHδ = −gᵀδ at the GN step
+
+
 def levenberg_marquardt(
     problem: VarPro, x0, lower, upper, *, max_iter: int = 100, tol=1e-10, unit: float | None = None
 ):
@@ -349,8 +359,10 @@ def levenberg_marquardt(
     accepted when they lower the cost (λ then shrinks, else grows). Stops when an
     accepted step lowers the cost by less than ``tol`` (relative), when the costs are χ²
     values (``unit`` = 1, the cost of one unit of noise) and a step lowers it by less than
-    1e-4 units or the last five together by less than one (the optimiser is crawling
-    along a direction the noise cannot resolve), or after ``max_iter`` evaluations.
+    1e-4 units, the last five together by less than one (the optimiser is crawling along
+    a direction the noise cannot resolve) or a full Gauss–Newton step would lower it by
+    less than 0.1 (the parameters are within a fraction of their standard errors of the
+    optimum), or after ``max_iter`` evaluations.
 
     Returns
     -------
@@ -390,7 +402,9 @@ def levenberg_marquardt(
             if gain < tol * cost:
                 break
             if unit is not None and (
-                gain < 1e-4 * unit or (len(history) > 5 and history[-6] - cost < unit)
+                gain < 1e-4 * unit
+                or (len(history) > 5 and history[-6] - cost < unit)
+                or _predicted_gain(grad, hess, x, lower, upper) < 0.1 * unit
             ):
                 break
         else:

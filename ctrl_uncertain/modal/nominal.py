@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
+from scipy.signal import find_peaks
 
 from .._validation import as_finite_array, check_frequencies, check_positive_int
 from ..data.noise import estimate_noise
@@ -346,6 +347,20 @@ def _starting_poles(omega, n_pairs: int, anchors=()) -> np.ndarray:
     return -0.01 * beta + 1j * beta
 
 
+def _peak_poles(omega, f, sigma) -> np.ndarray:
+    """A lightly damped start at every peak of |F| that stands out of the noise.
+
+    On log|F| the relative noise has standard deviation σ/√2; a peak whose prominence
+    exceeds 5 of those (a 5-σ detection) is a resonance, not noise. Its half-prominence
+    width sets ζ.
+    """
+    logmag = np.log(np.abs(f))
+    peaks, props = find_peaks(logmag, prominence=5.0 * sigma / np.sqrt(2.0), width=1)
+    step = np.gradient(omega)[peaks]
+    zeta = np.clip(0.5 * props["widths"] * step / omega[peaks], 1e-3, 0.3)
+    return omega[peaks] * (-zeta + 1j * np.sqrt(1.0 - zeta**2))
+
+
 def _local_pole(omega, misfit, weight, a: int, b: int) -> complex:
     """One pole pair fitted to the misfit around lines ``[a, b)`` (the window tripled)."""
     w = b - a
@@ -516,12 +531,17 @@ def fit_nominal(
     if max_pairs is None:
         max_pairs = omega.size // 20
     max_pairs = check_positive_int(max_pairs, "max_pairs")
-    order = min(max(len(anchors), 1) + 2, max_pairs)
+    # start: the anchors and every peak that stands out of the noise (then growth by
+    # whiteness adds what the peaks hide: neighbours, modes above the band)
+    start = _starting_poles(omega, max(len(anchors), 1) + 2, anchors)
+    peaks = _peak_poles(omega, f, sigma)
+    far = [p for p in peaks if np.all(np.abs(np.abs(start) / abs(p) - 1) > 0.5 * -p.real / abs(p))]
+    start = np.concatenate([start, far])[:max_pairs]
     # the poles only need to settle well below the noise: they start the joint polish
     # while growing, a few relocations per trial suffice to rank it; the final fit
     # relocates fully
     vf = functools.partial(vector_fit, rigid=rigid, n_iter=max(n_iter // 2, 1), noise=sigma)
-    fit = vf(omega, f, _starting_poles(omega, order, anchors))
+    fit = vf(omega, f, start)
     test = _whiteness(fit, omega, f, sigma, alpha)
     score = _bic(fit, omega, f, sigma)
     while not test.white:
