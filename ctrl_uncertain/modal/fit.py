@@ -36,7 +36,7 @@ from .model import ModalModel, Mode, NuisanceTerm
 from .nominal import fit_nominal
 from .plant_circle import channel_label, circle_modes, claims_of_plant
 from .plant_polish import polish_modes
-from .quality import check_exported
+from .quality import check_delay, check_exported
 from .spec import ModeSpec, check_modes
 
 __all__ = ["ModalFit", "fit_modal", "fit_plant"]
@@ -304,6 +304,8 @@ def fit_plant(
     )
     if polish:
         _report_delay(model, omega, fitted=delay)
+        if delay is False and h is None:
+            check_delay(claims, nominal, omega, batch.plants[p])
         labels = {c: _channel_label(batch, c) for c in used}
         check_exported(model, omega, frf, noise, labels, hold_time=h, fitted_delay=delay)
     return model, nominal

@@ -39,6 +39,7 @@ from ._varpro import VarPro
 from .nominal import above_band_pole, misfit_poles
 from .poles import group_start, nuisance_groups
 from .polish import ModeGroup, PolishResult, polish_plant
+from .quality import AMPLIFICATION
 from .whiteness import whiteness_test
 
 __all__: list[str] = []
@@ -99,7 +100,7 @@ def _indistinct(problem: VarPro, x, cov, j: int, k: int, hold_time) -> bool:
     return stat < -2.0 * np.log(0.01)  # χ²₂ at 99 %: P(X > t) = e^{−t/2}
 
 
-def _on_listed(problem, x, result: PolishResult, groups, n_listed, hold_time):
+def _on_listed(problem, x, result: PolishResult, groups, n_listed, hold_time, omega, frf):
     """Nuisance groups that duplicate a listed mode, or make its modal constant moot.
 
     Poles compared where the data see them (apparent poles on sampled data), with
@@ -112,8 +113,12 @@ def _on_listed(problem, x, result: PolishResult, groups, n_listed, hold_time):
       one standard error from zero — because a nuisance pair's columns are collinear
       with the listed one (a near-coincident pole trading huge opposite residues; seen:
       ±7.5e12 on a listed mode, exported model error 1e5): the nuisance pair most
-      correlated with it goes, always. A genuine neighbour, however much it overlaps,
-      leaves the listed constant determined and stays.
+      correlated with it goes, always; and a listed mode whose own term exceeds the data
+      at its peak by more than :data:`~ctrl_uncertain.modal.quality.AMPLIFICATION` (an
+      order of magnitude: something cancels it) loses the nuisance pair within its
+      half-power width that is largest there. A genuine neighbour, however much it
+      overlaps, leaves the listed constant determined, the listed term of the order of
+      the data, and stays.
 
     Returns (duplicates, cancelling): lists of group indices.
     """
@@ -136,6 +141,24 @@ def _on_listed(problem, x, result: PolishResult, groups, n_listed, hold_time):
                 duplicates.append(k)
                 break
     cancelling = []
+    for j in range(n_listed):
+        if groups[j].kind != "resonant":
+            continue
+        pl, sl = pole(j)
+        for c in groups[j].channels:
+            w, mag = _peak(result, j, c, hold_time)
+            level = abs(np.interp(np.clip(w, omega[0], omega[-1]), omega, np.abs(frf[c])))
+            if mag <= AMPLIFICATION * level:
+                continue
+            near = [
+                k
+                for k in range(n_listed, len(groups))
+                if c in groups[k].channels and abs(pole(k)[0] - pl) < max(pole(k)[1], sl)
+            ]
+            if near:
+                k = max(near, key=lambda k: _peak(result, k, c, hold_time)[1])
+                if k not in cancelling:
+                    cancelling.append(k)
     for parts, t, corr in problem.determination(x).values():
         for i, (j, _) in enumerate(parts):
             if j is None or j >= n_listed or groups[j].kind != "resonant" or t[i] >= 1.0:
@@ -336,7 +359,7 @@ def polish_modes(
         result = polish_plant(omega, frf, groups, **kw)
         for _ in range(len(groups)):
             problem, x = _problem(omega, frf, groups, result, channels, noise, delay, hold_time)
-            dup, cancel = _on_listed(problem, x, result, groups, n_listed, hold_time)
+            dup, cancel = _on_listed(problem, x, result, groups, n_listed, hold_time, omega, frf)
             if cancel:
                 groups = _restart(groups, result, drop=cancel)
                 result = polish_plant(omega, frf, groups, **kw)

@@ -14,10 +14,11 @@ phase of the misfit falling linearly with frequency points at a pure delay.
 from __future__ import annotations
 
 import warnings
+from dataclasses import replace
 
 import numpy as np
 
-from ..modal_sum import realization_response
+from ..modal_sum import apparent_pole, realization_response
 from .whiteness import whiteness_test
 
 __all__: list[str] = []
@@ -96,4 +97,112 @@ def check_exported(model, omega, frf, noise, labels, *, hold_time=None, fitted_d
             f"{_delay_hint(omega, ratio)}",
             stacklevel=3,
         )
+    _check_cancellation(model, omega, frf, labels, hold_time)
     return out
+
+
+#: a listed mode whose own term exceeds the data at its peak by more than an order of
+#: magnitude is being cancelled by nuisance terms: the fit is not its resonance
+AMPLIFICATION = 10.0
+
+
+def _check_cancellation(model, omega, frf, labels, hold_time) -> None:
+    """Warn when a listed mode's term alone dwarfs the data at its own peak.
+
+    A listed mode is a resonance the data show: at its peak its term is of the order of
+    the measured response. Ten times more means nuisance terms cancel it — the data
+    hold something the model form cannot (a pure delay rotating every residue, complex
+    residues of non-proportional damping) and the polish traded it for huge opposite
+    terms. The listed parameters are then not the mode's.
+    """
+    for mode in model.modes:
+        if mode.kind != "resonant":
+            continue
+        wn, zeta = mode.wn, mode.zeta
+        if hold_time is not None and zeta < 1.0:
+            wn, zeta = apparent_pole(wn, zeta, hold_time)
+        peak = float(np.clip(wn * np.sqrt(max(1.0 - zeta**2, 0.0)), omega[0], omega[-1]))
+        k = int(np.argmin(np.abs(omega - peak)))
+        single = replace(model, modes=(mode,), nuisance=(), feedthrough=0 * model.feedthrough)
+        term = _response(single.to_statespace(), omega[k : k + 1], hold_time)[..., 0]
+        for c in zip(*np.nonzero(mode.residues), strict=True):
+            ratio = abs(term[c]) / abs(frf[c][k])
+            if ratio > AMPLIFICATION:
+                warnings.warn(
+                    f"plant {model.name!r}, channel {labels.get(c, c)}: the modal model "
+                    f"misses the data: listed mode {mode.name!r} is cancelled by nuisance "
+                    f"terms (its own term is {ratio:.3g} times the data at its peak, "
+                    f"{peak / (2 * np.pi):.6g} Hz), so its parameters are not the mode's: "
+                    "dynamics outside the model form (a pure delay: fit with delay=True or "
+                    "remove it from the data; complex residues of non-proportional damping)",
+                    stacklevel=4,
+                )
+
+
+def residue_delay(claims: dict, nominal: dict) -> tuple[float, float]:
+    """Pure delay seen in the phases of the listed modes' residues, and its t-statistic.
+
+    A mode with a real modal constant has, at its pole p, the residue
+    ``b0 / (2j Im p)``: its phase is ±90°. Through a pure delay τ the data show
+    ``b0 e^{−pτ} / (2j Im p)``, rotated by ``−ωd τ``. The phase deviations φ_k of the
+    nominal fit's claimed residues from ±90° are fitted by ``φ = −ωd τ`` (least squares
+    through the origin); the t-statistic is τ over its standard error from the scatter
+    of the deviations about that line (non-proportional damping scatters them, a delay
+    lines them up).
+
+    Parameters
+    ----------
+    claims : dict
+        Mode name → {channel: Claim, "band": ...}.
+    nominal : dict
+        Channel → NominalFit.
+
+    Returns
+    -------
+    tau, t : float
+        Estimated delay in s (0 with fewer than three residues) and its t-statistic.
+    """
+    wd, phi = [], []
+    for per in claims.values():
+        for c, got in per.items():
+            if c == "band":
+                continue
+            p, r = nominal[c].poles[got.index], nominal[c].residues[got.index]
+            dev = np.angle(r * 2j * p.imag)
+            phi.append((dev + 0.5 * np.pi) % np.pi - 0.5 * np.pi)  # the sign of b0 is free
+            wd.append(p.imag)
+    if len(wd) < 3:
+        return 0.0, 0.0
+    wd, phi = np.array(wd), np.array(phi)
+    tau = -float(wd @ phi / (wd @ wd))
+    scatter = np.sqrt(np.sum((phi + wd * tau) ** 2) / (wd.size - 1))
+    se = scatter / np.sqrt(wd @ wd)
+    return tau, float(abs(tau) / se) if se > 0 else float("inf")
+
+
+def check_delay(claims, nominal, omega, plant) -> None:
+    """Warn when the listed residues' phases show a pure delay the model form lacks.
+
+    Reported when the delay is significant (t > 3, :func:`residue_delay`) and matters
+    (over 0.01 rad of phase at the top frequency, as for a fitted delay).
+
+    Parameters
+    ----------
+    claims : dict
+        Mode name → {channel: Claim, "band": ...}.
+    nominal : dict
+        Channel → NominalFit.
+    omega : ndarray
+        Frequencies, rad/s.
+    plant : str
+        Plant name.
+    """
+    tau, t = residue_delay(claims, nominal)
+    if t > 3.0 and abs(tau) * omega[-1] > 1e-2:
+        warnings.warn(
+            f"plant {plant!r}: the modal model misses the data: the phases of the listed "
+            f"modes' residues fall linearly with frequency, as from a pure delay of about "
+            f"{tau:.3g} s ({np.degrees(abs(tau) * omega[-1]):.3g} deg at the top): fit with "
+            "delay=True or remove the delay from the data",
+            stacklevel=3,
+        )
