@@ -122,7 +122,7 @@ def test_hard_family_properties(seed):
     for spec in modes[1:]:
         wn = truth.parameters(spec.name, "wn")
         assert np.all((wn > spec.band[0]) & (wn < spec.band[1])), spec.name
-        assert 0.05 < wn.max() / wn.min() - 1 < 0.14
+        assert 0.03 < wn.max() / wn.min() - 1 < 0.14
     # strong modes just above the band
     above = [m for m in plant.modes if top < m.wn < 1.2 * top and _peak(m, 0) > 0]
     assert above

@@ -14,7 +14,8 @@ seed draws a new drive design and a batch of it:
   more up to 46 kHz (aliased into the band when sampled);
 * damping 0.5–5 %, more than 80 dB of dynamic range (the rigid body alone spans 100 dB);
 * over the batch the modes move as with temperature: arm modes ±4 %, suspension modes
-  ±6 % (one common factor per group and plant, damping rising with frequency, ±20 %),
+  ±6 % (a common temperature factor per plant, three quarters of each group's shift, and
+  a group-specific quarter; damping rising with frequency, ±20 %),
   modal constants ±5 %, plus small independent scatter; aliased images then move by up
   to ±25 %;
 * relative complex noise ``F = G (1 + noise e)``, ``E|e|² = 1``.
@@ -136,7 +137,10 @@ def _draw_plants(rng, design, n_plants, hold_time, static_feed) -> list[TruePlan
     width = len(str(n_plants - 1))
     plants = []
     for p in range(n_plants):
-        factor = {g: rng.uniform(-1.0, 1.0) for g in _SPREAD}
+        # temperature moves every mode the same way; arm and suspension by their own
+        # sensitivity, with a group-specific part of a quarter of it
+        temperature = rng.uniform(-1.0, 1.0)
+        factor = {g: 0.75 * temperature + 0.25 * rng.uniform(-1.0, 1.0) for g in _SPREAD}
         gain_factor = rng.uniform(-1.0, 1.0)
         modes = []
         for m in design:

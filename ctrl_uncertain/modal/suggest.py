@@ -62,6 +62,63 @@ def _plant_peaks(curves: np.ndarray, a: int, b: int) -> tuple[np.ndarray, np.nda
     return ip, np.maximum(h, 2.0)
 
 
+def _same_mode(ip_a, h_a, ip_b, h_b) -> bool:
+    """Do two channels' per-plant peaks move together (one physical mode)?
+
+    True when, in most plants, the two peaks lie within a half-power half-width of each
+    other. A mode seen by both actuators peaks at the same frequency in every plant; two
+    different modes that happen to share the batch-average frequency (e.g. an ordinary
+    mode and the image of a mode above the Nyquist frequency, which moves the other way
+    with temperature) do not.
+    """
+    close = np.abs(ip_a - ip_b) <= np.maximum(h_a, h_b)
+    if 2 * int(np.count_nonzero(close)) <= close.size:
+        return False
+    # and their shifts over the batch go the same way (an image goes the other way)
+    da, db = ip_a - np.median(ip_a), ip_b - np.median(ip_b)
+    return not (da @ da > 0 and db @ db > 0 and da @ db <= 0)
+
+
+def _nearest_peaks(peaks, ip) -> np.ndarray:
+    """Per plant, the peak of ``peaks[p]`` (find_peaks output) nearest ``ip[p]``."""
+    out = np.array(ip, copy=True)
+    for p, (idx, _) in enumerate(peaks):
+        if idx.size:
+            out[p] = idx[np.argmin(np.abs(idx - ip[p]))]
+    return out
+
+
+def _images(batch: FRFBatch, u: np.ndarray, clusters) -> list[int]:
+    """Image index (eq. A1) of each cluster's resonance, from how it moves over the batch.
+
+    All images share their z-domain pole and, lightly damped, their numerator's shape, so
+    one response cannot tell them apart; the batch can. Temperature moves every mode of
+    a plant by about the same relative amount δ_p; an ordinary resonance follows,
+    ``d log ωa = δ``, while the image of a mode ωd above the Nyquist frequency moves by
+    ``d log ωa = ± (ωd / ωa) δ`` (minus for odd images: ωa = (n + 1)π/h − ωd). The
+    plants' common shift is the median of the clusters' relative shifts; each cluster's
+    slope against it picks the image whose predicted slope is nearest.
+    """
+    h = batch.measurement.hold_time
+    half = np.pi / h
+    shifts = np.array([u[cl["ip"]] - np.median(u[cl["ip"]]) for cl in clusters])
+    common = np.median(shifts, axis=0)
+    spread = float(common @ common)
+    out = []
+    for cl, shift in zip(clusters, shifts, strict=True):
+        if spread == 0 or batch.n_plants < 3:
+            out.append(0)
+            continue
+        slope = float(shift @ common) / spread
+        wa = float(np.exp(np.median(u[cl["ip"]])))
+        predicted = [1.0]
+        for n in (1, 2):
+            wd = (n + 1) * half - wa if n % 2 else n * half + wa
+            predicted.append((-1.0 if n % 2 else 1.0) * wd / wa)
+        out.append(int(np.argmin(np.abs(np.array(predicted) - slope))))
+    return out
+
+
 def _names(batch: FRFBatch, chans, which) -> list[tuple[str, str]]:
     return [(batch.outputs[chans[c][0]], batch.inputs[chans[c][1]]) for c in sorted(which)]
 
@@ -230,7 +287,12 @@ def suggest_modes(
                 ch={c}, peak=p, prom=prom, lo=lo, hi=hi, ip=ip, h=h, allp=[ip], win={c: (a, b)}
             )
             for cl in clusters:  # same frequency in another channel: one fused mode
-                if not d["ch"] & cl["ch"] and lo <= cl["peak"] <= hi and cl["lo"] <= p <= cl["hi"]:
+                if (
+                    not d["ch"] & cl["ch"]
+                    and lo <= cl["peak"] <= hi
+                    and cl["lo"] <= p <= cl["hi"]
+                    and _same_mode(ip, h, cl["ip"], cl["h"])
+                ):
                     if prom > cl["prom"]:
                         cl.update(peak=p, prom=prom, ip=ip, h=h)
                     cl.update(lo=min(cl["lo"], lo), hi=max(cl["hi"], hi))
@@ -255,7 +317,9 @@ def suggest_modes(
             gap = [
                 np.abs(plant_pk[c][p][0] - cl["ip"][p]).min(initial=u.size) for p in range(n_pl)
             ]
-            if 2 * np.count_nonzero(np.array(gap) <= cl["h"]) >= n_pl:
+            if 2 * np.count_nonzero(np.array(gap) <= cl["h"]) >= n_pl and _same_mode(
+                _nearest_peaks(plant_pk[c], cl["ip"]), cl["h"], cl["ip"], cl["h"]
+            ):
                 cl["ch"].add(c)
         for c in cl["ch"]:
             a, b = cl["win"].get(c, (cl["lo"], cl["hi"]))
@@ -307,7 +371,10 @@ def suggest_modes(
         warnings.warn(
             "suggest_modes: no room below the first resonance for a rigid-body band", stacklevel=2
         )
-    for k, cl in enumerate(clusters, start=1):
+    sampled = batch.measurement is not None and batch.measurement.sampled
+    images = _images(batch, u, clusters) if sampled and clusters else [0] * len(clusters)
+    for k, (cl, alias) in enumerate(zip(clusters, images, strict=True), start=1):
         band = (max(np.exp(u[cl["lo"]]), w0), min(np.exp(u[cl["hi"]]), omega[-1]))
-        out.append(ModeSpec(f"mode{k}", tuple(map(float, band)), _names(batch, chans, cl["ch"])))
+        names = _names(batch, chans, cl["ch"])
+        out.append(ModeSpec(f"mode{k}", tuple(map(float, band)), names, alias=alias))
     return out
