@@ -9,7 +9,7 @@ seed draws a new drive design and a batch of it:
   the Nyquist frequency of the sampled variant), a mode shared by both actuators that is
   weak on the PZT;
 * unlisted neighbours 5–20 % from every dominant mode with 0.05–0.3 of its peak gain,
-  weak modes scattered over the band, strong modes just above the band (a VCM mode
+  weak modes scattered over the band (at least 5 % from a dominant one), strong modes just above the band (a VCM mode
   6–18 % above the top, the stiff PZT mode that sets the PZT's low-frequency gain) and
   more up to 46 kHz (aliased into the band when sampled);
 * damping 0.5–5 %, more than 80 dB of dynamic range (the rigid body alone spans 100 dB);
@@ -114,8 +114,13 @@ def _draw_design(rng, nyquist_hz: float, f_top: float) -> list[dict]:
         + [("above_v", 0, (31.0e3, 45.0e3), (0.5, 3.0))] * 2
         + [("above_p", 1, (26.0e3, 40.0e3), (0.3, 2.0))]
     )
+    listed_f = [m["f"] for m in dominant]
     for k, (name, c, f_rng, g) in enumerate(extra):
         f = _log_uniform(rng, *f_rng)
+        for _ in range(100):  # at least 5 % from every dominant mode, as the neighbours
+            if all(abs(f / fl - 1) >= 0.05 for fl in listed_f):
+                break
+            f = _log_uniform(rng, *f_rng)
         zeta = _log_uniform(rng, 0.005, 0.05)
         res = [0.0, 0.0]
         res[c] = _b0(rng, rng.uniform(*g) * _background(c, f, rigid, static), f, zeta)

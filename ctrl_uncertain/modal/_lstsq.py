@@ -63,13 +63,15 @@ class Gram:
         """(A D⁻¹) x."""
         return self.a @ (x / (self.norms if x.ndim == 1 else self.norms[:, None]))
 
-    def _scaled_solve(self, b: np.ndarray) -> np.ndarray:
+    def _scaled_solve(self, b: np.ndarray, refine: bool = True) -> np.ndarray:
         if self.factor is None:
             x, *_ = scipy.linalg.lstsq(
                 self.a / self.norms, b, lapack_driver="gelsy", check_finite=False
             )
             return x
         x = scipy.linalg.cho_solve(self.factor, self._at(b), check_finite=False)
+        if not refine:
+            return x
         # one refinement step on the true residual (semi-normal equations)
         return x + scipy.linalg.cho_solve(self.factor, self._at(b - self._a(x)))
 
@@ -89,20 +91,23 @@ class Gram:
         x = self._scaled_solve(b)
         return x / (self.norms if x.ndim == 1 else self.norms[:, None])
 
-    def project_out(self, m: np.ndarray) -> np.ndarray:
+    def project_out(self, m: np.ndarray, refine: bool = True) -> np.ndarray:
         """``(I − A A⁺) M``: the part of the columns of ``M`` outside the range of A.
 
         Parameters
         ----------
         m : ndarray, shape (m, k)
             Columns to project.
+        refine : bool, optional
+            One step of iterative refinement (needed for accurate residuals, not for
+            Jacobians).
 
         Returns
         -------
         ndarray, shape (m, k)
             The projected columns.
         """
-        return m - self._a(self._scaled_solve(m))
+        return m - self._a(self._scaled_solve(m, refine))
 
 
 def lstsq(a: np.ndarray, b: np.ndarray) -> np.ndarray:

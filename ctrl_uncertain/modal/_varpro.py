@@ -235,7 +235,12 @@ class VarPro:
                 dv[a_in_b] += coef_a[:, None] * d["a"][1][a_pos]
             dmat = np.concatenate([du, dv], axis=0).T * self.weight[c][:, None]
             idx = list(b_pos) + list(b_pos + n_free)
-            jac = gram.project_out(_stack(dmat)) if nb else np.zeros((rows.shape[0], 0))
+            # Kaufman's Jacobian is an approximation: no refinement needed
+            jac = (
+                gram.project_out(_stack(dmat), refine=False)
+                if nb
+                else np.zeros((rows.shape[0], 0))
+            )
             if self.delay:
                 # r = Φx − P(y e^{s̃τ}) ... ∂r/∂τ = −P⊥ s̃ y (exact, y depends on τ)
                 col = -gram.project_out(_stack(self.s * y_c)[:, None])

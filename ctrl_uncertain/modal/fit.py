@@ -38,6 +38,7 @@ from .plant_circle import channel_label, circle_modes, claims_of_plant
 from .plant_polish import polish_modes
 from .quality import check_delay, check_exported
 from .spec import ModeSpec, check_modes
+from .warped import WarpedNominal, warp
 
 __all__ = ["ModalFit", "fit_modal", "fit_plant"]
 
@@ -137,9 +138,14 @@ def _channel_label(batch: FRFBatch, c: tuple[int, int]) -> str:
     return channel_label(batch.outputs, batch.inputs, c)
 
 
-def _nominal_fits(omega, frf, checked, noise) -> dict:
-    """Nominal curve of every used channel, order by whiteness against its noise level."""
+def _nominal_fits(omega, frf, checked, noise, hold_time=None) -> dict:
+    """Nominal curve of every used channel, order by whiteness against its noise level.
+
+    Sampled data (``hold_time``): fitted in the Tustin variable on the warped grid
+    (:mod:`ctrl_uncertain.modal.warped`), where they are exactly rational.
+    """
     used = sorted({c for _, chans in checked for c in chans})
+    grid = omega if hold_time is None else warp(omega, hold_time)
     fits = {}
     for c in used:
         anchors = [
@@ -147,8 +153,14 @@ def _nominal_fits(omega, frf, checked, noise) -> dict:
             for spec, chans in checked
             if c in chans and spec.kind == "resonant"
         ]
+        if hold_time is not None:
+            anchors = list(warp(anchors, hold_time))
         rigid = any(c in chans and spec.kind == "rigid" for spec, chans in checked)
-        fits[c] = fit_nominal(omega, frf[c], anchors=anchors, rigid=rigid, noise=noise[c])
+        fit = fit_nominal(
+            grid, frf[c], anchors=anchors, rigid=rigid, noise=noise[c],
+            rigid_hold=0.0 if hold_time is None else hold_time,
+        )  # fmt: skip
+        fits[c] = fit if hold_time is None else WarpedNominal(fit, hold_time)
     return fits
 
 
@@ -279,9 +291,10 @@ def fit_plant(
     used = sorted({c for _, chans in checked for c in chans})
     # (at least √eps: below that, exact data differ from any fit by rounding only)
     noise = {c: max(float(estimate_noise(frf[c], omega)), _NOISE_FLOOR) for c in used}
-    # nominal and circle fits on the data with the hold divided out (approximate)
+    # nominal fit in the Tustin variable on sampled data; circle fits on the data with
+    # the hold divided out (approximate)
     start = frf if h is None else frf / _hold_response(omega, h)
-    nominal = _nominal_fits(omega, start, checked, noise)
+    nominal = _nominal_fits(omega, frf, checked, noise, h)
     claims = claims_of_plant(checked, nominal, omega, batch.plants[p])
     names = (batch.inputs, batch.outputs)
     found = circle_modes(omega, start, checked, nominal, claims, fuse, names, batch.plants[p], h)

@@ -29,7 +29,7 @@ noise gets a pole pair, and growth stops at what the data can tell apart.
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.linalg
@@ -67,6 +67,10 @@ class NominalFit:
         the order was given).
     whiteness : WhitenessTest, optional
         The final residual's whiteness test (None when the order was given).
+    rigid_hold : float, optional
+        With a rigid-body term: 0 for ``r / s^2``; a hold time h for the ZOH image of
+        a rigid body in the Tustin variable w, ``r (1/w² − h/(2w))``
+        (:mod:`ctrl_uncertain.modal.warped`).
     """
 
     poles: np.ndarray
@@ -76,6 +80,7 @@ class NominalFit:
     rigid_constant: float = 0.0
     noise: float = float("nan")
     whiteness: WhitenessTest | None = None
+    rigid_hold: float = 0.0
 
     def __call__(self, omega) -> np.ndarray:
         """Evaluate the fit at ``omega`` (rad/s).
@@ -91,9 +96,29 @@ class NominalFit:
             ``G_nom(jω)``, same shape as ``omega``.
         """
         s = 1j * np.asarray(omega, dtype=float)
-        return (
-            _evaluate(s, self.poles, self.residues, self.feedthrough) + self.rigid_constant / s**2
-        )
+        rigid = self.rigid_constant * (1.0 / s**2 - 0.5 * self.rigid_hold / s)
+        return _evaluate(s, self.poles, self.residues, self.feedthrough) + rigid
+
+    def terms(self, omega, indices) -> np.ndarray:
+        """Sum of the partial-fraction terms of the poles ``indices`` at ``omega``.
+
+        Parameters
+        ----------
+        omega : array_like
+            Frequencies in rad/s.
+        indices : sequence of int
+            Poles (into :attr:`poles`); a complex pole brings its conjugate.
+
+        Returns
+        -------
+        ndarray of complex
+            Same shape as ``omega``.
+        """
+        idx = np.asarray(list(indices), int)
+        s = 1j * np.asarray(omega, dtype=float)
+        if idx.size == 0:
+            return np.zeros_like(s)
+        return _evaluate(s, self.poles[idx], self.residues[idx], 0.0)
 
     @property
     def n_parameters(self) -> int:
@@ -192,6 +217,7 @@ def vector_fit(
     n_iter: int = 20,
     tol: float = 1e-10,
     noise: float | None = None,
+    rigid_hold: float = 0.0,
 ) -> NominalFit:
     """Relaxed vector fitting of one FRF with a fixed number of poles.
 
@@ -217,6 +243,9 @@ def vector_fit(
         Relative noise level σ of the data (with the default weight): also stop when an
         iteration lowers ``χ² = Σ |F − G|² / (σ|F|)²`` by less than 1, a change the
         noise cannot tell from none.
+    rigid_hold : float, optional
+        Hold time h: the rigid-body term is ``r (1/s² − h/(2s))`` (see
+        :class:`NominalFit`); default 0.
 
     Returns
     -------
@@ -241,7 +270,7 @@ def vector_fit(
     poles = np.asarray(initial_poles, dtype=complex) / scale
     poles = np.where(poles.imag < 0, np.conj(poles), poles)
     n_rows = omega.size
-    fixed = (1.0 / s**2)[:, None] if rigid else np.zeros((n_rows, 0))
+    fixed = _rigid_column(s, rigid_hold * scale)[:, None] if rigid else np.zeros((n_rows, 0))
     best = (np.inf, poles)
     for _ in range(n_iter + 1):
         phi = _basis(s, poles)
@@ -272,10 +301,13 @@ def vector_fit(
     _, _, residues = _real_form(poles, coeffs[:n])
     # undo the frequency scaling: c/(s̃ − ã) = ω_s c/(s − a); r/s̃² = ω_s² r/s²
     rigid_constant = float(coeffs[n + 1] * scale**2) if rigid else 0.0
-    fit = NominalFit(poles * scale, residues * scale, float(coeffs[n]), 0.0, rigid_constant)
+    fit = NominalFit(
+        poles * scale, residues * scale, float(coeffs[n]), 0.0, rigid_constant,
+        rigid_hold=rigid_hold,
+    )  # fmt: skip
     rel = np.abs(f - fit(omega)) * w
     rms = float(np.sqrt(np.mean(rel**2)))
-    return NominalFit(fit.poles, fit.residues, fit.feedthrough, rms, rigid_constant)
+    return replace(fit, rms_relative_error=rms)
 
 
 def _sk_step(phi, fixed, fs, w):
@@ -320,6 +352,11 @@ def _sk_step(phi, fixed, fs, w):
         d_sigma = np.copysign(1e-8, d_sigma)
     # rss is a difference of O(||y||²) terms: below 1e-12 ||y||² it is rounding
     return rss, c_sigma, d_sigma, 1e-12 * gram.norms[-1] ** 2
+
+
+def _rigid_column(s, hold):
+    """Rigid-body column ``1/s² − hold/(2s)`` (``hold`` in the units of 1/s)."""
+    return 1.0 / s**2 - 0.5 * hold / s
 
 
 def _unique_poles(eigs: np.ndarray) -> np.ndarray:
@@ -407,7 +444,7 @@ def above_band_pole(omega) -> complex:
     return complex(1.3 * omega[-1] * (-zeta + 1j * np.sqrt(1.0 - zeta**2)))
 
 
-def _prune(omega, f, poles, rigid: bool, sigma: float) -> np.ndarray:
+def _prune(omega, f, poles, rigid: bool, sigma: float, rigid_hold: float = 0.0) -> np.ndarray:
     """Drop, one at a time, the pole that explains least, while it explains too little.
 
     With the poles fixed the residues are a linear least-squares solution; removing the
@@ -421,7 +458,9 @@ def _prune(omega, f, poles, rigid: bool, sigma: float) -> np.ndarray:
     w = 1.0 / (sigma * np.abs(f))
     rhs = _stack(f * w)
     poles = np.asarray(poles, complex) / scale
-    fixed = [np.ones((omega.size, 1))] + ([(1.0 / s**2)[:, None]] if rigid else [])
+    fixed = [np.ones((omega.size, 1))]
+    if rigid:
+        fixed.append(_rigid_column(s, rigid_hold * scale)[:, None])
     penalty = np.log(2 * omega.size)
     while poles.size > 1:
         a = _stack(np.concatenate([_basis(s, poles), *fixed], axis=1) * w[:, None])
@@ -468,6 +507,7 @@ def fit_nominal(
     alpha: float = 0.01,
     max_pairs: int | None = None,
     n_iter: int = 8,
+    rigid_hold: float = 0.0,
 ) -> NominalFit:
     """Nominal curve of one FRF by vector fitting (paper §II.B), order by whiteness.
 
@@ -496,6 +536,9 @@ def fit_nominal(
     n_iter : int, optional
         Vector-fitting iterations per order (the poles settle to the noise level in
         about 5 relocations on HDD-like data; more do not change the fit).
+    rigid_hold : float, optional
+        Hold time h of the rigid-body term (see :class:`NominalFit`; for fits in the
+        Tustin variable of sampled data); default 0.
 
     Returns
     -------
@@ -524,7 +567,7 @@ def fit_nominal(
         if 4 * n_pairs + 1 >= 2 * omega.size:
             raise ValueError(f"n_pairs: {n_pairs} pole pairs need more than {omega.size} points")
         start = _starting_poles(omega, n_pairs, anchors)
-        return vector_fit(omega, f, start, rigid=rigid, n_iter=n_iter)
+        return vector_fit(omega, f, start, rigid=rigid, n_iter=n_iter, rigid_hold=rigid_hold)
     sigma = float(estimate_noise(f, omega)) if noise is None else float(noise)
     if not (np.isfinite(sigma) and sigma > 0):
         raise ValueError(f"noise: must be a positive relative level, got {noise!r}")
@@ -540,7 +583,9 @@ def fit_nominal(
     # the poles only need to settle well below the noise: they start the joint polish
     # while growing, a few relocations per trial suffice to rank it; the final fit
     # relocates fully
-    vf = functools.partial(vector_fit, rigid=rigid, n_iter=max(n_iter // 2, 1), noise=sigma)
+    vf = functools.partial(
+        vector_fit, rigid=rigid, n_iter=max(n_iter // 2, 1), noise=sigma, rigid_hold=rigid_hold
+    )
     fit = vf(omega, f, start)
     test = _whiteness(fit, omega, f, sigma, alpha)
     score = _bic(fit, omega, f, sigma)
@@ -557,27 +602,22 @@ def fit_nominal(
             if candidate.size == 0:
                 continue
             trial = vf(omega, f, np.concatenate([fit.poles, candidate]))
-            kept = _prune(omega, f, trial.poles, rigid, sigma)
+            kept = _prune(omega, f, trial.poles, rigid, sigma, rigid_hold)
             if kept.size < trial.poles.size:
                 trial = vf(omega, f, kept)
             trial_score = _bic(trial, omega, f, sigma)
-            if trial_score < score:
+            # a round must buy at least one pair's worth of χ² (else it only relocates)
+            if trial_score < score - 4.0 * np.log(2 * omega.size):
                 best = trial, trial_score
                 break
         if best is None:  # no larger model pays for its parameters
             break
         fit, score = best
         test = _whiteness(fit, omega, f, sigma, alpha)
-    final = vector_fit(omega, f, fit.poles, rigid=rigid, n_iter=n_iter, noise=sigma)
+    final = vector_fit(
+        omega, f, fit.poles, rigid=rigid, n_iter=n_iter, noise=sigma, rigid_hold=rigid_hold
+    )
     if _bic(final, omega, f, sigma) < score:
         fit = final
         test = _whiteness(fit, omega, f, sigma, alpha)
-    return NominalFit(
-        fit.poles,
-        fit.residues,
-        fit.feedthrough,
-        fit.rms_relative_error,
-        fit.rigid_constant,
-        sigma,
-        test,
-    )
+    return replace(fit, noise=sigma, whiteness=test)

@@ -36,19 +36,11 @@ def channel_label(outputs, inputs, c) -> str:
 
 def isolated_curve(nominal, keep: int, band):
     """The nominal curve minus the terms of its other poles inside ``band``."""
-    poles, res = nominal.poles, nominal.residues
-    wn = np.abs(poles)
-    drop = [i for i in range(poles.size) if i != keep and band[0] <= wn[i] <= band[1]]
+    wn = np.abs(nominal.poles)
+    drop = [i for i in range(wn.size) if i != keep and band[0] <= wn[i] <= band[1]]
 
     def curve(omega):
-        s = 1j * np.asarray(omega, float)
-        out = nominal(omega)
-        for i in drop:
-            term = res[i] / (s - poles[i])
-            if poles[i].imag != 0:
-                term = term + np.conj(res[i]) / (s - np.conj(poles[i]))
-            out = out - term
-        return out
+        return nominal(omega) - nominal.terms(omega, drop)
 
     return curve
 
