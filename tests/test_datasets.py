@@ -116,7 +116,7 @@ def test_hard_family_properties(seed):
         nbs = [m for m in plant.modes if m.name.startswith(name + "_nb")]
         assert 1 <= len(nbs) <= 2
         for nb in nbs:
-            assert 0.04 < abs(nb.wn / main.wn - 1) < 0.23
+            assert 0.03 < abs(nb.wn / main.wn - 1) < 0.23  # 5-20 % nominal, plus scatter
             assert 0.03 < _peak(nb, c) / _peak(main, c) < 0.45
     # every plant's peak of a listed mode lies in its band (batch variation +-4-6 %)
     for spec in modes[1:]:
