@@ -57,14 +57,24 @@ def residue_to_b0(r, lam):
     return -2.0 * np.real(np.asarray(r) * np.conj(lam))
 
 
-def _pick(poles, band):
-    """Index of the pole (Im > 0, Re < 0) with |λ| in ``band`` nearest its centre, or None."""
+def _pick(poles, band, target=None):
+    """Index of the pole (Im > 0, Re < 0) with |λ| in ``band`` nearest ``target`` (default
+    the band centre), or None."""
     lo, hi = band
+    target = 0.5 * (lo + hi) if target is None else target
     wn = np.abs(poles)
     ok = (poles.imag > 0) & (poles.real < 0) & (wn >= lo) & (wn <= hi)
     if not ok.any():
         return None
-    return int(np.flatnonzero(ok)[np.argmin(np.abs(wn[ok] - 0.5 * (lo + hi)))])
+    return int(np.flatnonzero(ok)[np.argmin(np.abs(wn[ok] - target))])
+
+
+def _peak_of(batch, p, mode):
+    """Frequency of the highest measured magnitude of plant p in the mode's band."""
+    inside = (batch.omega >= mode.band[0]) & (batch.omega <= mode.band[1])
+    mags = [np.abs(batch.frf[p][batch.channel_index(*ch)][inside]) for ch in mode.channels]
+    strongest = max(mags, key=np.max)
+    return float(batch.omega[inside][np.argmax(strongest)])
 
 
 def _channels(batch):
@@ -234,3 +244,61 @@ def summarize_check(res, truth):
             nz = tm.residues != 0
             e["b0"] = max(e["b0"], np.max(np.abs(est["b0"][p][nz] / tm.residues[nz] - 1)))
     return ", ".join(f"{k} {v:.1e}" for k, v in e.items())
+
+
+def run_lscf_orders(batch, modes, orders):
+    """sdypy-EMA LSCF poles at every order in ``orders`` + LSFD, the grid as measured.
+
+    The tool is given the data as a user would: the measured grid unchanged (no shift
+    onto multiples of the step), lower and upper at its ends, receptance form. Per
+    plant LSCF runs once to the highest order (it returns the poles of every order on
+    the way); per order, each resonant mode takes the stable pole in its band nearest
+    the band centre, and LSFD (lower and upper residuals) gives the modal constants.
+    Rigid-body b0: Re(lower residual).
+
+    Returns
+    -------
+    results : dict
+        order → :class:`MethodResult`.
+    seconds : float
+        Per plant: LSCF to the highest order plus one LSFD.
+    """
+    from sdypy import EMA
+    from sdypy.EMA.EMA import LSFD
+
+    f = batch.omega / _TWO_PI
+    chans = _channels(batch)
+    n_pl = batch.frf.shape[0]
+    resonant = [m for m in modes if m.kind != "rigid"]
+    out = {o: empty_modes(modes, n_pl, *batch.frf.shape[1:3]) for o in orders}
+    elapsed = 0.0
+    for p in range(n_pl):
+        frf = np.stack([batch.frf[p, i, j] for i, j in chans])
+        with warnings.catch_warnings(), contextlib.redirect_stderr(io.StringIO()):
+            warnings.simplefilter("ignore")
+            t0 = time.perf_counter()
+            model = EMA.Model(frf, f, lower=f[0], upper=f[-1], pol_order_high=max(orders),
+                              frf_form="receptance")  # fmt: skip
+            model.get_poles(method="lscf", show_progress=False)
+            elapsed += time.perf_counter() - t0
+            peaks = [_peak_of(batch, p, m) for m in resonant]
+            for n, order in enumerate(orders):
+                poles = np.asarray(model.all_poles[order - 1])
+                picks = [None if (k := _pick(poles, m.band, w)) is None else poles[k]
+                         for m, w in zip(resonant, peaks, strict=True)]  # fmt: skip
+                found = [lam for lam in picks if lam is not None]
+                t0 = time.perf_counter()
+                a, _, lr, _ = LSFD(np.array(found), frf, f, True, True, 0, f.size, "receptance")
+                if n == 0:
+                    elapsed += time.perf_counter() - t0
+                k = 0
+                for m, lam in zip(resonant, picks, strict=True):
+                    if lam is not None:
+                        _store(out[order], m, p, chans, lam, residue_to_b0(a[:, k], lam), batch)
+                        k += 1
+                for m in (m for m in modes if m.kind == "rigid"):
+                    _store(out[order], m, p, chans, None, np.real(lr), batch)
+    results = {o: MethodResult(f"sdypy-EMA LSCF({o})+LSFD", out[o]) for o in orders}
+    for r in results.values():
+        _note_misses(r, resonant)
+    return results, elapsed / n_pl

@@ -1,4 +1,4 @@
-"""Modal-parameter accuracy against peers on the synthetic dual-stage HDD batch (issue 3).
+"""Modal-parameter accuracy on the hard synthetic family, against peers and the floor (issue 14).
 
 Peers (not dependencies of the package; install them first)::
 
@@ -6,235 +6,222 @@ Peers (not dependencies of the package; install them first)::
 
 Run::
 
-    python benchmarks/modal_accuracy.py [--plants 15] [--noise 0.005 [0.02 ...]] [--seeds 0]
-    python benchmarks/modal_accuracy.py --skip skrf-VF      # VF takes 10-60 s a plant
-    python benchmarks/modal_accuracy.py --check-mappings   # noise-free residue->b0 checks
+    python benchmarks/modal_accuracy.py [--seeds 20] [--plants 2] [--noise 0.005 0.02]
+                                        [--variants continuous sampled] [--skip EMA]
 
-On the same noisy batch, in one run: ``cu.fit_modal`` (fused, with and without the joint
-polish; without it is the paper's circle fit), sdypy-EMA LSCF + LSFD (tool's stabilisation
-pick and highest-order pick) and scikit-rf VectorFitting. Prints, per method, max relative
-errors over plants (|est - true| / |true|) of ωn, ζ and b0 per mode and channel, summary
-rows and the ratios peer error / our error. A method that fails to import or crashes is
-reported as FAILED with its error; nothing is skipped silently. Times are printed, never
-gated on.
+On :func:`ctrl_uncertain.datasets.hard_dual_stage_hdd` (a new drive design per seed:
+dense, unlisted, near-neighbour, above-band and, sampled, aliased modes; the table lists
+only the dominant modes), continuous and through the servo's ZOH at 50.4 kHz, at each
+noise level and seed, in one run:
+
+- ``ours``: ``cu.fit_modal(batch, modes)`` (nominal order by whiteness, joint polish with
+  nuisance pairs, guards);
+- ``circle``: ``cu.fit_modal(batch, modes, polish=False)``, the paper's circle fit;
+- ``EMA``: sdypy-EMA LSCF + LSFD given the data as a user would (grid unchanged,
+  receptance, the measured range), at its best order: of the orders tried, the one
+  whose worst figure is closest to the floor on that seed (an oracle choice, in the
+  peer's favour);
+- ``floor``: the maximum-likelihood floor: our polish (variable projection, χ² weights
+  from the data-only noise) started at the true parameters with the true model form
+  (every mode of the plant, listed or not, with its real modal constant; sampled: the
+  exact ZOH image of every continuous mode).
+
+Figures per seed: the largest relative error over the plants and the strong modes (the
+listed ordinary modes; sampled aliases are reported on their own row) of ωn, ζ and the
+listed modal constants b0. Printed: median and worst over seeds per method, the ratios
+to the floor, the done-when checks of issue 14, and the identification time per plant
+(``fit_modal`` runs with BLAS on one thread, as its workers do; EMA: LSCF to its
+highest order plus one LSFD). Times are printed, never gated on; the machine is shared.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
-import traceback
 import warnings
-from pathlib import Path
 
 import numpy as np
-from _peers import MethodResult, check_mappings, run_lscf, run_vectorfit
+from _peers import run_lscf_orders
+from threadpoolctl import threadpool_limits
 
 import ctrl_uncertain as cu
+from ctrl_uncertain.data.noise import estimate_noise
+from ctrl_uncertain.modal.polish import ModeGroup, polish_plant
 
-WEAK = {("torsion2", 0, 1)}  # (mode, output, input): the PZT torsion2 residue on a large constant
-_TWO_PI = 2.0 * np.pi
-
-
-def modes_for(truth=None):
-    """The bundled mode table of the synthetic batch (only modes ``truth`` holds, if given)."""
-    modes = cu.load_modes(cu.datasets.DUAL_STAGE_MODES_FILE)
-    if truth is not None:
-        names = {m.name for m in truth.plants[0].modes}
-        modes = [m for m in modes if m.name in names]
-    return modes, "modes from dual_stage_hdd_modes.toml"
+FIGURES = ("wn", "zeta", "b0")
+ORDERS = (16, 20, 24, 30, 40, 50, 60, 80)
 
 
-def run_ours(batch, modes, polish):
-    """``cu.fit_modal(batch, modes, fuse=True, polish=polish)`` in the common result form."""
-    t0 = time.perf_counter()
-    fit = cu.fit_modal(batch, modes, fuse=True, polish=polish, progress=False)
-    elapsed = time.perf_counter() - t0
-    ny, nu = batch.frf.shape[1:3]
-    out = {m.name: {"wn": [], "zeta": [], "b0": []} for m in modes}
+def _estimates_of_fit(fit):
+    """name → (wn array, zeta array, residues array (P, ny, nu)) from a ModalFit."""
+    out = {}
     for model in fit.models:
         for mode in model.modes:
-            if mode.name in out:
-                out[mode.name]["wn"].append(mode.wn)
-                out[mode.name]["zeta"].append(mode.zeta)
-                out[mode.name]["b0"].append(np.asarray(mode.residues, float).reshape(ny, nu))
-    out = {k: {q: np.asarray(v) for q, v in d.items()} for k, d in out.items()}
-    name = "ours (polish)" if polish else "ours (circle)"
-    return MethodResult(name, out, elapsed)
+            e = out.setdefault(mode.name, ([], [], []))
+            e[0].append(mode.wn)
+            e[1].append(mode.zeta)
+            e[2].append(np.asarray(mode.residues, float))
+    return {k: tuple(np.array(v) for v in e) for k, e in out.items()}
 
 
-def safely(label, fn, *args, **kwargs):
-    """Run one method; a failure becomes a result carrying the error, printed by the caller.
-
-    Warnings are collected into one note (count and first message) instead of flooding the
-    table (fit_modal warns per plant and channel).
-    """
-    try:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            res = fn(*args, **kwargs)
-        res.method = label
-        if caught:  # summarised, not dropped: one note with the count and the first message
-            first = str(caught[0].message).splitlines()[0]
-            res.notes.append(f"{len(caught)} warnings, first: {caught[0].category.__name__}: "
-                             f"{first[:160]}")  # fmt: skip
-        return res
-    except Exception as exc:  # noqa: BLE001 - a crashing peer is a result, reported plainly
-        where = traceback.extract_tb(exc.__traceback__)[-1]
-        msg = f"{type(exc).__name__}: {exc} (at {Path(where.filename).name}:{where.lineno})"
-        if isinstance(exc, ImportError):
-            msg += "; install the peers with: pip install sdypy-EMA scikit-rf"
-        return MethodResult(label, error=msg)
+def _estimates_of_peer(res):
+    return {k: (d["wn"], d["zeta"], d["b0"]) for k, d in res.modes.items()}
 
 
-def errors(res, truth, modes, batch):
-    """Per (mode, quantity, channel) arrays over plants of relative errors; NaN -> inf."""
-    rows = {}
-    for m in modes:
-        est = res.modes.get(m.name)
-        tms = [p.mode(m.name) for p in truth.plants]
-        if est is None or len(est["wn"]) != len(tms):
-            est = None
-        if tms[0].wn > 0:
-            for q in ("wn", "zeta"):
-                true = np.array([getattr(t, q) for t in tms])
-                rows[(m.name, q, None)] = _rel(None if est is None else est[q], true)
-        for i, j in (batch.channel_index(*ch) for ch in m.channels):
-            true = np.array([t.residues[i, j] for t in tms])
-            if np.all(true != 0):
-                rows[(m.name, "b0", (i, j))] = _rel(
-                    None if est is None else est["b0"][:, i, j], true
-                )
-    return rows
-
-
-def _rel(est, true):
-    if est is None:
-        return np.full(true.shape, np.inf)
-    e = np.abs(np.asarray(est, float) - true) / np.abs(true)
-    return np.where(np.isfinite(e), e, np.inf)
-
-
-def summary(rows, modes):
-    """Max errors over plants and over groups of rows."""
-    shared = {m.name for m in modes if len(m.channels) > 1}
-    groups = {
-        "wn  all resonant": lambda k: k[1] == "wn",
-        "zeta all resonant": lambda k: k[1] == "zeta",
-        "wn  shared (fused)": lambda k: k[1] == "wn" and k[0] in shared,
-        "zeta shared (fused)": lambda k: k[1] == "zeta" and k[0] in shared,
-        "b0  strong": lambda k: k[1] == "b0" and (k[0], *k[2]) not in WEAK,
-        "b0  weak (pzt torsion2)": lambda k: k[1] == "b0" and (k[0], *k[2]) in WEAK,
-        "b0  shared (fused)": lambda k: k[1] == "b0" and k[0] in shared,
-    }
+def floor(batch, truth):
+    """The MLE floor: our polish from the true parameters with the true model form."""
+    meas = batch.measurement
     out = {}
-    for g, sel in groups.items():
-        vals = [v.max() for k, v in rows.items() if sel(k)]
-        out[g] = max(vals) if vals else np.nan
-    return out
+    for p, plant in enumerate(truth.plants):
+        frf = batch.frf[p]
+        kw = {}
+        if meas is not None and meas.sampled:
+            frf = frf * np.exp(1j * batch.omega * meas.delay)
+            kw = dict(sample_time=meas.sample_time, hold_divisions=meas.hold_divisions)
+        chans = [(0, 0), (0, 1)]
+        noise = {c: float(estimate_noise(frf[c], batch.omega)) for c in chans}
+        groups = [
+            ModeGroup(tuple(map(tuple, np.argwhere(m.residues != 0))), m.wn, m.zeta, m.kind)
+            for m in plant.modes
+        ]
+        res = polish_plant(batch.omega, frf, groups, channels=chans, noise=noise, **kw)
+        for k, m in enumerate(plant.modes):
+            r = np.zeros((1, 2))
+            for c, b in res.coefficients[k].items():
+                r[c] = b
+            e = out.setdefault(m.name, ([], [], []))
+            e[0].append(res.wn[k])
+            e[1].append(res.zeta[k])
+            e[2].append(r)
+    return {k: tuple(np.array(v) for v in e) for k, e in out.items()}
 
 
-def fmt(x, dead="FAILED"):
-    return dead if x is None else ("miss" if np.isinf(x) else f"{x:.1e}")
+def figures(est, truth, modes, which):
+    """Largest relative error over plants and the ``which`` modes, per figure."""
+    err = {q: 0.0 for q in FIGURES}
+    for spec in which:
+        e = est.get(spec.name)
+        tw = truth.parameters(spec.name, "wn")
+        tz = truth.parameters(spec.name, "zeta")
+        if e is None or len(e[0]) != tw.size or not np.all(np.isfinite(e[0])):
+            return {q: np.inf for q in FIGURES}
+        err["wn"] = max(err["wn"], float(np.max(np.abs(e[0] / tw - 1))))
+        err["zeta"] = max(err["zeta"], float(np.max(np.abs(e[1] / tz - 1))))
+        for ch in spec.channels:
+            j = ("vcm", "pzt").index(ch[1])
+            tb = truth.parameters(spec.name, "residue", (0, j))
+            b = np.abs(e[2][:, 0, j] / tb - 1)
+            err["b0"] = max(err["b0"], float(np.max(np.where(np.isfinite(b), b, np.inf))))
+    return err
 
 
-def ratio(peer, ref):
-    if peer is None or ref is None:
-        return "n/a"
-    if np.isinf(peer) or np.isinf(ref):
-        return "miss" if np.isinf(peer) else "ours miss"
-    return f"{peer / ref:.2g}" if ref > 0 else "inf"
-
-
-def one_case(plants, noise, seed, skip=()):
-    batch, truth = cu.datasets.dual_stage_hdd(n_plants=plants, noise=noise, seed=seed)
-    modes, origin = modes_for()
-    print(f"\n=== {plants} plants, noise {noise:g}, seed {seed}; {origin}")
-    methods = [
-        ("ours", "cu.fit_modal(fuse=True, polish=True)", run_ours, (True,), {}),
-        ("ours-circle", "cu.fit_modal(fuse=True, polish=False)", run_ours, (False,), {}),
-        ("EMA-stab", "sdypy-EMA LSCF(40) + select_closest_poles + LSFD", run_lscf, (),
-         {"select": "stab"}),
-        ("EMA-o40", "sdypy-EMA LSCF(40), pole nearest band centre at order 40 + LSFD",
-         run_lscf, (), {"select": "order"}),
-        ("skrf-VF", "scikit-rf VectorFitting, 1 real + 14 complex poles", run_vectorfit, (), {}),
-    ]  # fmt: skip
-    results = []
-    for label, desc, fn, args, kw in methods:
-        print(f"{label:<12} {desc}", flush=True)
-        if label in skip:
-            results.append(MethodResult(label, error="SKIPPED on request (--skip)"))
-        else:
-            results.append(safely(label, fn, batch, modes, *args, **kw))
-    dead = ["skipped" if r.error and r.error.startswith("SKIPPED") else "FAILED" for r in results]
-    for r, d in zip(results, dead, strict=True):
-        if r.error:
-            print(f"{d.upper():<8}{r.method}: {r.error}")
-        for n in r.notes:
-            print(f"note    {r.method}: {n}")
-    errs = [None if r.error else errors(r, truth, modes, batch) for r in results]
-    keys = next((list(e) for e in errs if e is not None), [])
-    names = [r.method for r in results]
-    head = f"{'max rel. error over plants':<28}" + "".join(f"{n:>12}" for n in names)
-    print(head + "\n" + "-" * len(head))
-    ny, nu = batch.frf.shape[1:3]
-    chan = {
-        (i, j): batch.inputs[j] if ny == 1 else f"{batch.outputs[i]}/{batch.inputs[j]}"
-        for i in range(ny)
-        for j in range(nu)
-    }
-    for k in keys:
-        label = f"{k[0]} {k[1]}" + (f" {chan.get(k[2], k[2])}" if k[2] else "")
-        print(
-            f"{label:<28}"
-            + "".join(
-                f"{fmt(None if e is None else e[k].max(), d):>12}"
-                for e, d in zip(errs, dead, strict=True)
-            )
-        )
-    print("-" * len(head))
-    sums = [None if e is None else summary(e, modes) for e in errs]
-    for g in next((list(s) for s in sums if s is not None), []):
-        cells = [fmt(None if s is None else s[g], d) for s, d in zip(sums, dead, strict=True)]
-        print(f"{g:<28}" + "".join(f"{c:>12}" for c in cells))
-    cells = [d if r.error else f"{r.elapsed:.2f}" for r, d in zip(results, dead, strict=True)]
-    print(f"{'wall time [s]':<28}" + "".join(f"{c:>12}" for c in cells))
-    for ref in (0, 1):
-        print(f"\n{'ratio peer / ' + names[ref]:<28}" + "".join(f"{n:>12}" for n in names[2:]))
-        for g in next((list(s) for s in sums if s is not None), []):
-            ours = None if sums[ref] is None else sums[ref][g]
-            cells = [ratio(None if s is None else s[g], ours) for s in sums[2:]]
-            print(f"{g:<28}" + "".join(f"{c:>12}" for c in cells))
-
-
-def _noise_free(drop_rigid):
-    """Noise-free batch of only the listed modes (+ D); rigid mode removed if asked."""
-    batch, truth = cu.datasets.dual_stage_hdd(n_plants=2, noise=0.0)
-    keep = [m.listed and not (drop_rigid and m.kind == "rigid") for m in truth.plants[0].modes]
-    plants = tuple(
-        type(p)(p.name, tuple(m for m, k in zip(p.modes, keep, strict=True) if k), p.feedthrough)
-        for p in truth.plants
+def one_seed(variant, noise, seed, n_plants, skip):
+    batch, truth, table = cu.datasets.hard_dual_stage_hdd(
+        n_plants=n_plants, noise=noise, seed=seed, sampled=variant == "sampled"
     )
-    truth = type(truth)(plants, truth.inputs, truth.outputs, 0.0, 0)
-    frf = truth.frequency_response(batch.omega)
-    return cu.FRFBatch(batch.omega, frf, inputs=batch.inputs, outputs=batch.outputs), truth
+    modes = [cu.ModeSpec(**m) for m in table]
+    strong = [m for m in modes if m.kind == "resonant" and not m.alias]
+    aliases = [m for m in modes if m.alias]
+    row, times, notes = {}, {}, []
+    with threadpool_limits(1), warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for label, polish in (("ours", True), ("circle", False)):
+            t0 = time.perf_counter()
+            fit = cu.fit_modal(batch, modes, polish=polish, progress=False)
+            times[label] = (time.perf_counter() - t0) / n_plants
+            est = _estimates_of_fit(fit)
+            row[label] = figures(est, truth, modes, strong)
+            if aliases:
+                row[label + " alias"] = figures(est, truth, modes, aliases)
+        est = floor(batch, truth)
+        row["floor"] = figures(est, truth, modes, strong)
+        if aliases:
+            row["floor alias"] = figures(est, truth, modes, aliases)
+    notes += [str(w.message).splitlines()[0][:120] for w in caught]
+    if "EMA" not in skip:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                per_order, times["EMA"] = run_lscf_orders(batch, modes, ORDERS)
+            cand = {o: figures(_estimates_of_peer(r), truth, modes, strong)
+                    for o, r in per_order.items()}  # fmt: skip
+            fl = row["floor"]
+            best = min(cand, key=lambda o: max(cand[o][q] / fl[q] for q in FIGURES))
+            row["EMA"] = cand[best]
+            row["EMA"]["order"] = best
+        except ImportError as exc:  # a missing peer is a result, reported plainly
+            notes.append(f"EMA FAILED: {exc}; pip install sdypy-EMA")
+    return row, times, notes
+
+
+def _fmt(x):
+    return "miss" if not np.isfinite(x) else f"{x:.1e}"
+
+
+def report(variant, noise, rows, times, notes):
+    methods = [m for m in ("ours", "circle", "EMA", "floor") if m in rows[0]]
+    print(f"\n=== {variant}, noise {noise:g}, {len(rows)} seeds "
+          "(max rel. error over plants and strong modes, per seed)")  # fmt: skip
+    head = f"{'method':<14}" + "".join(f"{'med ' + q:>11}" for q in FIGURES)
+    head += "".join(f"{'worst ' + q:>12}" for q in FIGURES) + f"{'s/plant':>9}"
+    print(head)
+    med, worst = {}, {}
+    for m in methods + [k for k in rows[0] if k.endswith("alias")]:
+        vals = {q: np.array([r[m][q] for r in rows]) for q in FIGURES}
+        med[m] = {q: float(np.median(v)) for q, v in vals.items()}
+        worst[m] = {q: float(np.max(v)) for q, v in vals.items()}
+        t = np.median([tt[m] for tt in times]) if m in times[0] else np.nan
+        print(f"{m:<14}" + "".join(f"{_fmt(med[m][q]):>11}" for q in FIGURES)
+              + "".join(f"{_fmt(worst[m][q]):>12}" for q in FIGURES)
+              + (f"{t:>9.2f}" if np.isfinite(t) else f"{'':>9}"))  # fmt: skip
+    if "EMA" in methods:
+        orders = [r["EMA"]["order"] for r in rows]
+        print(f"EMA best orders: {orders}")
+    print(f"{'ratio to floor':<14}" + "".join(f"{'med ' + q:>11}" for q in FIGURES)
+          + "".join(f"{'worst ' + q:>12}" for q in FIGURES))  # fmt: skip
+    for m in methods[:-1]:
+        print(f"{m:<14}" + "".join(f"{med[m][q] / med['floor'][q]:>11.2g}" for q in FIGURES)
+              + "".join(f"{worst[m][q] / worst['floor'][q]:>12.2g}" for q in FIGURES))  # fmt: skip
+    checks = [
+        ("median ωn, ζ within 3x floor", all(med["ours"][q] <= 3 * med["floor"][q]
+                                             for q in ("wn", "zeta"))),
+        ("median b0 within 5x floor", med["ours"]["b0"] <= 5 * med["floor"]["b0"]),
+    ]  # fmt: skip
+    if "EMA" in methods:
+        checks.append(("worst better than EMA on every figure",
+                       all(worst["ours"][q] < worst["EMA"][q] for q in FIGURES)))  # fmt: skip
+    bad = [(i, q) for i, r in enumerate(rows) for q in FIGURES if r["ours"][q] > r["circle"][q]]
+    checks.append((f"never worse than circle-only ({len(bad)} seed-figures worse)", not bad))
+    t_ours = float(np.median([tt["ours"] for tt in times]))
+    checks.append((f"time per plant {t_ours:.2f} s <= 1.5 s", t_ours <= 1.5))
+    for text, ok in checks:
+        print(f"  [{'met' if ok else 'NOT met'}] {text}")
+    if notes:
+        print(f"  {len(notes)} warnings, e.g.: {notes[0]}")
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--plants", type=int, default=15)
-    ap.add_argument("--noise", type=float, nargs="+", default=[0.005])
-    ap.add_argument("--seeds", type=int, nargs="+", default=[0])
-    ap.add_argument("--skip", nargs="+", default=[], metavar="LABEL", help="e.g. skrf-VF (slow)")
-    ap.add_argument("--check-mappings", action="store_true")
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--plants", type=int, default=2)
+    ap.add_argument("--noise", type=float, nargs="+", default=[0.005, 0.02])
+    ap.add_argument("--variants", nargs="+", default=["continuous", "sampled"])
+    ap.add_argument("--skip", nargs="*", default=[], help="e.g. EMA")
     args = ap.parse_args(argv)
-    if args.check_mappings:
-        for line in check_mappings(_noise_free, lambda b, t: modes_for(t)[0]):
-            print(line)
-        return
-    for noise in args.noise:
-        for seed in args.seeds:
-            one_case(args.plants, noise, seed, set(args.skip))
+    for variant in args.variants:
+        for noise in args.noise:
+            rows, times, notes = [], [], []
+            for seed in range(args.first_seed, args.first_seed + args.seeds):
+                row, t, n = one_seed(variant, noise, seed, args.plants, set(args.skip))
+                rows.append(row)
+                times.append(t)
+                notes += n
+                print(f"  {variant} {noise:g} seed {seed}: "
+                      + " ".join(f"{m} {row[m]['wn']:.1e}/{row[m]['zeta']:.1e}/{row[m]['b0']:.1e}"
+                                 for m in ("ours", "circle", "EMA", "floor") if m in row),
+                      flush=True)  # fmt: skip
+            report(variant, noise, rows, times, notes)
 
 
 if __name__ == "__main__":
