@@ -44,3 +44,25 @@ def test_arrays_and_bad_input():
         estimate_noise(g[:-1], w)
     with pytest.raises(ValueError, match="zero"):
         estimate_noise(np.zeros(w.size), w)
+
+
+def test_whiteness_test_calibration_and_detection():
+    """White noise fails the scan test at about its α; a resonance left in the residual
+    at twice the noise over a few dozen lines is found where it is."""
+    from ctrl_uncertain.modal.whiteness import whiteness_test
+
+    rng = np.random.default_rng(3)
+    fails = 0
+    for _ in range(300):
+        e = (rng.standard_normal(2000) + 1j * rng.standard_normal(2000)) / np.sqrt(2)
+        fails += not whiteness_test(e, alpha=0.05).white
+    assert fails / 300 < 0.08
+    e = (rng.standard_normal(4000) + 1j * rng.standard_normal(4000)) / np.sqrt(2)
+    line = np.arange(4000)
+    missed = 2.0 / (1 + 1j * (line - 2500) / 15.0)  # a missed mode's misfit
+    test = whiteness_test(e + missed)
+    assert not test.white
+    start, stop = test.regions[0]
+    assert start <= 2500 + 15 and stop >= 2500 - 15  # it covers the missed mode
+    with pytest.raises(ValueError, match="alpha"):
+        whiteness_test(e, alpha=1.5)

@@ -68,3 +68,49 @@ def test_bad_input():
         fit_nominal(omega[:5], np.ones(5), n_pairs=3)
     with pytest.raises(ValueError, match="strictly increasing"):
         fit_nominal(omega[::-1], np.ones(20))
+
+
+# ------------------------------------------------ order by whiteness on the hard family
+@pytest.mark.parametrize(("seed", "sampled"), [(0, False), (3, False), (1, True)])
+def test_every_resonance_above_the_noise_gets_a_pole_pair(seed, sampled):
+    """Issue 14: the order grows until the residual is white at the data-only noise level;
+    every true mode that stands clear of the noise (its own peak at least 10 times the
+    noise relative to the response, not closer to another mode than its half-power
+    width) has a pole pair within a fifth of its half-power width."""
+    from ctrl_uncertain.data.noise import estimate_noise
+    from ctrl_uncertain.modal.fit import _nominal_fits
+    from ctrl_uncertain.modal.spec import check_modes
+    from ctrl_uncertain.modal_sum import apparent_pole
+
+    batch, truth, table = cu.datasets.hard_dual_stage_hdd(
+        n_plants=1, noise=0.005, seed=seed, sampled=sampled
+    )
+    modes = [cu.ModeSpec(**m) for m in table]
+    h = batch.measurement.hold_time if sampled else None
+    frf = batch.frf[0] * (np.exp(1j * batch.omega * batch.measurement.delay) if h else 1)
+    noise = {(0, c): float(estimate_noise(frf[0, c], batch.omega)) for c in range(2)}
+    for c in range(2):
+        assert noise[(0, c)] == pytest.approx(0.005, rel=0.25)
+    nominal = _nominal_fits(batch.omega, frf, check_modes(modes, batch), noise, h)
+    for c, fit in nominal.items():
+        assert fit.whiteness.white
+        poles = fit.poles[fit.poles.imag > 0]
+        clean = truth.frequency_response(batch.omega)[0][c]
+        true = []
+        for m in truth.plants[0].modes:
+            if m.kind != "resonant" or m.residues[c] == 0:
+                continue
+            wa, za = apparent_pole(m.wn, m.zeta, h) if h else (m.wn, m.zeta)
+            if batch.omega[0] < wa < batch.omega[-1]:
+                k = np.argmin(np.abs(batch.omega - wa))
+                contribution = abs(m.residues[c]) / (2 * m.zeta * m.wn**2) / abs(clean[k])
+                true.append((wa, za, contribution))
+        for wa, za, contribution in true:
+            alone = all(abs(w / wa - 1) > max(z, za) for w, z, _ in true if w != wa)
+            if contribution < 10 * 0.005 or not alone:
+                continue
+            gap = np.min(np.abs(np.abs(poles) / wa - 1))
+            assert gap < 0.2 * za, (c, wa / (2 * np.pi), za, gap)
+        # and no more pairs than the data hold (true in-band modes plus a few for the
+        # modes above the band)
+        assert poles.size <= len(true) + 5, (c, poles.size, len(true))

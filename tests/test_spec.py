@@ -325,3 +325,19 @@ def test_modes_table():
     assert modes_table([]).split() == ["name", "kind", "band", "[Hz]", "channels"]
     with pytest.raises(ValueError, match=r"modes\[0\]: expected a ModeSpec"):
         modes_table(["x"])
+
+
+def test_alias_field_round_trip_and_checks(tmp_path):
+    m = ModeSpec("stiff", hz(5e3, 8e3), [("y", "pzt")], alias=1)
+    assert m.alias == 1 and "alias 1" in modes_table([m])
+    back = load_modes(save_modes([m], tmp_path / "m.toml"))
+    assert back == [m]
+    with pytest.raises(ValueError, match="alias"):
+        ModeSpec("x", hz(5e3, 8e3), [("y", "pzt")], alias=-1)
+    with pytest.raises(ValueError, match="alias"):
+        ModeSpec("x", hz(0, 8e3), [("y", "pzt")], kind="rigid", alias=1)
+    batch, _ = cu.datasets.dual_stage_hdd(n_plants=1)
+    with pytest.raises(ValueError, match="needs sampled data"):
+        check_modes([m], batch)
+    sampled, _ = cu.datasets.dual_stage_hdd(n_plants=1, sampled=True)
+    assert check_modes([m], sampled)[0][0].alias == 1

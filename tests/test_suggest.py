@@ -228,3 +228,40 @@ def test_suggest_rejects_batch():
     short = cu.FRFBatch(np.arange(1.0, 11.0), np.ones((1, 1, 10)))
     with pytest.raises(ValueError, match="batch: need at least 16 frequencies, got 10"):
         suggest_modes(short)
+
+
+def test_sampled_suggestion_names_aliases_and_does_not_fuse_them():
+    """Issue 14: on sampled data a resonance that is the image of a mode above the
+    Nyquist frequency is suggested as that alias (it moves the other way with the batch's
+    temperature shift), is not fused with an unrelated mode of the other actuator, and
+    the suggested table fits."""
+    import warnings
+
+    batch, truth, table = cu.datasets.hard_dual_stage_hdd(n_plants=15, seed=1, sampled=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        modes = cu.suggest_modes(batch)
+    aliases = [m for m in modes if m.alias]
+    assert aliases and all(m.alias == 1 and len(m.channels) == 1 for m in aliases)
+    true = truth.plants[0].mode("vcm_above")
+    apparent = 2 * np.pi / batch.measurement.sample_time - true.wn
+    assert any(m.band[0] < apparent < m.band[1] and m.channels == (("y", "vcm"),)
+               for m in aliases)  # fmt: skip
+    # a fused mode is one the two actuators share (not a VCM resonance and a PZT one
+    # that move differently over the batch)
+    shared = [m.name for m in truth.plants[0].modes if np.all(m.residues != 0)]
+    for m in modes:
+        if len(m.channels) == 2:
+            inside = [
+                n for n in shared
+                if m.band[0] < truth.parameters(n, "wn").min()
+                and truth.parameters(n, "wn").max() < m.band[1]
+            ]  # fmt: skip
+            assert inside, (m, shared)
+    sub = cu.FRFBatch(batch.omega, batch.frf[:1], batch.inputs, batch.outputs,
+                      batch.plants[:1], measurement=batch.measurement)  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fit = cu.fit_modal(sub, modes, progress=False)
+    fitted = [fit.models[0].mode(m.name).wn for m in aliases]
+    assert any(abs(w / true.wn - 1) < 1e-3 for w in fitted)
