@@ -158,7 +158,7 @@ def test_guard_drops_a_nuisance_pair_that_duplicates_a_listed_mode():
     both = polish_plant(w, frf, groups, **kw)
     problem, x = plant_polish._problem(w, frf, groups, both, [(0, 0)], kw["noise"], False, None)
     dup, cancel = plant_polish._on_listed(problem, x, both, groups, 1, None, w, frf)
-    assert dup + cancel == [1]
+    assert [k for _, k in dup] + cancel == [1]
     alone = polish_plant(w, frf, groups[:1], **kw)
     assert abs(alone.coefficients[0][(0, 0)] / b0 - 1) < 1e-3
     assert alone.cost - both.cost < 4 * np.log(2 * w.size)  # the data did not need it

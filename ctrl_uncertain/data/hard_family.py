@@ -9,9 +9,10 @@ seed draws a new drive design and a batch of it:
   the Nyquist frequency of the sampled variant), a mode shared by both actuators that is
   weak on the PZT;
 * unlisted neighbours 5–20 % from every dominant mode with 0.05–0.3 of its peak gain,
-  weak modes scattered over the band (at least 5 % from a dominant one), strong modes just above the band (a VCM mode
-  6–18 % above the top, the stiff PZT mode that sets the PZT's low-frequency gain) and
-  more up to 46 kHz (aliased into the band when sampled);
+  weak modes scattered over the band (at least 5 % from a dominant one), strong modes
+  just above the band (a VCM mode 6–18 % above the top, the stiff PZT mode that sets
+  the PZT's low-frequency gain) and more up to 46 kHz (aliased into the band when
+  sampled);
 * damping 0.5–5 %, more than 80 dB of dynamic range (the rigid body alone spans 100 dB);
 * over the batch the modes move as with temperature: arm modes ±4 %, suspension modes
   ±6 % (a common temperature factor per plant, three quarters of each group's shift, and
@@ -311,6 +312,7 @@ def hard_dual_stage_hdd(
         sample_time if sampled else None,
         float(delay) if sampled else 0.0,
         hold_divisions if sampled else 1,
+        closed_form=True,
     )
     clean = truth.frequency_response(omega)
     e = (rng.standard_normal(clean.shape) + 1j * rng.standard_normal(clean.shape)) / np.sqrt(2)

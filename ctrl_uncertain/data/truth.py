@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
+import scipy.linalg
 
 from ..modal_sum import find_mode, modal_frequency_response, modal_statespace, modal_zoh_response
 
@@ -152,6 +153,9 @@ class BatchTruth:
     hold_divisions : int, optional
         DAC updates per sample N of the multirate hold (eq. M2 of
         :mod:`ctrl_uncertain.data.measurement`: ZOH at ``sample_time / N``); default 1.
+    closed_form : bool, optional
+        Sampled responses mode by mode in closed form instead of by the matrix
+        exponential of the whole plant (equal to rounding; see ``_sampled_response``).
     """
 
     plants: tuple[TruePlant, ...]
@@ -162,6 +166,7 @@ class BatchTruth:
     sample_time: float | None = None
     delay: float = 0.0
     hold_divisions: int = 1
+    closed_form: bool = False
 
     def frequency_response(self, omega) -> np.ndarray:
         """Noise-free data as measured (with hold and delay when sampled).
@@ -181,7 +186,13 @@ class BatchTruth:
             return np.stack([p.frequency_response(omega) for p in self.plants])
         return np.stack(
             [
-                _sampled_response(p, omega, self.sample_time / self.hold_divisions, self.delay)
+                _sampled_response(
+                    p,
+                    omega,
+                    self.sample_time / self.hold_divisions,
+                    self.delay,
+                    self.closed_form,
+                )  # fmt: skip
                 for p in self.plants
             ]
         )
@@ -210,14 +221,35 @@ class BatchTruth:
         return np.array([getattr(p.mode(name), attr) for p in self.plants])
 
 
-def _sampled_response(plant: TruePlant, omega, ts: float, delay: float) -> np.ndarray:
+def _sampled_response(
+    plant: TruePlant, omega, ts: float, delay: float, closed_form: bool = False
+) -> np.ndarray:
     """ZOH-equivalent response at hold time ``ts`` of the full plant, times a delay (eq. M2).
 
-    Mode by mode: the exact ZOH image of a modal sum is the sum of its modes' images
-    (the modal realization is block diagonal), eqs. Z1-Z4 of
-    :mod:`ctrl_uncertain.modal.polish`.
+    By the matrix exponential of the modal realization, or with ``closed_form`` mode by
+    mode (the realization is block diagonal, so the ZOH image is the sum of the modes'
+    images, eqs. Z1–Z4 of :mod:`ctrl_uncertain.modal.polish`): equal to rounding, and
+    two orders of magnitude faster for plants of many modes.
     """
-    _, wn, zeta, res = plant._arrays(listed_only=False)
-    z = np.exp(1j * np.asarray(omega, float) * ts)
-    resp = modal_zoh_response(z, ts, wn, zeta, res, plant.feedthrough)
+    omega = np.asarray(omega, float)
+    if closed_form:
+        _, wn, zeta, res = plant._arrays(listed_only=False)
+        z = np.exp(1j * omega * ts)
+        resp = modal_zoh_response(z, ts, wn, zeta, res, plant.feedthrough)
+        return resp * np.exp(-1j * omega * delay)
+    sys = plant.statespace(listed_only=False)
+    n = sys.nstates
+    # exact ZOH: expm([[A, B], [0, 0]] Ts) = [[Ad, Bd], [0, I]]
+    block = np.zeros((n + sys.ninputs, n + sys.ninputs))
+    block[:n, :n] = sys.A
+    block[:n, n:] = sys.B
+    phi = scipy.linalg.expm(block * ts)
+    ad, bd = phi[:n, :n], phi[:n, n:]
+    z = np.exp(1j * omega * ts)
+    # C (zI - Ad)^-1 Bd + D for every z at once: solve a stacked system
+    eye = np.eye(n)
+    resolvent = np.linalg.solve(
+        z[:, None, None] * eye - ad, np.broadcast_to(bd, (z.size, n, bd.shape[1]))
+    )
+    resp = np.einsum("ik,lkj->ijl", sys.C, resolvent) + sys.D[..., None]
     return resp * np.exp(-1j * omega * delay)

@@ -165,7 +165,11 @@ class VarPro:
         columns, rigid groups, and the (group, part) label of every column."""
         if c not in self._layouts:
             b_groups = [k for k in self.members[c] if self.groups[k].kind != "rigid"]
-            a_groups = [k for k in b_groups if self.groups[k].kind == "nuisance"]
+            a_groups = [
+                k
+                for k in b_groups
+                if self.groups[k].kind == "nuisance" or c in self.groups[k].complex_channels
+            ]
             rigid = [k for k in self.members[c] if self.groups[k].kind == "rigid"]
             parts = (
                 [(k, "b") for k in b_groups]

@@ -199,17 +199,21 @@ def _polish(batch, p, checked, modes, nominal, claims, noise, delay, measurement
         hold_divisions=measurement.hold_divisions if sampled else 1,
         plant=batch.plants[p],
     )
-    polished = []
+    polished, tied = [], []
     for k, m in enumerate(modes):
         res = np.zeros_like(m.residues)
         for c, b in result.coefficients[k].items():
+            if isinstance(b, tuple):  # complex residue: b0 and an s-term on the same pole
+                tied.append(NuisanceTerm(c, float(result.wn[k]), float(result.zeta[k]),
+                                         (b[0], 0.0)))  # fmt: skip
+                b = b[1]
             res[c] = b
         diag = dict(m.diagnostics)
         diag["circle_fit"] = {"wn": m.wn, "zeta": m.zeta, "residues": m.residues}
         polished.append(
             Mode(m.name, float(result.wn[k]), float(result.zeta[k]), res, m.kind, diag)
         )
-    terms = []
+    terms = list(tied)
     for k in range(len(modes), len(groups)):
         for c, (a, b) in result.coefficients[k].items():
             terms.append(NuisanceTerm(c, float(result.wn[k]), float(result.zeta[k]), (a, b)))

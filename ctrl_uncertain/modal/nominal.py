@@ -414,21 +414,23 @@ def _local_pole(omega, misfit, weight, a: int, b: int) -> complex:
     return complex(pairs[0])
 
 
-def misfit_poles(omega, f, model, test: WhitenessTest, limit: int) -> np.ndarray:
+def misfit_poles(omega, f, model, test: WhitenessTest, limit: int, existing=()) -> np.ndarray:
     """A starting pole for each of the ``limit`` most significant non-white regions.
 
     Each is a one-pair vector fit of the misfit ``F − G`` around its region, so that it
     starts at the missed resonance's own frequency and damping; poles closer to each
-    other than their half-power widths are one.
+    other, or to one of the ``existing`` poles, than their half-power widths are one (a
+    repeated pole adds nothing a relocation could not).
     """
     misfit = f - model
     weight = 1.0 / np.abs(f)
+    taken = [complex(q) for q in np.asarray(existing, complex) if q.imag > 0]
     poles: list[complex] = []
     for a, b in test.regions:
         if len(poles) == limit:
             break
         p = _local_pole(omega, misfit, weight, a, b)
-        if all(abs(p - q) > max(-p.real, -q.real) for q in poles):
+        if all(abs(p - q) > max(-p.real, -q.real) for q in poles + taken):
             poles.append(p)
     return np.array(poles, complex)
 
@@ -593,7 +595,11 @@ def fit_nominal(
         # at most half as many new pairs as there are: a misfit far above the noise
         # everywhere shows more peaks than missing modes; relocation sorts the rest out
         limit = min(max(2, fit.poles.size // 2), max_pairs - fit.poles.size)
-        new = misfit_poles(omega, f, fit(omega), test, limit) if limit > 0 else np.array([])
+        new = (
+            misfit_poles(omega, f, fit(omega), test, limit, fit.poles)
+            if limit > 0
+            else np.array([])
+        )
         best = None
         # candidates: every new pole, the most significant one, or a pair above the band
         # (the misfit of a mode above the band spreads over the top of the band)

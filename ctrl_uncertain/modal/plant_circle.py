@@ -45,37 +45,34 @@ def isolated_curve(nominal, keep: int, band):
     return curve
 
 
-def _from_claim(dense, curve, got) -> CircleFit:
-    """The claimed nominal pole as a circle-fit result (when the arc cannot be fitted)."""
-    w = dense[np.argmin(np.abs(dense - got.wn))]
-    s = 1j * w
-    # the pole's own term on this curve: b0 from the curve's value at the peak relative to
-    # that of 1/den (real b0, the rest of the curve taken as constant over the band)
-    unit = 1.0 / (s * s + 2.0 * got.zeta * got.wn * s + got.wn**2)
-    g = curve(np.array([w]))[0] - curve(np.array([dense[0]]))[0]
-    u = unit - 1.0 / (got.wn**2 - dense[0] ** 2 + 2j * got.zeta * got.wn * dense[0])
-    b0 = float((g * np.conj(u)).real / abs(u) ** 2)
-    pts = curve(dense)
-    return CircleFit(
-        got.wn, 2.0 * got.zeta, b0, complex(np.mean(pts)), float(np.std(np.abs(pts))), dense,
-        pts, np.unwrap(np.angle(pts - np.mean(pts))), 0.0, float("nan"), 0,
-    )  # fmt: skip
+def _circle(name, dense, curve, plain, data_omega, where, widen: bool) -> CircleFit:
+    """Circle fit of the isolated curve, once the plain nominal curve shows a resonance.
 
-
-def _circle(name, dense, curve, data_omega, where, widen: bool, got=None) -> CircleFit:
+    The band must hold a resonance of the nominal curve itself (its sweep rate peaking
+    inside, the paper's check; else ValueError, naming the mode). The circle is then
+    fitted to the curve with the band's other resonances taken out; if its arc cannot be
+    (the subtracted neighbours distort it), the plain curve's fit is kept, with a
+    warning.
+    """
+    fallback = None
+    with warnings.catch_warnings(record=True) as caught_plain:
+        warnings.simplefilter("always")
+        try:
+            plain_fit = circle_fit_mode(dense, plain(dense), data_omega=data_omega)
+        except ValueError as exc:
+            raise ValueError(f"mode {name!r} ({where}): {exc}") from exc
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             fit = circle_fit_mode(dense, curve(dense), data_omega=data_omega)
         except ValueError as exc:
-            if got is None:
-                raise ValueError(f"mode {name!r} ({where}): {exc}") from exc
-            warnings.warn(
-                f"mode {name!r} ({where}): no circle could be fitted ({exc}); its "
-                "circle-fit values are those of the nominal fit's pole in its band",
-                stacklevel=5,
-            )
-            return _from_claim(dense, curve, got)
+            fit, fallback, caught = plain_fit, exc, caught_plain
+    if fallback is not None:
+        warnings.warn(
+            f"mode {name!r} ({where}): no circle fits the curve with the band's other "
+            f"resonances taken out ({fallback}); circle fitted to the nominal curve as is",
+            stacklevel=5,
+        )
     for w in caught:
         text = str(w.message)
         if not widen:  # the band ends at a neighbour or the data: widening cannot help
@@ -123,10 +120,10 @@ def _resonant(spec, chans, claims, omega, frf, nominal, fuse, ny, nu, names, whe
             spec.name,
             dense,
             isolated_curve(nominal[c], claims[c].index, spec.band),
+            nominal[c],
             omega,
             where,
             widen,
-            claims[c],
         )
         for c in chans
     }

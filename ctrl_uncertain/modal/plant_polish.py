@@ -138,7 +138,7 @@ def _on_listed(problem, x, result: PolishResult, groups, n_listed, hold_time, om
                 continue
             pl, sl = pole(j)
             if abs(pn - pl) < max(sn, sl) and _indistinct(problem, x, cov, j, k, hold_time):
-                duplicates.append(k)
+                duplicates.append((j, k))
                 break
     cancelling = []
     for j in range(n_listed):
@@ -366,11 +366,24 @@ def polish_modes(
                 continue
             if not dup:
                 break
-            trial_groups = _restart(groups, result, drop=dup)
+            drop = [k for _, k in dup]
+            trial_groups = _restart(groups, result, drop=drop)
             trial = polish_plant(omega, frf, trial_groups, **kw)
-            if trial.cost - result.cost > penalty * len(dup):
+            if trial.cost - result.cost <= penalty * len(dup):
+                groups, result = trial_groups, trial  # the data do not need them
+                continue
+            # the data need a second term on that pole: the listed mode's residue is
+            # complex there (non-proportional damping); tie it to the listed pole
+            # (saves the pair's pole and one numerator: 3 of its 4 parameters)
+            tied = _restart(groups, result)
+            for j, k in dup:
+                extra = tuple(c for c in groups[k].channels if c in tied[j].channels)
+                tied[j] = replace(tied[j], complex_channels=tied[j].complex_channels + extra)
+            tied = [g for i, g in enumerate(tied) if i not in drop]
+            trial = polish_plant(omega, frf, tied, **kw)
+            if trial.cost - result.cost > 0.75 * penalty * len(dup):
                 break  # distinct after all: the data need them
-            groups, result = trial_groups, trial
+            groups, result = tied, trial
         return groups, result
 
     groups, result = guarded(start + nuisance)

@@ -54,6 +54,9 @@ class Claim:
 def claim(spec, channel, nominal, omega) -> Claim | None:
     """The dominant complex pole of ``nominal`` inside ``spec.band`` (None if there is none).
 
+    Inside: its half-power band ``ωn ± ζωn`` lies in the band and is at least one line
+    spacing wide.
+
     Parameters
     ----------
     spec : ModeSpec
@@ -73,7 +76,18 @@ def claim(spec, channel, nominal, omega) -> Claim | None:
     poles = nominal.poles
     wn = np.abs(poles)
     lo, hi = spec.band
-    ok = np.flatnonzero((poles.imag > 0) & (wn >= lo) & (wn <= hi) & (-poles.real < 0.5 * wn))
+    sigma = -poles.real
+    # the resonance inside the band: its half-power band ωn ± σ (a pole at the band's
+    # edge, e.g. fitting a step there, is not the band's mode), at least a line spacing
+    # wide (a narrower one is not resolved by the grid: it fits one line's noise)
+    spacing = np.interp(wn, omega[1:], np.diff(omega))
+    ok = np.flatnonzero(
+        (poles.imag > 0)
+        & (wn - sigma >= lo)
+        & (wn + sigma <= hi)
+        & (sigma < 0.5 * wn)
+        & (2.0 * sigma >= spacing)
+    )
     if ok.size == 0:
         return None
     peak = np.abs(nominal.residues[ok]) / np.abs(poles[ok].real)
@@ -136,6 +150,11 @@ def nuisance_groups(nominal: dict, claimed: dict, nyquist: float = np.inf) -> li
         π/h of sampled data: poles of the continuous nominal fit above it are dropped
         (their images are the in-band poles the fit already has); default: keep all.
 
+    A pole closer to a claimed one than the narrower half-power width is the claimed
+    resonance's doublet partner (vector fitting's way of bending one resonance), not a
+    second mode: it gets no pair (if the data need one, the polish's whiteness growth
+    adds it back).
+
     Returns
     -------
     list of ModeGroup
@@ -144,10 +163,15 @@ def nuisance_groups(nominal: dict, claimed: dict, nyquist: float = np.inf) -> li
     groups = []
     for c, fit in nominal.items():
         taken = claimed.get(c, set())
+        poles = fit.poles
         real = []
-        for i, p in enumerate(fit.poles):
+        for i, p in enumerate(poles):
             if i in taken:
                 continue
+            if p.imag != 0 and any(
+                abs(p - poles[j]) < min(-p.real, -poles[j].real) for j in taken
+            ):
+                continue  # a doublet partner of a claimed pole: the same resonance
             if p.imag == 0:
                 real.append(-p.real)
                 continue

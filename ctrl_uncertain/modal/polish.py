@@ -69,12 +69,16 @@ class ModeGroup:
     kind : {"resonant", "rigid", "nuisance"}
         A listed mode (``b/den``), a rigid body (``b/s²``) or a nuisance pair
         (``(a s + b)/den``).
+    complex_channels : tuple of (int, int), optional
+        Channels on which a listed mode's numerator is ``a s + b`` (a complex residue:
+        non-proportional damping), with b its modal constant.
     """
 
     channels: tuple[tuple[int, int], ...]
     wn: float
     zeta: float
     kind: str = "resonant"
+    complex_channels: tuple[tuple[int, int], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -125,7 +129,7 @@ def _result(problem: VarPro, x, cost, initial_cost, nfev) -> PolishResult:
                 continue
             # b/(s̃² + …) = ω_s² b/(s² + …); a s̃/(…) = ω_s a s/(…)
             factor = sc**2 if part == "b" else sc
-            if problem.groups[k].kind == "nuisance":
+            if problem.groups[k].kind == "nuisance" or c in problem.groups[k].complex_channels:
                 a, b = coefficients[k].get(c, (0.0, 0.0))
                 coefficients[k][c] = (value * factor, b) if part == "a" else (a, value * factor)
             else:
