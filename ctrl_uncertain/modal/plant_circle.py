@@ -106,7 +106,6 @@ def _resonant(spec, chans, claims, omega, frf, nominal, fuse, ny, nu, names, whe
     """Circle-fit (and fused) modes of one listed resonant mode."""
     inputs, outputs = names
     label = {c: channel_label(outputs, inputs, c) for c in chans}
-    lead = max(chans, key=lambda c: claims[c].prominence)
     lo, hi = claims["band"]
     dense = np.linspace(lo, hi, _N_DENSE)
     # "widen the band" only helps where the table's band (not the plant's own ± 3ζ, a
@@ -151,13 +150,14 @@ def _resonant(spec, chans, claims, omega, frf, nominal, fuse, ny, nu, names, whe
         diag["fusion_weights"] = dict(zip(label.values(), fused.weights, strict=True))
         diag["fused"] = fused
         diag["plant_band"] = (lo, hi)
+        diag["spec"] = spec.name
         return [Mode(spec.name, wn, zeta, res, "resonant", diag)]
     out = []
     for c in chans:
         res = np.zeros((ny, nu))
         wn, zeta, res[c] = physical(fits[c].wn, fits[c].zeta, fits[c], fits[c].b0)
         name = spec.name if len(chans) == 1 else f"{spec.name}[{label[c]}]"
-        diag = {label[c]: _diag(fits[c]), "plant_band": (lo, hi), "lead": c == lead}
+        diag = {label[c]: _diag(fits[c]), "plant_band": (lo, hi), "spec": spec.name}
         out.append(Mode(name, wn, zeta, res, "resonant", diag))
     return out
 

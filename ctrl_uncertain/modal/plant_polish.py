@@ -45,13 +45,18 @@ from .whiteness import whiteness_test
 __all__: list[str] = []
 
 
+def _spec_name(mode) -> str:
+    """The mode-table name of a circle-fit mode (a non-fused mode is ``name[out/in]``)."""
+    return mode.diagnostics.get("spec", mode.name)
+
+
 def _listed_groups(modes, checked, claims, hold_time, use_claims: bool) -> list[ModeGroup]:
     specs = {spec.name: spec for spec, _ in checked}
     out = []
     for m in modes:
         chans = tuple(tuple(int(i) for i in c) for c in np.argwhere(m.residues != 0))
         wn, zeta = m.wn, m.zeta
-        base = m.name.split("[")[0]
+        base = _spec_name(m)
         if use_claims and m.kind == "resonant":
             per = {c: v for c, v in claims[base].items() if c in chans}
             wn, zeta = group_start(specs[base], per, hold_time)
@@ -388,7 +393,7 @@ def polish_modes(
 
     groups, result = guarded(start + nuisance)
     specs = {spec.name: spec for spec, _ in checked}
-    bands = [specs[m.name.split("[")[0]].band if m.kind == "resonant" else None for m in modes]
+    bands = [specs[_spec_name(m)].band if m.kind == "resonant" else None for m in modes]
     for _ in range(n_listed):  # listed modes keep the dominant resonance of their bands
         swaps = _swapped(result, groups, n_listed, bands, hold_time)
         if not swaps:
@@ -396,10 +401,10 @@ def polish_modes(
         trial_groups = _restart(groups, result)
         for j, k in swaps:
             gj, gk = trial_groups[j], trial_groups[k]
-            wj, zj = _listed_pole(gk, specs[modes[j].name.split("[")[0]], hold_time)
+            wj, zj = _listed_pole(gk, specs[_spec_name(modes[j])], hold_time)
             trial_groups[j] = replace(gj, wn=wj, zeta=zj)
             trial_groups[k] = replace(gk, wn=gj.wn, zeta=gj.zeta)
-            if hold_time is not None and specs[modes[j].name.split("[")[0]].alias:
+            if hold_time is not None and specs[_spec_name(modes[j])].alias:
                 # the nuisance pair takes the alias's image (where the data see it)
                 wa, za = _polar(_apparent(np.log(gj.wn), np.log(gj.zeta), hold_time))
                 trial_groups[k] = replace(gk, wn=wa, zeta=za)
