@@ -5,6 +5,7 @@ Run::
     python benchmarks/sampled.py [--plants 2] [--noise 0.005] [--seed 5]   # identification
     python benchmarks/sampled.py --design            # identification, then the design part
     python benchmarks/sampled.py --design-only [--quick]
+    python benchmarks/sampled.py --multirate-only   # issue 18 item 4: N = 4 vs N = 1 fit time
 
 On ``cu.datasets.dual_stage_hdd(sampled=True)`` (exact ZOH discretisation of the full
 continuous plant at Ts = π/1.26e5 s, times a computation delay Ts/2; data up to
@@ -230,7 +231,11 @@ def main(argv=None) -> None:
     parser.add_argument("--design", action="store_true", help="also the design comparison")
     parser.add_argument("--design-only", action="store_true", help="only the design part")
     parser.add_argument("--quick", action="store_true", help="design part: fewer iterations")
+    parser.add_argument("--multirate-only", action="store_true", help="only the multirate times")
     args = parser.parse_args(argv)
+    if args.multirate_only:
+        multirate(args)
+        return
     if not args.design_only:
         identification(args)
     if args.design or args.design_only:
@@ -288,6 +293,42 @@ def identification(args) -> None:
     print(hdr)
     fits_l = _fits(listed, truth, modes, ["zoh-aware", "ignore-hold circle"], False)
     print_refine("listed-modes-only sampled data", fits_l, listed, truth)
+    multirate(args)
+
+
+def multirate(args) -> None:
+    """Issue 18 item 4: multirate-hold fits (hold_divisions=4) beside single-rate ones.
+
+    Identification time per plant (CPU, BLAS on one thread as in ``fit_modal``'s
+    workers) on the same plants through a plain ZOH and a multirate hold, 4000 lines;
+    on ``dual_stage_hdd`` and on the hard family. Target: multirate within 2x.
+    """
+    from threadpoolctl import threadpool_limits
+
+    print("\nmultirate hold (N = 4) against single rate (N = 1), CPU s per plant:")
+    print(f"{'data':26s} {'N=1':>8s} {'N=4':>8s} {'ratio':>7s}")
+    n, noise, seed = args.plants, args.noise, args.seed
+    cases = [("dual_stage_hdd", None), ("hard_dual_stage_hdd", 0)]
+    for name, _ in cases:
+        secs = []
+        for hold in (1, 4):
+            if name == "dual_stage_hdd":
+                batch, _t = cu.datasets.dual_stage_hdd(
+                    n, noise=noise, seed=seed, sampled=True, hold_divisions=hold
+                )
+                modes = cu.load_modes(cu.datasets.DUAL_STAGE_MODES_FILE)
+            else:
+                batch, _t, table = cu.datasets.hard_dual_stage_hdd(
+                    n, noise=noise, seed=seed, sampled=True, hold_divisions=hold
+                )
+                modes = [cu.ModeSpec(**m) for m in table]
+            with threadpool_limits(1), warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                t0 = time.process_time()
+                for p in range(batch.n_plants):
+                    fit_plant(batch, p, modes)
+                secs.append((time.process_time() - t0) / batch.n_plants)
+        print(f"{name:26s} {secs[0]:8.2f} {secs[1]:8.2f} {secs[1] / secs[0]:7.2f}", flush=True)
 
 
 # ------------------------------------------------------------------------------ design
