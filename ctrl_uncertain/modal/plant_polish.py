@@ -217,6 +217,14 @@ def _swapped(result: PolishResult, groups, n_listed: int, bands, hold_time):
     return out
 
 
+def _score(result: PolishResult, groups, penalty: float) -> float:
+    """Bayesian information criterion of a polish (σ known): χ² plus the price of its
+    nuisance pairs (4 parameters each) and tied s-terms (1 each)."""
+    n_pairs = sum(g.kind == "nuisance" for g in groups)
+    n_tied = sum(len(g.complex_channels) for g in groups)
+    return result.cost + penalty * (n_pairs + 0.25 * n_tied)
+
+
 def _restart(groups, result: PolishResult, drop=()) -> list[ModeGroup]:
     """The groups at the result's poles, without the dropped ones."""
     out = []
@@ -359,8 +367,11 @@ def polish_modes(
     penalty = 4.0 * np.log(2 * omega.size)  # BIC price of a pair: 2 pole, 2 numerator
 
     def guarded(groups):
-        """Polish, then drop nuisance pairs that cancel listed modes (always) or duplicate
-        them (when the data do not need them: χ² rises by less than their BIC price)."""
+        """Polish, then drop nuisance pairs that cancel listed modes (always); for pairs
+        that duplicate a listed pole, keep the best by the information criterion of:
+        dropping them, dropping them and regrowing pairs at the new misfit (they stood
+        in for a neighbour), tying them to the listed pole (a complex residue), or
+        keeping them."""
         result = polish_plant(omega, frf, groups, **kw)
         for _ in range(len(groups)):
             problem, x = _problem(omega, frf, groups, result, channels, noise, delay, hold_time)
@@ -372,23 +383,31 @@ def polish_modes(
             if not dup:
                 break
             drop = [k for _, k in dup]
-            trial_groups = _restart(groups, result, drop=drop)
-            trial = polish_plant(omega, frf, trial_groups, **kw)
-            if trial.cost - result.cost <= penalty * len(dup):
-                groups, result = trial_groups, trial  # the data do not need them
-                continue
-            # the data need a second term on that pole: the listed mode's residue is
+            dropped = _restart(groups, result, drop=drop)
+            options = [(dropped, polish_plant(omega, frf, dropped, **kw))]
+            # the pair may stand in for a neighbour elsewhere: regrow at the new misfit
+            problem_d, x_d = _problem(
+                omega, frf, dropped, options[0][1], channels, noise, delay, hold_time
+            )
+            regrow = _misfit_groups(problem_d, x_d, omega, frf, noise)
+            if regrow:
+                regrown = _restart(dropped, options[0][1]) + regrow
+                options.append((regrown, polish_plant(omega, frf, regrown, **kw)))
+            # or the data need a second term on that very pole: the listed residue is
             # complex there (non-proportional damping); tie it to the listed pole
-            # (saves the pair's pole and one numerator: 3 of its 4 parameters)
             tied = _restart(groups, result)
             for j, k in dup:
-                extra = tuple(c for c in groups[k].channels if c in tied[j].channels)
+                extra = tuple(
+                    c for c in groups[k].channels
+                    if c in tied[j].channels and c not in tied[j].complex_channels
+                )  # fmt: skip
                 tied[j] = replace(tied[j], complex_channels=tied[j].complex_channels + extra)
             tied = [g for i, g in enumerate(tied) if i not in drop]
-            trial = polish_plant(omega, frf, tied, **kw)
-            if trial.cost - result.cost > 0.75 * penalty * len(dup):
+            options.append((tied, polish_plant(omega, frf, tied, **kw)))
+            best = min(options, key=lambda o: _score(o[1], o[0], penalty))
+            if _score(best[1], best[0], penalty) >= _score(result, groups, penalty):
                 break  # distinct after all: the data need them
-            groups, result = tied, trial
+            groups, result = best
         return groups, result
 
     groups, result = guarded(start + nuisance)
