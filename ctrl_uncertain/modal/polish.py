@@ -179,7 +179,7 @@ def polish_plant(
         (plain ZOH); ignored without ``sample_time``.
     noise : dict, optional
         Channel → relative noise level σ_c: the weights become ``1/(σ_c |F|)`` and the
-        costs are χ² (maximum likelihood for relative Gaussian noise). Default: 1/|F|.
+        costs are χ² (maximum likelihood for relative Gaussian noise). Default: ``1/|F|``.
     max_nfev : int, optional
         Limit on residual evaluations. A fit that converges needs 10–40 on HDD-like
         data; one whose model form misses the data (see the misfit warning of
