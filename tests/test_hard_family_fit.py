@@ -172,3 +172,26 @@ def test_delay_is_reported_not_absorbed():
                           batch.inputs, batch.outputs)  # fmt: skip
     with pytest.warns(UserWarning, match=r"pure delay of about 4\.\d*e-06 s"):
         cu.fit_modal(delayed, modes, progress=False)
+
+
+def test_polish_never_ends_worse_than_its_start(monkeypatch):
+    """If the polish ended above its circle-fit start (here forced: every optimisation
+    reports a worse cost), it falls back to the start, warns and says why."""
+    from dataclasses import replace as dc_replace
+
+    from ctrl_uncertain.modal import plant_polish
+
+    real = plant_polish.polish_plant
+
+    def worse(omega, frf, groups, **kw):
+        res = real(omega, frf, groups, **kw)
+        return res if kw.get("max_nfev") == 1 else dc_replace(res, cost=1e3 * res.cost + 1e9)
+
+    monkeypatch.setattr(plant_polish, "polish_plant", worse)
+    batch, truth, modes = _family(2)
+    with pytest.warns(UserWarning, match="keeping the circle-fit values"):
+        fit = cu.fit_modal(batch, modes, progress=False)
+    circle = cu.fit_modal(batch, modes, polish=False, progress=False)
+    for m, c in zip(fit.models[0].modes, circle.models[0].modes, strict=True):
+        assert m.wn == pytest.approx(c.wn, rel=1e-12)
+        assert m.zeta == pytest.approx(c.zeta, rel=1e-12)

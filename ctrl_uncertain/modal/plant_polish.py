@@ -458,8 +458,9 @@ def polish_modes(
     if result.cost > circle_cost:
         warnings.warn(
             f"plant {plant!r}: the joint polish ended at χ² {result.cost:.6g}, above its "
-            f"circle-fit start ({circle_cost:.6g}), after the guards removed nuisance pairs "
-            "that sat on listed modes; keeping the circle-fit values",
+            f"circle-fit start ({circle_cost:.6g}): the guards removed or tied nuisance "
+            "pairs that cancelled or duplicated listed modes and the rest could not make up "
+            "for them; keeping the circle-fit values (with the nominal fit's other poles)",
             stacklevel=3,
         )
         groups = circle_start + nuisance
