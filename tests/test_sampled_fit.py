@@ -187,7 +187,10 @@ def noisy_fits(modes):
         warnings.simplefilter("ignore")
         ref, _ = fit_plant(plain, 0, modes)
         zoh, _ = fit_plant(meas, 0, modes)
-        ignore, _ = fit_plant(sampled, 0, modes, delay=truth.delay)
+        # the same data without the measurement (dual_stage_hdd(sampled=True) attaches
+        # it): a continuous fit given the known delay
+        plain_data = cu.FRFBatch(sampled.omega, sampled.frf, sampled.inputs, sampled.outputs)
+        ignore, _ = fit_plant(plain_data, 0, modes, delay=truth.delay)
     return {
         "sampled": sampled,
         "truth": truth,
@@ -201,7 +204,6 @@ def noisy_fits(modes):
 def test_sampled_accuracy_matches_unsampled(noisy_fits):
     """ZOH-aware fit on sampled data: within 2x of the unsampled accuracy (same noise)."""
     ref, zoh = noisy_fits["unsampled"], noisy_fits["zoh"]
-    print(noisy_fits)
     for key in ("wn", "zeta", "b0_weak"):
         assert zoh[key] <= 2.0 * max(ref[key], 1e-5), (key, zoh[key], ref[key])
     # strong b0: the sway PZT constant is limited by the aliased 55 kHz PZT mode, a broad
