@@ -1,12 +1,28 @@
-"""Modal sums: frequency response and canonical realization (paper eqs. 1, 6).
+"""Modal sums: frequency response, exact ZOH image and canonical realization (eqs. 1, 6).
 
-Shared by the synthetic data generator and the modal-model stage, so that both
+Shared by the synthetic data generators and the modal-model stage, so that both
 evaluate exactly the same expression
 
     G(s) = sum_k R_k / (s^2 + 2 zeta_k wn_k s + wn_k^2) + D,
 
 with ``R_k`` the (ny, nu) real residue (modal constant) matrix of mode k. A rigid-body
-mode is the case wn = zeta = 0, i.e. ``R_k / s^2``.
+mode is the case wn = zeta = 0, i.e. ``R_k / s^2``. Through a zero-order hold every term
+has an exact image (eqs. Z1–Z4 of :mod:`ctrl_uncertain.modal.polish`).
+
+Aliased modes of sampled data (§III.B): through a zero-order hold of hold time h
+(``Measurement.hold_time``) a continuous pole ``λ = −σ + jωd`` becomes the z-domain
+pole ``e^{λh}``, whose angle ``ωd h`` is only known modulo 2π. In the data (frequencies
+below π/h) the mode therefore shows at the apparent damped frequency ``ωa ∈ (0, π/h)``
+with the same decay rate σ,
+
+    ωd = (n + 1) π/h − ωa   for odd n,      ωd = n π/h + ωa   for even n,          (A1)
+
+where the image index ``n = floor(ωd h / π)`` says in which band ``(nπ/h, (n + 1)π/h)``
+the continuous mode lies (n = 0: an ordinary mode, ωd = ωa). The ZOH image of the
+continuous mode (eqs. Z1–Z3 of :mod:`ctrl_uncertain.modal.polish`) has the same poles
+as an ordinary mode at ωa but another numerator, so a mode declared as an alias
+(:attr:`~ctrl_uncertain.modal.spec.ModeSpec.alias`) is fitted as the continuous mode, with a
+physical ωn, ζ and modal constant.
 """
 
 from __future__ import annotations
@@ -14,7 +30,18 @@ from __future__ import annotations
 import control
 import numpy as np
 
-__all__ = ["find_mode", "modal_frequency_response", "modal_statespace"]
+__all__ = [
+    "alias_index",
+    "apparent_pole",
+    "continuous_pole",
+    "find_mode",
+    "modal_frequency_response",
+    "modal_statespace",
+    "modal_zoh_response",
+    "realization_response",
+    "zoh_basis",
+    "zoh_mode_coefficients",
+]
 
 
 def find_mode(modes, name: str):
@@ -149,3 +176,264 @@ def modal_statespace(wn, zeta, residues, feedthrough=None) -> control.StateSpace
         c[:, sl] = c_k
     d = np.zeros((ny, nu)) if feedthrough is None else np.asarray(feedthrough, dtype=float)
     return control.ss(a, b, c, d)
+
+
+def zoh_mode_coefficients(wn, zeta, sample_time: float):
+    """Coefficients of the ZOH images of ``1/den(s)`` and ``s/den(s)`` (eqs. Z1–Z3).
+
+    ``den(s) = s² + 2ζωn s + ωn²``; valid for every ζ > 0 (underdamped, critically
+    damped and overdamped), vectorised over modes.
+
+    Parameters
+    ----------
+    wn : array_like, shape (N,)
+        Natural frequencies, rad/s (positive).
+    zeta : array_like, shape (N,)
+        Damping ratios (positive).
+    sample_time : float
+        Sample time T in s (same time unit as ``1/wn``); for a multirate hold
+        the hold time h = T/N (eq. M2 of :mod:`ctrl_uncertain.data.measurement`).
+
+    Returns
+    -------
+    d1, d0 : ndarray, shape (N,)
+        ``den_T(z) = z² + d1 z + d0`` (eq. Z1): ``d1 = −2a cos ωdT``, ``d0 = a²``.
+    n1, n0 : ndarray, shape (N,)
+        ``ZOH[1/den] = (n1 z + n0)/den_T`` (eq. Z2).
+    m : ndarray, shape (N,)
+        ``ZOH[s/den] = m (z − 1)/den_T`` (eq. Z3), ``m = a sin(ωdT)/ωd``.
+    """
+    wn = np.asarray(wn, dtype=float)
+    zeta = np.asarray(zeta, dtype=float)
+    t = float(sample_time)
+    sigma = zeta * wn
+    wd = wn * np.sqrt((1.0 - zeta**2).astype(complex))  # imaginary when overdamped
+    a = np.exp(-sigma * t)
+    cos = np.cos(wd * t).real
+    sin_over = (t * np.sinc(wd * t / np.pi)).real  # sin(ωd T)/ωd, → T at ζ = 1
+    d1 = -2.0 * a * cos
+    d0 = a * a
+    n1 = (1.0 - a * (cos + sigma * sin_over)) / wn**2
+    n0 = (d0 - a * (cos - sigma * sin_over)) / wn**2
+    m = a * sin_over
+    return d1, d0, n1, n0, m
+
+
+def zoh_basis(z, wn, zeta, sample_time: float):
+    """ZOH images of ``1/den(s)`` and ``s/den(s)`` on the unit circle (eqs. Z1–Z3).
+
+    Parameters
+    ----------
+    z : ndarray, shape (L,)
+        Points ``e^{jωT}``.
+    wn, zeta : array_like, shape (N,)
+        Continuous natural frequencies (rad/s) and damping ratios.
+    sample_time : float
+        Sample time T, s (the hold time h = T/N for a multirate hold, with
+        ``z = e^{jωh}``).
+
+    Returns
+    -------
+    h_b, h_a : ndarray, shape (N, L)
+        ``ZOH[1/den](z)`` and ``ZOH[s/den](z)``.
+    """
+    d1, d0, n1, n0, m = zoh_mode_coefficients(wn, zeta, sample_time)
+    z = np.asarray(z)[None]
+    den = z**2 + d1[:, None] * z + d0[:, None]
+    return (n1[:, None] * z + n0[:, None]) / den, m[:, None] * (z - 1.0) / den
+
+
+def modal_zoh_response(z, hold_time, wn, zeta, residues, feedthrough=None) -> np.ndarray:
+    """Exact ZOH image of a modal sum (eqs. Z1–Z4 of :mod:`ctrl_uncertain.modal.polish`).
+
+    Parameters
+    ----------
+    z : ndarray, shape (L,)
+        Points ``e^{jωh}`` on the unit circle.
+    hold_time : float
+        Hold time h in s.
+    wn, zeta : ndarray, shape (N,)
+        Natural frequencies (rad/s) and damping ratios; ``wn = 0`` is a rigid-body mode.
+    residues : ndarray, shape (N, ny, nu)
+        Modal constants.
+    feedthrough : ndarray, shape (ny, nu), optional
+        Constant term (unchanged by the hold).
+
+    Returns
+    -------
+    ndarray, shape (ny, nu, L)
+        ``G_h(z)``, the ZOH discretisation at h of the continuous modal sum.
+    """
+    z = np.asarray(z, complex)
+    wn, zeta = np.asarray(wn, float), np.asarray(zeta, float)
+    residues = np.asarray(residues, float)
+    rigid = wn == 0
+    cols = np.empty((wn.size, z.size), complex)
+    if np.any(~rigid):
+        cols[~rigid], _ = zoh_basis(z, wn[~rigid], zeta[~rigid], hold_time)
+    cols[rigid] = hold_time**2 * (z + 1.0) / (2.0 * (z - 1.0) ** 2)  # eq. Z4
+    out = np.einsum("kij,kl->ijl", residues, cols)
+    if feedthrough is not None:
+        out = out + np.asarray(feedthrough, float)[..., None]
+    return out
+
+
+def alias_index(wd, hold_time: float) -> np.ndarray:
+    """Image index ``n = floor(ωd h / π)`` of continuous damped frequencies (eq. A1).
+
+    Parameters
+    ----------
+    wd : array_like
+        Damped frequencies ``ωn √(1 − ζ²)`` in rad/s.
+    hold_time : float
+        Hold time h in s.
+
+    Returns
+    -------
+    ndarray of int
+        0 below the Nyquist frequency π/h, 1 between π/h and 2π/h, ...
+    """
+    return np.floor(np.asarray(wd, float) * hold_time / np.pi).astype(int)
+
+
+def _polar(wd, sigma):
+    wn = np.hypot(wd, sigma)
+    return wn, sigma / wn
+
+
+def apparent_pole(wn, zeta, hold_time: float) -> tuple[np.ndarray, np.ndarray]:
+    """(ωn, ζ) of the ordinary mode with the same z-domain pole (eq. A1, folded).
+
+    Parameters
+    ----------
+    wn, zeta : array_like
+        Continuous natural frequencies (rad/s) and damping ratios (ζ < 1).
+    hold_time : float
+        Hold time h in s.
+
+    Returns
+    -------
+    wn_a, zeta_a : ndarray
+        Apparent natural frequency and damping ratio (same decay rate σ = ζωn).
+    """
+    wn, zeta = np.asarray(wn, float), np.asarray(zeta, float)
+    sigma, wd = zeta * wn, wn * np.sqrt(1.0 - zeta**2)
+    period = 2.0 * np.pi / hold_time
+    folded = np.mod(wd, period)
+    wa = np.where(folded > 0.5 * period, period - folded, folded)  # eq. A1 inverted
+    return _polar(wa, sigma)
+
+
+def continuous_pole(wn_a, zeta_a, alias: int, hold_time: float) -> tuple[float, float]:
+    """(ωn, ζ) of the continuous mode of image ``alias`` behind an apparent pole (eq. A1).
+
+    Parameters
+    ----------
+    wn_a, zeta_a : float
+        Apparent natural frequency (rad/s, below π/h) and damping ratio.
+    alias : int
+        Image index n ≥ 0 (0 returns the apparent pole unchanged).
+    hold_time : float
+        Hold time h in s.
+
+    Returns
+    -------
+    wn, zeta : float
+        The continuous mode, ``ωd ∈ (nπ/h, (n + 1)π/h)``, same σ.
+
+    Raises
+    ------
+    ValueError
+        If ``alias`` is negative or the apparent pole is overdamped.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> h = 1 / 50.4e3
+    >>> wn, zeta = continuous_pole(2 * np.pi * 6.4e3, 0.1, 1, h)
+    >>> wa, za = apparent_pole(wn, zeta, h)
+    >>> bool(np.isclose(wa, 2 * np.pi * 6.4e3) and np.isclose(za, 0.1))
+    True
+    """
+    if int(alias) != alias or alias < 0:
+        raise ValueError(f"alias: expected an integer >= 0, got {alias!r}")
+    if not zeta_a < 1.0:
+        raise ValueError(f"zeta_a: an overdamped pole has no image, got {zeta_a!r}")
+    sigma, wa = zeta_a * wn_a, wn_a * np.sqrt(1.0 - zeta_a**2)
+    half = np.pi / hold_time
+    wd = (alias + 1) * half - wa if alias % 2 else alias * half + wa  # eq. A1
+    wn, zeta = _polar(wd, sigma)
+    return float(wn), float(zeta)
+
+
+def _blocks(a: np.ndarray) -> list[slice] | None:
+    """The diagonal blocks (1×1 or 2×2) of a block-diagonal A, or None if it is not."""
+    n = a.shape[0]
+    out, k = [], 0
+    while k < n:
+        size = 2 if k + 1 < n and (a[k, k + 1] != 0 or a[k + 1, k] != 0) else 1
+        out.append(slice(k, k + size))
+        k += size
+    mask = np.zeros_like(a, dtype=bool)
+    for sl in out:
+        mask[sl, sl] = True
+    return out if not np.any(a[~mask]) else None
+
+
+def realization_response(a, b, c, d, omega, hold_time: float | None = None) -> np.ndarray:
+    """``C (xI − A)⁻¹ B + D`` of a (block-diagonal) realization at ``x = jω`` or its ZOH.
+
+    For a block-diagonal A (1×1 and 2×2 blocks, as the modal realizations of this
+    package) every block is evaluated in closed form, vectorised over frequencies;
+    otherwise by a stacked solve. With ``hold_time`` the realization is first discretised
+    exactly (ZOH, ``A_h = e^{Ah}``, ``B_h = ∫₀ʰ e^{At} dt B``, block by block) and
+    evaluated at ``z = e^{jωh}`` (eqs. M1, M2 of :mod:`ctrl_uncertain.data.measurement`).
+
+    Parameters
+    ----------
+    a, b, c, d : ndarray
+        State-space matrices.
+    omega : ndarray, shape (L,)
+        Frequencies, rad/s.
+    hold_time : float, optional
+        Hold time h of a sampled-data measurement.
+
+    Returns
+    -------
+    ndarray, shape (ny, nu, L)
+        The response (no delay).
+    """
+    import scipy.linalg
+
+    a, b, c, d = (np.asarray(m, float) for m in (a, b, c, d))
+    omega = np.asarray(omega, float)
+    x = 1j * omega if hold_time is None else np.exp(1j * omega * hold_time)
+    out = np.broadcast_to(d[..., None], d.shape + (omega.size,)).astype(complex)
+    blocks = _blocks(a) if a.size else []
+    if blocks is None:
+        blocks = [slice(0, a.shape[0])]
+    nu = b.shape[1]
+    for sl in blocks:
+        ak, bk, ck = a[sl, sl], b[sl], c[:, sl]
+        if hold_time is not None:
+            m = ak.shape[0]
+            big = np.zeros((m + nu, m + nu))
+            big[:m, :m], big[:m, m:] = ak, bk
+            phi = scipy.linalg.expm(big * hold_time)
+            ak, bk = phi[:m, :m], phi[:m, m:]
+        if ak.shape == (2, 2):
+            # (xI − A)⁻¹ = adj / det, adj = [[x − a22, a12], [a21, x − a11]]
+            det = (x - ak[0, 0]) * (x - ak[1, 1]) - ak[0, 1] * ak[1, 0]
+            r00, r11 = (x - ak[1, 1]) / det, (x - ak[0, 0]) / det
+            r01, r10 = ak[0, 1] / det, ak[1, 0] / det
+            res = np.array([[r00, r01], [r10, r11]])  # (2, 2, L)
+            out = out + np.einsum("ik,klL,lj->ijL", ck, res, bk)
+        elif ak.shape == (1, 1):
+            out = out + np.einsum("i,j,L->ijL", ck[:, 0], bk[0], 1.0 / (x - ak[0, 0]))
+        else:
+            eye = np.eye(ak.shape[0])
+            sol = np.linalg.solve(
+                x[:, None, None] * eye - ak, np.broadcast_to(bk, (x.size,) + bk.shape)
+            )
+            out = out + np.einsum("ik,Lkj->ijL", ck, sol)
+    return out

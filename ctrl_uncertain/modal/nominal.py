@@ -9,266 +9,38 @@ with pole relocation,
 
     f(s) ≈ Σ_n c_n / (s − a_n) + d,
 
-weighted by 1/|F| so that the fit error is relative, like the measurement noise.
+weighted by 1/|F| so that the fit error is relative, like the measurement noise
+(:mod:`ctrl_uncertain.modal.vector_fitting`).
 With P free parameters and L points the fit keeps a fraction ≈ sqrt(P / L) of
 the noise (0.1 for P = 40, L = 4000), which is what makes the resampled points
 useful. (AAA interpolates: at an rtol below the noise it needs ~80 terms and
 returns spurious pole–zero doublets; see notes/findings.md.)
 
-The order is either given or chosen by the Bayesian information criterion over
-a short range of pole counts.
+The order is either given or grown until the fit's residual is white at the noise
+level (:mod:`ctrl_uncertain.modal.whiteness`, eqs. W1–W2): the noise σ comes from the
+data alone (:func:`ctrl_uncertain.data.noise.estimate_noise`), never from the fit's
+own misfit, so a fit that misses resonances cannot pass its misfit off as noise. Each
+round adds a pole pair at the centre of every window where the normalised residual is
+coherent beyond the white-noise level, and keeps the larger fit only if it lowers
+``χ² = Σ |F − G|² / (σ|F|)²`` by more than the Bayesian information criterion's
+``ln(2L)`` per added real parameter (σ known): so every resonance that stands above the
+noise gets a pole pair, and growth stops at what the data can tell apart.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import functools
+from dataclasses import replace
 
 import numpy as np
-import scipy.linalg
+from scipy.signal import find_peaks
 
 from .._validation import as_finite_array, check_frequencies, check_positive_int
+from ..data.noise import estimate_noise
+from .vector_fitting import NominalFit, _basis, _rigid_column, _stack, vector_fit
+from .whiteness import WhitenessTest, whiteness_test
 
 __all__ = ["NominalFit", "fit_nominal", "vector_fit"]
-
-
-@dataclass(frozen=True)
-class NominalFit:
-    """A pole–residue model of one FRF.
-
-    Parameters
-    ----------
-    poles : ndarray of complex, shape (N,)
-        Stable poles in rad/s; complex poles appear once with Im > 0 and stand for
-        their conjugate pair too.
-    residues : ndarray of complex, shape (N,)
-        Residue of each pole (the conjugate pole has the conjugate residue).
-    feedthrough : float
-        Constant term d.
-    rms_relative_error : float
-        RMS of ``|F − G_nom| / |F|`` over the data used: an estimate of the
-        relative noise level when the model is adequate.
-    rigid_constant : float, optional
-        Coefficient r of a known double pole at the origin, ``r / s^2`` (a
-        rigid-body mode), 0 when the fit has none.
-    """
-
-    poles: np.ndarray
-    residues: np.ndarray
-    feedthrough: float
-    rms_relative_error: float
-    rigid_constant: float = 0.0
-
-    def __call__(self, omega) -> np.ndarray:
-        """Evaluate the fit at ``omega`` (rad/s).
-
-        Parameters
-        ----------
-        omega : array_like
-            Frequencies in rad/s.
-
-        Returns
-        -------
-        ndarray of complex
-            ``G_nom(jω)``, same shape as ``omega``.
-        """
-        s = 1j * np.asarray(omega, dtype=float)
-        return (
-            _evaluate(s, self.poles, self.residues, self.feedthrough) + self.rigid_constant / s**2
-        )
-
-    @property
-    def n_parameters(self) -> int:
-        """Number of real parameters of the fit."""
-        n_real = int(np.sum(self.poles.imag == 0))
-        return 2 * n_real + 4 * (self.poles.size - n_real) + 1 + int(self.rigid_constant != 0)
-
-    def pole_pairs(self) -> tuple[np.ndarray, np.ndarray]:
-        """Natural frequencies and damping ratios of the complex pole pairs.
-
-        Returns
-        -------
-        wn : ndarray
-            Modulus ``abs(a)`` of each complex pole a, rad/s.
-        zeta : ndarray
-            ``-Re(a) / abs(a)``.
-        """
-        pairs = self.poles[self.poles.imag > 0]
-        wn = np.abs(pairs)
-        return wn, -pairs.real / wn
-
-
-def _evaluate(s, poles, residues, d):
-    s = np.asarray(s)[..., None]
-    complex_pole = poles.imag != 0
-    terms = residues / (s - poles)
-    terms = terms + np.where(complex_pole, np.conj(residues) / (s - np.conj(poles)), 0.0)
-    return terms.sum(axis=-1) + d
-
-
-def _basis(s: np.ndarray, poles: np.ndarray) -> np.ndarray:
-    """Real-coefficient partial-fraction basis, shape (L, n_real_params).
-
-    A real pole a gives 1/(s − a); a complex pair (a, ā) gives
-    1/(s − a) + 1/(s − ā) and j/(s − a) − j/(s − ā), so that the coefficients
-    (c', c'') of the residue c = c' + j c'' are real.
-    """
-    cols = []
-    for a in poles:
-        if a.imag == 0:
-            cols.append(1.0 / (s - a.real))
-        else:
-            p, q = 1.0 / (s - a), 1.0 / (s - np.conj(a))
-            cols += [p + q, 1j * p - 1j * q]
-    return np.stack(cols, axis=1)
-
-
-def _real_form(poles: np.ndarray, coeffs: np.ndarray):
-    """State-space (A, b) of the basis and the residues from real coefficients."""
-    n = sum(1 if a.imag == 0 else 2 for a in poles)
-    a_mat = np.zeros((n, n))
-    b_vec = np.zeros(n)
-    residues = np.zeros(poles.size, complex)
-    k = 0
-    for idx, a in enumerate(poles):
-        if a.imag == 0:
-            a_mat[k, k] = a.real
-            b_vec[k] = 1.0
-            residues[idx] = coeffs[k]
-            k += 1
-        else:
-            # c/(s-a) + c̄/(s-ā) = [c' c''] (sI - [[a', a''], [-a'', a']])^-1 [2; 0]
-            a_mat[k : k + 2, k : k + 2] = [[a.real, a.imag], [-a.imag, a.real]]
-            b_vec[k] = 2.0
-            residues[idx] = coeffs[k] + 1j * coeffs[k + 1]
-            k += 2
-    return a_mat, b_vec, residues
-
-
-def _lstsq_scaled(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """Least squares with unit-norm columns (the basis spans many decades)."""
-    norms = np.linalg.norm(matrix, axis=0)
-    norms[norms == 0] = 1.0
-    sol, *_ = scipy.linalg.lstsq(matrix / norms, rhs, lapack_driver="gelsy", check_finite=False)
-    return sol / norms
-
-
-def _stack(complex_rows: np.ndarray) -> np.ndarray:
-    return np.concatenate([complex_rows.real, complex_rows.imag], axis=0)
-
-
-def vector_fit(
-    omega,
-    response,
-    initial_poles,
-    *,
-    weight=None,
-    rigid: bool = False,
-    n_iter: int = 20,
-    tol: float = 1e-10,
-) -> NominalFit:
-    """Relaxed vector fitting of one FRF with a fixed number of poles.
-
-    Parameters
-    ----------
-    omega : array_like, shape (L,)
-        Frequencies in rad/s.
-    response : array_like of complex, shape (L,)
-        Measured FRF.
-    initial_poles : array_like of complex
-        Starting poles (complex ones once, with Im > 0).
-    weight : array_like, shape (L,), optional
-        Real weights; default ``1/|response|`` (relative error).
-    rigid : bool, optional
-        Add a known double pole at the origin, ``r / s^2`` (rigid-body mode). It
-        enters the numerator basis only, not σ: σ f then still has a partial
-        fraction expansion on the relocated poles plus ``1/s^2``.
-    n_iter : int, optional
-        Maximum number of pole relocations.
-    tol : float, optional
-        Stop when the poles move less than ``tol`` relative.
-
-    Returns
-    -------
-    NominalFit
-        Final poles, residues by weighted least squares with those poles, and the
-        relative RMS error.
-
-    Raises
-    ------
-    ValueError
-        On invalid frequencies, non-finite data or mismatched lengths.
-    """
-    omega = check_frequencies(omega, "omega", min_points=4)
-    f = as_finite_array(response, "response", dtype=complex, ndim=1)
-    if f.size != omega.size:
-        raise ValueError(f"response: {f.size} values for {omega.size} frequencies")
-    w = 1.0 / np.maximum(np.abs(f), np.finfo(float).tiny) if weight is None else weight
-    w = as_finite_array(w, "weight", ndim=1)
-    scale = omega[-1]  # work in s/ω_max so every basis column is O(1)
-    s = 1j * omega / scale
-    fs = f
-    poles = np.asarray(initial_poles, dtype=complex) / scale
-    poles = np.where(poles.imag < 0, np.conj(poles), poles)
-    n_rows = omega.size
-    fixed = (1.0 / s**2)[:, None] if rigid else np.zeros((n_rows, 0))
-    n_fixed = fixed.shape[1]
-    for _ in range(n_iter):
-        phi = _basis(s, poles)
-        n = phi.shape[1]
-        # Sanathanan–Koerner linearisation: (Φc + d + r/s²) − f (Φc̃ + d̃) = 0, weighted
-        lhs = (
-            np.concatenate(
-                [phi, np.ones((n_rows, 1)), fixed, -fs[:, None] * phi, -fs[:, None]], axis=1
-            )
-            * w[:, None]
-        )
-        rows = _stack(lhs)
-        # relaxation (Gustavsen 2006): Re Σ_l σ(s_l) = L fixes the scale of σ
-        relax = np.concatenate([np.zeros(n + 1 + n_fixed), phi.real.sum(0), [n_rows]])
-        relax_weight = np.linalg.norm(w * fs) / n_rows
-        rows = np.vstack([rows, relax_weight * relax])
-        rhs = np.zeros(rows.shape[0])
-        rhs[-1] = relax_weight * n_rows
-        sol = _lstsq_scaled(rows, rhs)
-        c_sigma, d_sigma = sol[n + 1 + n_fixed : -1], sol[-1]
-        if abs(d_sigma) < 1e-8:
-            d_sigma = np.copysign(1e-8, d_sigma)
-        a_mat, b_vec, _ = _real_form(poles, np.zeros(n))
-        # zeros of σ(s) = d̃ + c̃ᵀ(sI − A)⁻¹b are the eigenvalues of A − b c̃ᵀ / d̃
-        new = np.linalg.eigvals(a_mat - np.outer(b_vec, c_sigma) / d_sigma)
-        new = np.where(new.real > 0, -new.real + 1j * new.imag, new)  # flip unstable
-        new = _unique_poles(new)
-        moved = _pole_change(poles, new)
-        poles = new
-        if moved < tol:
-            break
-    phi = _basis(s, poles)
-    n = phi.shape[1]
-    lhs = np.concatenate([phi, np.ones((n_rows, 1)), fixed], axis=1) * w[:, None]
-    coeffs = _lstsq_scaled(_stack(lhs), _stack(fs * w))
-    _, _, residues = _real_form(poles, coeffs[:n])
-    # undo the frequency scaling: c/(s̃ − ã) = ω_s c/(s − a); r/s̃² = ω_s² r/s²
-    rigid_constant = float(coeffs[n + 1] * scale**2) if rigid else 0.0
-    fit = NominalFit(poles * scale, residues * scale, float(coeffs[n]), 0.0, rigid_constant)
-    rel = np.abs(f - fit(omega)) * w
-    rms = float(np.sqrt(np.mean(rel**2)))
-    return NominalFit(fit.poles, fit.residues, fit.feedthrough, rms, rigid_constant)
-
-
-def _unique_poles(eigs: np.ndarray) -> np.ndarray:
-    """Keep real poles and one member (Im > 0) of each complex pair, sorted by |a|."""
-    tiny = 1e-12 * max(np.abs(eigs).max(), 1.0)
-    real = eigs[np.abs(eigs.imag) <= tiny].real.astype(complex)
-    upper = eigs[eigs.imag > tiny]
-    poles = np.concatenate([real, upper])
-    return poles[np.argsort(np.abs(poles))]
-
-
-def _pole_change(old: np.ndarray, new: np.ndarray) -> float:
-    if old.size != new.size:
-        return np.inf
-    old_s = old[np.argsort(np.abs(old))]
-    return float(np.max(np.abs(new - old_s) / np.maximum(np.abs(old_s), 1e-12)))
 
 
 def _starting_poles(omega, n_pairs: int, anchors=()) -> np.ndarray:
@@ -280,6 +52,120 @@ def _starting_poles(omega, n_pairs: int, anchors=()) -> np.ndarray:
     return -0.01 * beta + 1j * beta
 
 
+def _peak_poles(omega, f, sigma) -> np.ndarray:
+    """A lightly damped start at every peak of |F| that stands out of the noise.
+
+    On log|F| the relative noise has standard deviation σ/√2; a peak whose prominence
+    exceeds 5 of those (a 5-σ detection) is a resonance, not noise. Its half-prominence
+    width sets ζ.
+    """
+    logmag = np.log(np.abs(f))
+    peaks, props = find_peaks(logmag, prominence=5.0 * sigma / np.sqrt(2.0), width=1)
+    step = np.gradient(omega)[peaks]
+    zeta = np.clip(0.5 * props["widths"] * step / omega[peaks], 1e-3, 0.3)
+    return omega[peaks] * (-zeta + 1j * np.sqrt(1.0 - zeta**2))
+
+
+def _local_pole(omega, misfit, weight, a: int, b: int) -> complex:
+    """One pole pair fitted to the misfit around lines ``[a, b)`` (the window tripled)."""
+    w = b - a
+    lo, hi = max(a - w, 0), min(b + w, omega.size)
+    centre = 0.5 * (omega[a] + omega[b - 1])
+    zeta = float(np.clip((omega[b - 1] - omega[a]) / (2.0 * centre), 1e-3, 0.3))
+    start = [centre * (-zeta + 1j * np.sqrt(1.0 - zeta**2))]
+    sub = vector_fit(omega[lo:hi], misfit[lo:hi], start, weight=weight[lo:hi], n_iter=10)
+    pairs = sub.poles[sub.poles.imag > 0]
+    # a misfit at the top of the band may come from a mode above it (up to 3x the top)
+    top = omega[-1] * (3.0 if hi == omega.size else 1.0) if hi == omega.size else omega[hi - 1]
+    if pairs.size == 0 or not omega[lo] <= abs(pairs[0]) <= top:
+        return complex(start[0])  # the local fit wandered off: keep the window's centre
+    return complex(pairs[0])
+
+
+def misfit_poles(omega, f, model, test: WhitenessTest, limit: int, existing=()) -> np.ndarray:
+    """A starting pole for each of the ``limit`` most significant non-white regions.
+
+    Each is a one-pair vector fit of the misfit ``F − G`` around its region, so that it
+    starts at the missed resonance's own frequency and damping; poles closer to each
+    other, or to one of the ``existing`` poles, than their half-power widths are one (a
+    repeated pole adds nothing a relocation could not).
+    """
+    misfit = f - model
+    weight = 1.0 / np.abs(f)
+    taken = [complex(q) for q in np.asarray(existing, complex) if q.imag > 0]
+    poles: list[complex] = []
+    for a, b in test.regions:
+        if len(poles) == limit:
+            break
+        p = _local_pole(omega, misfit, weight, a, b)
+        if all(abs(p - q) > max(-p.real, -q.real) for q in poles + taken):
+            poles.append(p)
+    return np.array(poles, complex)
+
+
+def above_band_pole(omega) -> complex:
+    """A starting pole above the band: 1.3 times the top frequency, ζ = 0.05.
+
+    A mode above the measured band shows in it as a smooth trend over its top (notes/
+    findings.md: a mode 1 kHz above the top bends the in-band residual); one pair a
+    third of the band's top above it, moderately damped, lets the fit place it.
+    """
+    zeta = 0.05
+    return complex(1.3 * omega[-1] * (-zeta + 1j * np.sqrt(1.0 - zeta**2)))
+
+
+def _prune(omega, f, poles, rigid: bool, sigma: float, rigid_hold: float = 0.0) -> np.ndarray:
+    """Drop, one at a time, the pole that explains least, while it explains too little.
+
+    With the poles fixed the residues are a linear least-squares solution; removing the
+    columns S of one pole raises χ² by exactly ``x_Sᵀ (G⁻¹)_SS⁻¹ x_S`` (G the Gram
+    matrix of the σ-weighted basis). A pole is kept only if that exceeds the Bayesian
+    information criterion's ``ln(2L)`` per real parameter it carries (pole and
+    residue: 4 for a pair, 2 for a real pole).
+    """
+    scale = omega[-1]
+    s = 1j * omega / scale
+    w = 1.0 / (sigma * np.abs(f))
+    rhs = _stack(f * w)
+    poles = np.asarray(poles, complex) / scale
+    fixed = [np.ones((omega.size, 1))]
+    if rigid:
+        fixed.append(_rigid_column(s, rigid_hold * scale)[:, None])
+    penalty = np.log(2 * omega.size)
+    while poles.size > 1:
+        a = _stack(np.concatenate([_basis(s, poles), *fixed], axis=1) * w[:, None])
+        norms = np.linalg.norm(a, axis=0)
+        a = a / norms
+        gram_inv = np.linalg.pinv(a.T @ a, hermitian=True)
+        x = gram_inv @ (a.T @ rhs)
+        cost, k = [], 0
+        for p in poles:
+            idx = slice(k, k + (1 if p.imag == 0 else 2))
+            k = idx.stop
+            block = np.linalg.pinv(np.atleast_2d(gram_inv[idx, idx]), hermitian=True)
+            gain = float(x[idx] @ block @ x[idx])  # χ² lost without this pole
+            cost.append(gain / ((2 if p.imag == 0 else 4) * penalty))
+        worst = int(np.argmin(cost))
+        if cost[worst] >= 1.0:
+            break
+        poles = np.delete(poles, worst)
+    return poles * scale
+
+
+def _chi2(fit: NominalFit, omega, f, sigma) -> float:
+    """Σ |F − G|² / (σ |F|)²: the Gaussian log-likelihood with the noise known."""
+    return float(np.sum(np.abs(1.0 - fit(omega) / f) ** 2) / sigma**2)
+
+
+def _bic(fit: NominalFit, omega, f, sigma) -> float:
+    """Bayesian information criterion with σ known: χ² + (real parameters) ln(2L)."""
+    return _chi2(fit, omega, f, sigma) + fit.n_parameters * np.log(2 * omega.size)
+
+
+def _whiteness(fit: NominalFit, omega, f, sigma, alpha) -> WhitenessTest:
+    return whiteness_test((f - fit(omega)) / (sigma * f), alpha)  # eq. W1
+
+
 def fit_nominal(
     omega,
     response,
@@ -287,10 +173,13 @@ def fit_nominal(
     n_pairs: int | None = None,
     anchors=(),
     rigid: bool = False,
-    max_extra: int = 4,
+    noise: float | None = None,
+    alpha: float = 0.01,
+    max_pairs: int | None = None,
     n_iter: int = 8,
+    rigid_hold: float = 0.0,
 ) -> NominalFit:
-    """Nominal curve of one FRF by vector fitting (paper §II.B).
+    """Nominal curve of one FRF by vector fitting (paper §II.B), order by whiteness.
 
     Parameters
     ----------
@@ -299,23 +188,32 @@ def fit_nominal(
     response : array_like of complex, shape (L,)
         Measured FRF.
     n_pairs : int, optional
-        Number of complex pole pairs. Default: chosen by the Bayesian information
-        criterion among ``len(anchors) + 1`` … ``len(anchors) + max_extra`` pairs.
+        Number of complex pole pairs. Default: grown from ``len(anchors) + 2`` until the
+        residual is white at the noise level (module docstring).
     anchors : sequence of float, optional
         Frequencies (rad/s) where starting poles are placed, e.g. the centres of
         the mode bands.
     rigid : bool, optional
         Model a rigid-body mode exactly by a known double pole at the origin.
-    max_extra : int, optional
-        Largest number of pairs beyond the anchors tried by the automatic choice.
+    noise : float, optional
+        Relative noise level σ of the data; default
+        :func:`~ctrl_uncertain.data.noise.estimate_noise` of ``response``.
+    alpha : float, optional
+        Probability that a white residual is taken for unmodelled dynamics (eq. W2).
+    max_pairs : int, optional
+        Safety limit on the number of pairs; default ``L // 20`` (at least 20 lines per
+        pole pair).
     n_iter : int, optional
         Vector-fitting iterations per order (the poles settle to the noise level in
         about 5 relocations on HDD-like data; more do not change the fit).
+    rigid_hold : float, optional
+        Hold time h of the rigid-body term (see :class:`NominalFit`; for fits in the
+        Tustin variable of sampled data); default 0.
 
     Returns
     -------
     NominalFit
-        The chosen fit.
+        The chosen fit, with the noise level and the final whiteness test.
 
     Raises
     ------
@@ -333,21 +231,67 @@ def fit_nominal(
     True
     """
     omega = check_frequencies(omega, "omega", min_points=4)
+    f = as_finite_array(response, "response", dtype=complex, ndim=1)
     if n_pairs is not None:
         n_pairs = check_positive_int(n_pairs, "n_pairs")
-        orders = [n_pairs]
-    else:
-        base = max(len(anchors), 1)
-        orders = list(range(base + 1, base + max_extra + 1))
-    best, best_bic = None, np.inf
-    for order in orders:
-        if 4 * order + 1 >= 2 * omega.size:
-            raise ValueError(f"n_pairs: {order} pole pairs need more than {omega.size} points")
-        start = _starting_poles(omega, order, anchors)
-        fit = vector_fit(omega, response, start, rigid=rigid, n_iter=n_iter)
-        # BIC for Gaussian residuals: 2L log(rss) + k log(2L)
-        n_obs = 2 * omega.size
-        bic = n_obs * np.log(fit.rms_relative_error**2 + 1e-300) + fit.n_parameters * np.log(n_obs)
-        if bic < best_bic:
-            best, best_bic = fit, bic
-    return best
+        if 4 * n_pairs + 1 >= 2 * omega.size:
+            raise ValueError(f"n_pairs: {n_pairs} pole pairs need more than {omega.size} points")
+        start = _starting_poles(omega, n_pairs, anchors)
+        return vector_fit(omega, f, start, rigid=rigid, n_iter=n_iter, rigid_hold=rigid_hold)
+    sigma = float(estimate_noise(f, omega)) if noise is None else float(noise)
+    if not (np.isfinite(sigma) and sigma > 0):
+        raise ValueError(f"noise: must be a positive relative level, got {noise!r}")
+    if max_pairs is None:
+        max_pairs = omega.size // 20
+    max_pairs = check_positive_int(max_pairs, "max_pairs")
+    # start: the anchors and every peak that stands out of the noise (then growth by
+    # whiteness adds what the peaks hide: neighbours, modes above the band)
+    start = _starting_poles(omega, max(len(anchors), 1) + 2, anchors)
+    peaks = _peak_poles(omega, f, sigma)
+    far = [p for p in peaks if np.all(np.abs(np.abs(start) / abs(p) - 1) > 0.5 * -p.real / abs(p))]
+    start = np.concatenate([start, far])[:max_pairs]
+    # the poles only need to settle well below the noise: they start the joint polish
+    # while growing, a few relocations per trial suffice to rank it; the final fit
+    # relocates fully
+    vf = functools.partial(
+        vector_fit, rigid=rigid, n_iter=max(n_iter // 2, 1), noise=sigma, rigid_hold=rigid_hold
+    )
+    fit = vf(omega, f, start)
+    test = _whiteness(fit, omega, f, sigma, alpha)
+    score = _bic(fit, omega, f, sigma)
+    while not test.white:
+        # at most half as many new pairs as there are: a misfit far above the noise
+        # everywhere shows more peaks than missing modes; relocation sorts the rest out
+        limit = min(max(2, fit.poles.size // 2), max_pairs - fit.poles.size)
+        new = (
+            misfit_poles(omega, f, fit(omega), test, limit, fit.poles)
+            if limit > 0
+            else np.array([])
+        )
+        best = None
+        # candidates: every new pole, the most significant one, or a pair above the band
+        # (the misfit of a mode above the band spreads over the top of the band)
+        above = np.array([above_band_pole(omega)])
+        for candidate in ((new, new[:1]) if new.size > 1 else (new,)) + (above,):
+            if candidate.size == 0:
+                continue
+            trial = vf(omega, f, np.concatenate([fit.poles, candidate]))
+            kept = _prune(omega, f, trial.poles, rigid, sigma, rigid_hold)
+            if kept.size < trial.poles.size:
+                trial = vf(omega, f, kept)
+            trial_score = _bic(trial, omega, f, sigma)
+            # a round must buy at least one pair's worth of χ² (else it only relocates)
+            if trial_score < score - 4.0 * np.log(2 * omega.size):
+                best = trial, trial_score
+                break
+        if best is None:  # no larger model pays for its parameters
+            break
+        fit, score = best
+        test = _whiteness(fit, omega, f, sigma, alpha)
+    final = vector_fit(
+        omega, f, fit.poles, rigid=rigid, n_iter=n_iter, noise=sigma, rigid_hold=rigid_hold
+    )
+    if _bic(final, omega, f, sigma) < score:
+        fit = final
+        test = _whiteness(fit, omega, f, sigma, alpha)
+    return replace(fit, noise=sigma, whiteness=test)
