@@ -43,12 +43,6 @@ RANKS = {
     "_moved": 9,
 }
 MAX_LINES = 620
-#: cycles being removed (ModalStateSpace.from_frd runs fit_modal, whose models are
-#: ModalStateSpace's): listed so that any other cycle fails now; emptied when fixed
-PENDING_CYCLES = [
-    "ctrl_uncertain.modal.fit -> ctrl_uncertain.modal._sampled -> ctrl_uncertain.modal.model"
-    " -> ctrl_uncertain.modal.fit",
-]
 
 
 def _module_name(path: Path) -> str:
@@ -131,8 +125,7 @@ def test_no_import_cycles():
     for node in sorted(adjacency):
         if node not in state:
             walk(node, [])
-    found = [" -> ".join(c) for c in cycles]
-    assert found == PENDING_CYCLES, "import cycles:\n" + "\n".join(found)
+    assert not cycles, "import cycles:\n" + "\n".join(" -> ".join(c) for c in cycles)
 
 
 def test_imports_follow_the_pipeline_order():

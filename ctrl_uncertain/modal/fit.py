@@ -32,7 +32,7 @@ from ..data.store import FRFStore
 from ._sampled import _hold_response, _zoh_modal_response
 from .circle import CircleFit
 from .fusion import FusedMode
-from .model import ModalModel, Mode, NuisanceTerm
+from .model import ModalModel, Mode, NuisanceTerm, register_identification
 from .nominal import fit_nominal
 from .plant_circle import channel_label, circle_modes, claims_of_plant
 from .plant_polish import polish_modes
@@ -503,3 +503,6 @@ def fit_modal(
         plant_indices=result.indices,
         errors=result.errors,
     )
+
+
+register_identification(fit_modal)

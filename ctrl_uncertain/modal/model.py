@@ -20,6 +20,42 @@ import scipy.linalg
 
 from ..modal_sum import find_mode, modal_frequency_response, modal_statespace
 
+# The identification behind ModalStateSpace.from_frd is fit_modal, which builds the
+# models defined here: modal.fit registers it (dependency injection, so that this module
+# does not import fit.py back; the modal package's __init__ imports fit.py, so it is
+# registered before any model exists).
+_IDENTIFICATION: list = []
+
+
+def register_identification(fit_modal) -> None:
+    """Install the batch identification :meth:`ModalStateSpace.from_frd` runs (by ``fit.py``).
+
+    Parameters
+    ----------
+    fit_modal : callable
+        :func:`ctrl_uncertain.modal.fit.fit_modal`.
+    """
+    _IDENTIFICATION[:] = [fit_modal]
+
+
+def identification():
+    """The registered :func:`~ctrl_uncertain.modal.fit.fit_modal`.
+
+    Returns
+    -------
+    callable
+        ``fit_modal``.
+
+    Raises
+    ------
+    RuntimeError
+        If ``ctrl_uncertain.modal.fit`` was never imported (not through the package).
+    """
+    if not _IDENTIFICATION:  # pragma: no cover - the package __init__ imports fit.py
+        raise RuntimeError("ctrl_uncertain.modal.fit has not been imported")
+    return _IDENTIFICATION[0]
+
+
 __all__ = ["Mode", "NuisanceTerm", "ModalModel", "ModalStateSpace"]
 
 
@@ -308,11 +344,10 @@ class ModalStateSpace(control.StateSpace):
             If ``data`` holds more than one plant or the modes are invalid.
         """
         from ..data.frf import FRFBatch
-        from .fit import fit_modal
 
         if isinstance(data, control.FrequencyResponseData):
             data = FRFBatch.from_frd([data])
         if not isinstance(data, FRFBatch) or data.n_plants != 1:
             raise ValueError("data: expected a FrequencyResponseData or a one-plant FRFBatch")
-        fit = fit_modal(data, modes, fuse=fuse, polish=polish, progress=False)
+        fit = identification()(data, modes, fuse=fuse, polish=polish, progress=False)
         return fit.models[0].to_statespace()
