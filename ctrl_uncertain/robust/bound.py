@@ -349,10 +349,13 @@ def guaranteed_h2_bound(
     time-scaled, balanced closed loop with the output normalised by the nominal
     norm and the states whitened by the nominal gramian (``P₀ = L Lᵀ``,
     ``x = L x̂``, so that ``X ≈ I``).  Interior-point CLARABEL forms dense
-    barrier Hessians of every PSD cone, which limits it to small loops for
-    ``pdlf`` (≤ 20 states) and to the common-X vertex form at HDD size (38
-    states, 8 vertices, about a minute); first-order SCS solves the HDD ``pdlf``
-    problem in about a minute.  Solver accuracy only affects tightness: the
+    barrier Hessians of every PSD cone: on the 38-state HDD loop (k = 3, 8
+    vertices) the common-X ``vertex`` form takes about a minute, ``pdlf`` about
+    460 s and 3.5 GB (measured on 2 cores, issue 17), and ``pdlf`` with
+    ``split=2`` about 1300 s; ``"taylor"`` gets a tighter bound in seconds.
+    First-order SCS (on request, or ``"auto"`` for ``scaling`` above 16 states)
+    needs far less memory; at its lower accuracy the certificate may fail the
+    numerical check, and CLARABEL is then tried.  Solver accuracy only affects tightness: the
     certificate is verified and, if needed, repaired in numpy, so the returned
     bound is rigorous.
 
@@ -372,9 +375,9 @@ def guaranteed_h2_bound(
         (``⪯ −ε I``); it absorbs the solver's residuals so that the numerical
         check passes.
     solver : {"auto", "CLARABEL", "SCS"}, optional
-        ``"auto"``: CLARABEL for ``vertex``, for ``pdlf`` up to 20 states and for
-        ``scaling`` up to 16 states; else SCS.  The other solver is tried if the
-        first one's certificate does not verify.
+        ``"auto"``: CLARABEL for ``vertex`` and ``pdlf`` (any size) and for
+        ``scaling`` up to 16 states; SCS for ``scaling`` above 16 states.  The
+        other solver is tried if the first one's certificate does not verify.
     eps : float, optional
         SCS tolerance (``eps_abs = eps_rel``).
     max_iters : int, optional
