@@ -234,11 +234,16 @@ def test_multirate_hold_identification(modes):
         multi.plants,
         measurement=Measurement(truth4.sample_time, delay=truth4.delay),
     )
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         ref = _summary(_errors([fit_plant(plain, 0, modes)[0]], truth1))
         right = _summary(_errors([fit_plant(multi, 0, modes)[0]], truth4))
+        n_right = len(caught)
         bad = _summary(_errors([fit_plant(wrong, 0, modes)[0]], truth4))
+    # the wrong model form is named, and its growth of nuisance pairs is bounded (by
+    # 1.5x the rational fit's pairs per channel) instead of crawling to ~116 pairs
+    form = [w for w in caught if "model form may not match" in str(w.message)]
+    assert len(form) == 1 and caught.index(form[0]) >= n_right, [str(w.message) for w in form]
     for key in ("wn", "zeta", "b0", "b0_weak"):
         assert right[key] <= 2.0 * max(ref[key], 1e-5), (key, right[key], ref[key])
     for key in ("wn", "zeta", "b0"):

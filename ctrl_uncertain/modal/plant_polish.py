@@ -280,6 +280,53 @@ def _misfit_groups(problem: VarPro, x, omega, frf, noise) -> list[ModeGroup]:
     return extra
 
 
+def _pair_room(nominal: dict) -> dict:
+    """Most pole pairs the polished model may hold per channel: 1.5 × the nominal fit's.
+
+    The nominal fit is a free rational model of the channel whose order was grown until
+    its residual was white (:mod:`~ctrl_uncertain.modal.whiteness`): its number of
+    resonant pole pairs ``n`` is the data's own count of resonances. A modal model of
+    the right form (hold, delay, measurement) needs about as many; the growth adds at
+    most half of a channel's pairs per round (:func:`_misfit_groups`), so ``n + n/2``
+    allows one such round beyond the rational fit's count. A model that needs more is
+    fitting a model-form error, and growing it only costs time (at 300 lines a plain
+    ZOH fit of multirate-hold data grew to 116 pairs in 107 polishes).
+    """
+    room = {}
+    for c, fit in nominal.items():
+        n = int(np.count_nonzero(np.asarray(fit.poles).imag > 0))
+        room[c] = max(2, n + (n + 1) // 2)
+    return room
+
+
+def _within_room(extra: list, groups: list, room: dict) -> list:
+    """The candidate pairs that keep every channel within its room (first ones first)."""
+    count = {c: sum(c in g.channels for g in groups if g.kind != "rigid") for c in room}
+    kept = []
+    for g in extra:
+        if all(count.get(c, 0) < room.get(c, 0) for c in g.channels):
+            kept.append(g)
+            for c in g.channels:
+                count[c] = count.get(c, 0) + 1
+    return kept
+
+
+def _warn_model_form(plant, wanted, extra, groups, nominal) -> None:
+    full = sorted({c for g in wanted if g not in extra for c in g.channels})
+    counts = ", ".join(
+        f"{c}: {sum(c in g.channels for g in groups if g.kind != 'rigid')} pairs vs "
+        f"{int(np.count_nonzero(np.asarray(nominal[c].poles).imag > 0))} in the nominal fit"
+        for c in full
+    )
+    warnings.warn(
+        f"plant {plant!r}: the modal model's residual is still not white with 1.5 times "
+        f"the pole pairs of the free rational fit on channel(s) {counts}: the model form "
+        "may not match the data; check the measurement settings (sample time, hold "
+        "divisions, delay). Stopping the growth of nuisance pairs there.",
+        stacklevel=4,
+    )
+
+
 def _insignificant(problem: VarPro, x, n_listed: int, penalty: float) -> list[int]:
     """Nuisance groups that do not pay for their 4 parameters, dropped one at a time.
 
@@ -365,6 +412,7 @@ def polish_modes(
     start = circle_start if circle_cost <= cost_at(claim_start + nuisance) else claim_start
 
     penalty = 4.0 * np.log(2 * omega.size)  # BIC price of a pair: 2 pole, 2 numerator
+    room = _pair_room(nominal)
 
     def guarded(groups):
         """Polish, then drop nuisance pairs that cancel listed modes (always); for pairs
@@ -389,7 +437,7 @@ def polish_modes(
             problem_d, x_d = _problem(
                 omega, frf, dropped, options[0][1], channels, noise, delay, hold_time
             )
-            regrow = _misfit_groups(problem_d, x_d, omega, frf, noise)
+            regrow = _within_room(_misfit_groups(problem_d, x_d, omega, frf, noise), dropped, room)
             if regrow:
                 regrown = _restart(dropped, options[0][1]) + regrow
                 options.append((regrown, polish_plant(omega, frf, regrown, **kw)))
@@ -435,9 +483,14 @@ def polish_modes(
     drop = _insignificant(problem, x, n_listed, penalty)
     if drop:  # nuisance pairs that only fit noise (the polish moved them there)
         groups, result = guarded(_restart(groups, result, drop=drop))
+    warned = False
     for _ in range(omega.size // 20):  # nuisance pairs while a residual is not white
         problem, x = _problem(omega, frf, groups, result, channels, noise, delay, hold_time)
-        extra = _misfit_groups(problem, x, omega, frf, noise)
+        wanted = _misfit_groups(problem, x, omega, frf, noise)
+        extra = _within_room(wanted, groups, room)
+        if len(extra) < len(wanted) and not warned:
+            _warn_model_form(plant, wanted, extra, groups, nominal)
+            warned = True
         if not extra:
             break
         grown = None
