@@ -275,3 +275,24 @@ def test_discrete_robust_design_of_reduced_order_with_feedthrough():
     assert res.K.nstates == 1 and res.K.dt == P.dt and np.any(np.asarray(res.K.D) != 0)
     assert res.analysis.robustly_stable
     assert res.worst_h2 <= res.analysis_nominal.worst * (1 + 1e-9)
+
+
+def test_sampled_problem_keeps_its_disturbances_and_stroke_limit_in_exact_plants():
+    """The exact sampled problems use the same disturbances and stroke limit as ``P``."""
+    from ctrl_uncertain.robust import Disturbance, default_disturbances
+
+    u = _dual_stage()
+    Ts, tau = 1e-4, 5e-5
+    rv = Disturbance("rv", "vcm", control.ss(control.tf([3e3], [1.0, 2e2])))
+    dists = [*default_disturbances(), rv]
+    sp = sampled_problem(u, Ts, tau, disturbances=dists, stroke_limit=2.0)
+    d = np.array([[0.4, -0.7]])
+    Pd, _, _ = track_following_problem(
+        c2d_delay(u(d[0]), Ts, tau), disturbances=dists, stroke_limit=2.0
+    )
+    ref = np.block([[Pd.nominal.A, Pd.nominal.B], [Pd.nominal.C, Pd.nominal.D]])
+    S = sp.matrices(d)[0]
+    assert S.shape == ref.shape == (sp.P.shape[0] + 5, sp.P.shape[0] + 6)
+    np.testing.assert_allclose(S, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+    # the stroke output row is 3 / stroke_limit times the PZT stroke states
+    np.testing.assert_allclose(sp.P.nominal.C[3], Pd.nominal.C[3], atol=1e-15)

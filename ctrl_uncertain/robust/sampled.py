@@ -70,6 +70,10 @@ class SampledProblem:
         Number of controls (2).
     stroke_states : tuple of int
         Plant states copied for the PZT stroke output (fixed for every point).
+    disturbances : tuple or None
+        The disturbances of the problem (None: those of ``weights``).
+    stroke_limit : float or None
+        The PZT stroke limit of the problem (None: ``weights.stroke``).
 
     Examples
     --------
@@ -91,6 +95,8 @@ class SampledProblem:
     nmeas: int
     ncon: int
     stroke_states: tuple = field(default=())
+    disturbances: tuple | None = None
+    stroke_limit: float | None = None
 
     def _exact_problems(self, Sd: np.ndarray) -> np.ndarray:
         nom = self.plant_d.nominal
@@ -99,7 +105,9 @@ class SampledProblem:
         for i in range(0, Sd.shape[0], _CHUNK):
             dev = Sd[i : i + _CHUNK] - S0
             g = UncertainStateSpace(nom, list(dev))
-            Pt, _ = _track_following(g, self.weights, self.stroke_states)
+            Pt, _ = _track_following(
+                g, self.weights, self.stroke_states, self.disturbances, self.stroke_limit
+            )
             out.append(Pt.matrices(np.eye(dev.shape[0])))
         return np.concatenate(out) if out else np.zeros((0, *self.P.basis.shape[1:]))
 
@@ -180,7 +188,15 @@ class SampledProblem:
         return self._exact_problems(np.array(Sd).reshape(len(Sd), *shape))
 
 
-def sampled_problem(plant, Ts: float, delay: float = 0.0, weights=None) -> SampledProblem:
+def sampled_problem(
+    plant,
+    Ts: float,
+    delay: float = 0.0,
+    weights=None,
+    *,
+    disturbances=None,
+    stroke_limit: float | None = None,
+) -> SampledProblem:
     """The track-following problem of a continuous uncertain plant at the sample rate.
 
     Parameters
@@ -193,6 +209,11 @@ def sampled_problem(plant, Ts: float, delay: float = 0.0, weights=None) -> Sampl
         Computation (input) delay τ ≥ 0 in s.
     weights : TrackFollowingWeights, optional
         Weights; default ``TrackFollowingWeights()``.
+    disturbances : sequence of Disturbance or PeriodicDisturbance, optional
+        As for :func:`~ctrl_uncertain.robust.track_following_problem` (continuous
+        filters; their discrete equivalents are used).
+    stroke_limit : float, optional
+        As for :func:`~ctrl_uncertain.robust.track_following_problem`.
 
     Returns
     -------
@@ -216,10 +237,13 @@ def sampled_problem(plant, Ts: float, delay: float = 0.0, weights=None) -> Sampl
     """
     plant = _check_continuous(plant, "plant")
     ud = c2d_uncertain(plant, Ts, delay)
-    P, sel = _track_following(ud, weights)
+    dists = None if disturbances is None else tuple(disturbances)
+    P, sel = _track_following(ud, weights, None, dists, stroke_limit)
     if weights is None:
         weights = TrackFollowingWeights()
-    return SampledProblem(plant, float(Ts), float(delay), weights, ud, P, 1, 2, tuple(sel))
+    return SampledProblem(
+        plant, float(Ts), float(delay), weights, ud, P, 1, 2, tuple(sel), dists, stroke_limit
+    )
 
 
 @dataclass(frozen=True, repr=False)
