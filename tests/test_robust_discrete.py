@@ -296,3 +296,56 @@ def test_sampled_problem_keeps_its_disturbances_and_stroke_limit_in_exact_plants
     np.testing.assert_allclose(S, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
     # the stroke output row is 3 / stroke_limit times the PZT stroke states
     np.testing.assert_allclose(sp.P.nominal.C[3], Pd.nominal.C[3], atol=1e-15)
+
+
+def _dual_stage_two_modes(scale=1e7):
+    """:func:`_dual_stage` plus an 8 kHz mode: at 12 kHz its controller poles have Re z < 0."""
+    wn, z, w2, z2 = 2 * np.pi * 1500.0, 0.02, 2 * np.pi * 8000.0, 0.01
+    A = np.zeros((6, 6))
+    A[0, 1] = A[2, 3] = A[4, 5] = 1.0
+    A[3, 2:4] = -(wn**2), -2 * z * wn
+    A[5, 4:6] = -(w2**2), -2 * z2 * w2
+    B = np.array([[0, 0], [1, 0], [0, 0], [0.3, 4], [0, 0], [0.5, 3]]) * scale
+    C = [[1.0, 0, 1, 0, 1, 0]]
+    g = control.ss(A, B, C, [[0.0, 0.0]], inputs=["vcm", "pzt"], outputs=["y"])
+    ranges = {("A", 3, 2): (-1.1 * wn**2, -0.9 * wn**2), ("B", 3, 1): (3.4 * scale, 4.6 * scale)}
+    return UncertainStateSpace.from_ranges(g, ranges)
+
+
+def _discrete_hsv(K):
+    """Hankel singular values from the discrete gramians (scipy, independent of slycot)."""
+    import scipy.linalg as sla
+
+    A, B, C = (np.asarray(m, float) for m in (K.A, K.B, K.C))
+    Wc = sla.solve_discrete_lyapunov(A, B @ B.T)
+    Wo = sla.solve_discrete_lyapunov(A.T, C.T @ C)
+    return np.sort(np.sqrt(np.abs(np.linalg.eigvals(Wc @ Wo))))[::-1]
+
+
+@pytest.mark.parametrize("feedthrough", [False, True])
+def test_discrete_order_reduction_is_discrete_balanced_truncation(feedthrough):
+    """``order=`` in discrete time: discrete balanced truncation of the nominal controller.
+
+    Continuous-time reduction (``control.balred``) counts every controller pole with
+    Re z > 0 as "unstable" and cannot go below their number (9 of 13 here).
+    """
+    u = _dual_stage_two_modes()
+    Ts = 1 / 12000
+    sp = sampled_problem(u, Ts, 0.0 if not feedthrough else 2e-5)
+    nom = sp.P.nominal
+    K0 = nominal_h2syn(sp.P, 1, 2, feedthrough=feedthrough)
+    assert np.max(np.abs(K0.poles())) < 1  # a stable controller: all of it is balanced
+    kw = {"max_iter": 0, "n_samples": 0, "max_stages": 1, "analysis_samples": 0, "progress": False}
+    res = robust_h2syn(sp.P, 1, 2, order=6, feedthrough=feedthrough, bound=False, **kw)
+    K = res.K
+    assert K.nstates == 6 and K.dt == Ts
+    assert np.max(np.abs(nom.lft(K).poles())) < 1
+    h_full, h_red = h2_norm(nom.lft(K0)), h2_norm(nom.lft(K))
+    assert h_red == pytest.approx(h_full, rel=1e-2)
+    assert res.analysis.nominal == pytest.approx(h_red, rel=1e-8)
+    # the discrete balanced-truncation error bound ‖K0 − K‖∞ ≤ 2 Σ_{i>r} σ_i on the circle
+    hsv = _discrete_hsv(K0)
+    w = np.linspace(0.0, np.pi / Ts, 4001)
+    err = np.abs(K0(np.exp(1j * w * Ts)) - K(np.exp(1j * w * Ts)))
+    assert np.max(err) <= 2 * np.sum(hsv[6:]) * (1 + 1e-6)
+    assert np.max(err) >= 0.5 * hsv[6]  # and not far from the first discarded value

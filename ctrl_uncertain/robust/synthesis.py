@@ -68,6 +68,7 @@ from tqdm.auto import tqdm
 
 from .._validation import check_positive_int
 from ..linalg import balance_states, time_scale
+from ..reduction.truncation import balanced_truncation
 from ..uncertainty.uss import UncertainStateSpace
 from ._scenarios import _bfgs, _pack_theta, _Scenarios, _softmax, _unpack_theta
 from .analysis import _corners, robust_h2_analysis
@@ -214,6 +215,42 @@ def nominal_h2syn(P, nmeas: int, ncon: int, feedthrough: bool = False) -> Contro
     return label_controller(K, *labels, "K_h2")
 
 
+def _reduced_start(P: UncertainStateSpace, K0, order: int, feedthrough: bool):
+    """Balanced truncation of the nominal controller to ``order`` states.
+
+    :func:`~ctrl_uncertain.reduction.balanced_truncation` in the controller's own time
+    base (SLICOT ``AB09AD``, ``DICO='D'`` for a discrete controller: discrete gramians),
+    its marginal/unstable part kept.  ``control.balred`` is always continuous
+    (``DICO='C'``): on a discrete controller it counts every pole with Re z > 0 as
+    unstable and cannot reduce below their number.
+    """
+    discrete = _is_discrete(P.dt)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # reported below, once
+            Kr = balanced_truncation(K0, order, modal=False)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        raise ValueError(
+            f"order: balanced truncation of the nominal controller failed ({exc})"
+        ) from exc
+    if Kr.nstates < order:
+        warnings.warn(
+            f"robust_h2syn: the nominal controller has numerical order {Kr.nstates} < "
+            f"order = {order}; designing at order {Kr.nstates}",
+            stacklevel=3,
+        )
+    Dkeep = np.asarray(Kr.D) if feedthrough else np.zeros_like(np.asarray(Kr.D))
+    Kr = control.ss(Kr.A, Kr.B, Kr.C, Dkeep, K0.dt)
+    poles = P.nominal.lft(Kr).poles()
+    unstable = np.max(np.abs(poles)) >= 1 if discrete else np.max(poles.real) >= 0
+    if unstable:
+        raise ValueError(
+            f"order: the order-{order} truncation of the nominal controller does not "
+            "stabilise the nominal plant"
+        )
+    return Kr
+
+
 def robust_h2syn(
     P,
     nmeas: int,
@@ -248,7 +285,9 @@ def robust_h2syn(
         Number of controls (last inputs of ``P``).
     order : int, optional
         Controller order; default the plant's (the nominal ``h2syn`` order).  A
-        lower order starts from a balanced truncation of the nominal controller.
+        lower order starts from a balanced truncation of the nominal controller in
+        its own time base (discrete gramians for a discrete plant,
+        :func:`~ctrl_uncertain.reduction.balanced_truncation`), its marginal part kept.
     n_samples : int, optional
         Random δ drawn at each stage to find the worst scenarios.
     max_iter : int, optional
@@ -349,23 +388,7 @@ def robust_h2syn(
     order = check_positive_int(order, "order")
     if order > K0.nstates:
         raise ValueError(f"order: must be at most the plant order {K0.nstates}, got {order}")
-    Kinit = K0
-    if order < K0.nstates:
-        try:
-            Kinit = control.balred(K0, order, method="truncate")
-        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-            raise ValueError(
-                f"order: balanced truncation of the nominal controller failed ({exc})"
-            ) from exc
-        Dkeep = np.asarray(Kinit.D) if feedthrough else np.zeros_like(Kinit.D)
-        Kinit = control.ss(Kinit.A, Kinit.B, Kinit.C, Dkeep, K0.dt)
-        poles = P.nominal.lft(Kinit).poles()
-        unstable = np.max(np.abs(poles)) >= 1 if discrete else np.max(poles.real) >= 0
-        if unstable:
-            raise ValueError(
-                f"order: the order-{order} truncation of the nominal controller does not "
-                "stabilise the nominal plant"
-            )
+    Kinit = K0 if order == K0.nstates else _reduced_start(P, K0, order, feedthrough)
     sc = _PlantScaling.of(np.asarray(P.nominal.A, float), discrete)
     # controller in scaled time: K̃(s) = K(ω₀ s) -> (A/ω₀, B/ω₀, C)
     Ak = np.asarray(Kinit.A, float) / sc.w0
