@@ -349,3 +349,35 @@ def test_discrete_order_reduction_is_discrete_balanced_truncation(feedthrough):
     err = np.abs(K0(np.exp(1j * w * Ts)) - K(np.exp(1j * w * Ts)))
     assert np.max(err) <= 2 * np.sum(hsv[6:]) * (1 + 1e-6)
     assert np.max(err) >= 0.5 * hsv[6]  # and not far from the first discarded value
+
+
+def test_robust_design_on_exact_scenarios_is_analysed_on_them():
+    """``scenarios=``: the final analyses use the exact sampled plants, not the affine ``P``.
+
+    With ±30 % on ωn² at T = 0.2 ms the affine model is unstable at every vertex for this
+    design (worst H2 was inf) though every exactly sampled vertex is stable.
+    """
+    wn = 2 * np.pi * 1500.0
+    u0 = _dual_stage()
+    ranges = {("A", 3, 2): (-1.3 * wn**2, -0.7 * wn**2), ("B", 3, 1): (3.4e7, 4.6e7)}
+    u = UncertainStateSpace.from_ranges(u0.nominal, ranges)
+    Ts, tau = 2e-4, 1e-4
+    sp = sampled_problem(u, Ts, tau)
+    kw = {"max_iter": 10, "n_samples": 20, "analysis_samples": 20, "bound": True, "seed": 0}
+    res = robust_h2syn(sp.P, 1, 2, feedthrough=True, scenarios=sp.matrices, progress=False, **kw)
+    an = res.analysis
+    assert np.isfinite(res.worst_h2) and an.robustly_stable and an.closed_loop is None
+    assert an.bound.method == "skipped (exact scenarios)" and not an.certified
+    # every value against python-control closing the loop on the exactly sampled plant
+    for d, h in zip(
+        [*an.vertex_deltas, *an.sample_deltas[:3]], [*an.vertex_h2, *an.sample_h2[:3]], strict=True
+    ):
+        Pd, _, _ = track_following_problem(c2d_delay(u(d), Ts, tau))
+        assert h == pytest.approx(h2_norm(Pd.nominal.lft(res.K)), rel=1e-8)
+    ex = sampled_h2_analysis(sp, res.K, n_samples=0)
+    np.testing.assert_allclose(an.vertex_h2, ex.vertex_h2, rtol=1e-10)
+    # the affine model alone calls the same design unstable: the case of the issue
+    aff = robust_h2_analysis(sp.P, res.K, n_samples=0, bound=False)
+    assert not np.all(np.isfinite(aff.vertex_h2))
+    with pytest.raises(ValueError, match="^scenarios:"):
+        robust_h2_analysis(sp.P, res.K, n_samples=0, bound=False, scenarios=1.0)

@@ -170,6 +170,7 @@ def robust_h2_analysis(
     method: str = "auto",
     vertices: bool = True,
     progress: bool = False,
+    scenarios=None,
 ) -> RobustH2Analysis:
     """Closed-loop H2 norm of ``F_l(P(δ), K)`` over the uncertainty box.
 
@@ -203,6 +204,11 @@ def robust_h2_analysis(
         Evaluate every vertex (refused above 16 parameters).
     progress : bool, optional
         Show the bound's progress (sub-boxes; see :func:`guaranteed_h2_bound`).
+    scenarios : callable, optional
+        ``scenarios(deltas) -> ndarray (N, n + ny, n + nu)``: the plant matrices to
+        evaluate instead of the affine ``P.matrices`` (e.g. exactly sampled plants,
+        :meth:`~ctrl_uncertain.robust.SampledProblem.matrices`); the loop is then
+        closed point by point and the bound (of the affine model only) is skipped.
 
     Returns
     -------
@@ -222,8 +228,9 @@ def robust_h2_analysis(
     ValueError
         If the plant and controller mix time bases, the continuous closed loop is
         not affine or has a feedthrough, the nominal closed loop is unstable,
-        ``n_samples`` is negative, or there are too many parameters for
-        ``vertices=True``.
+        ``n_samples`` is negative, there are too many parameters for
+        ``vertices=True``, or ``scenarios`` is not callable or returns matrices of the
+        wrong shape.
 
     Examples
     --------
@@ -237,13 +244,19 @@ def robust_h2_analysis(
     K = as_lft_controller(K)
     if isinstance(K, (control.StateSpace, UncertainStateSpace)):
         _check_timebases(P, K)
+    if scenarios is not None and not callable(scenarios):
+        raise ValueError(f"scenarios: expected a callable, got {type(scenarios).__name__}")
     try:
         cl = closed_loop(P, K, nmeas=nmeas, ncon=ncon)
     except ValueError:
         if not (_is_discrete(P.dt) and _has_feedthrough(K)):
             raise
         cl = None  # a discrete loop with D_K that is not affine in δ: close point by point
-    if cl is not None:
+    exact = scenarios is not None
+    if exact:  # the given (exact) plants, closed point by point; no affine loop
+        cl = None
+        evaluate, sampler, k = _pointwise(P, K, nmeas, ncon, scenarios)
+    elif cl is not None:
         k, discrete = cl.n_params, _is_discrete(cl.dt)
         scaling = ClosedLoopScaling.from_matrix(cl.nominal.A, discrete)
 
@@ -274,6 +287,8 @@ def robust_h2_analysis(
     t_points = time.perf_counter() - t0
     if not bound:
         gb = None
+    elif exact:
+        gb = GuaranteedBound(np.inf, False, "skipped (exact scenarios)", None, 0.0, "skipped")
     elif cl is None:
         gb = GuaranteedBound(np.inf, False, "skipped (not affine)", None, 0.0, "skipped")
     elif np.any(va >= 0) or np.any(sa >= 0):
@@ -300,8 +315,8 @@ def _has_feedthrough(K) -> bool:
     return isinstance(K, control.StateSpace) and bool(np.any(np.asarray(K.D) != 0))
 
 
-def _pointwise(P, K, nmeas, ncon):
-    """Evaluator closing the loop at each δ from ``P.matrices`` (no affine closed loop)."""
+def _pointwise(P, K, nmeas, ncon, matrices=None):
+    """Evaluator closing the loop at each δ from ``matrices`` (default ``P.matrices``)."""
     if isinstance(P, control.StateSpace):
         P = UncertainStateSpace(P, [])
     if not isinstance(P, UncertainStateSpace):
@@ -312,12 +327,22 @@ def _pointwise(P, K, nmeas, ncon):
     ncon = K.noutputs if ncon is None else int(ncon)
     n, k, dt = P.shape[0], P.n_params, P.dt
     n_cl = n + K.nstates
-    S0 = closed_loop_points(P.matrices(np.zeros((1, k))), n, K, nmeas, ncon)
-    scaling = ClosedLoopScaling.from_matrix(S0[0, :n_cl, :n_cl], True)
+    shape = P.basis.shape[1:]
+
+    def plants(deltas):
+        if matrices is None:
+            return P.matrices(deltas)
+        S = np.asarray(matrices(deltas), dtype=float)
+        if S.shape != (deltas.shape[0], *shape):
+            raise ValueError(
+                f"scenarios: returned shape {S.shape}, expected {(deltas.shape[0], *shape)}"
+            )
+        return S
+
+    S0 = closed_loop_points(plants(np.zeros((1, k))), n, K, nmeas, ncon)
+    scaling = ClosedLoopScaling.from_matrix(S0[0, :n_cl, :n_cl], _is_discrete(dt))
 
     def evaluate(deltas):
-        return points_h2(
-            closed_loop_points(P.matrices(deltas), n, K, nmeas, ncon), n_cl, dt, scaling
-        )
+        return points_h2(closed_loop_points(plants(deltas), n, K, nmeas, ncon), n_cl, dt, scaling)
 
     return evaluate, P.sample_delta, k

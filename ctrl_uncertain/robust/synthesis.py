@@ -319,7 +319,8 @@ def robust_h2syn(
         design is optimised on, in the state order of ``P`` (default ``P.matrices``,
         the affine model); e.g. exactly sampled plants,
         :meth:`~ctrl_uncertain.robust.SampledProblem.matrices`.  The final analyses
-        stay on ``P``.
+        use them too (``robust_h2_analysis(..., scenarios=)``: the loop closed point by
+        point, no guaranteed bound, which is of the affine model only).
     progress : bool, optional
         Show a progress bar over the continuation stages (box size, worst cost and
         BFGS iterations as it goes) and the final analyses.
@@ -366,6 +367,7 @@ def robust_h2syn(
     P, nmeas, ncon = _check_plant(P, nmeas, ncon)
     feedthrough = _check_feedthrough(P, nmeas, ncon, feedthrough)
     discrete = _is_discrete(P.dt)
+    exact = scenarios  # the final analyses use the given scenarios too
     if scenarios is None:
         scenarios = P.matrices
     elif not callable(scenarios):
@@ -521,7 +523,7 @@ def robust_h2syn(
     bar.n = bar.total - 1
     bar.set_postfix_str("final analyses" + (" and bounds" if bound else ""))
     bar.refresh()
-    options = {"n_samples": analysis_samples, "seed": seed, "bound": bound}
+    options = {"n_samples": analysis_samples, "seed": seed, "bound": bound, "scenarios": exact}
     an = robust_h2_analysis(P, K, vertices=k <= 16, progress=progress, **options)
     an0 = robust_h2_analysis(P, K0, vertices=k <= 16, progress=progress, **options)
     bar.update(1)
