@@ -110,3 +110,77 @@ def test_hdd_robust_design_from_saved_json(tmp_path):
         Pg, _, _ = track_following_problem(g)
         cl = Pg.nominal.lft(res.K)
         assert np.max(cl.poles().real) < 0
+
+
+def _rescaled(P, nmeas, ncon, spread, seed=1):
+    """``P`` in other state coordinates and control/measurement units (same H2 problem).
+
+    States ``x = T x̃`` with ``T = diag(10^U(−s, s))``, ``u = S_u ũ`` and ``y = S_y ỹ``
+    with factors ``10^U(−s/2, s/2)``; a controller ``K`` of ``P`` is ``S_u⁻¹ K S_y`` here.
+    """
+    n, ny, nu = P.shape
+    rng = np.random.default_rng(seed)
+    t = 10.0 ** rng.uniform(-spread, spread, n)
+    su = 10.0 ** rng.uniform(-spread / 2, spread / 2, ncon)
+    sy = 10.0 ** rng.uniform(-spread / 2, spread / 2, nmeas)
+    L = np.diag(np.concatenate([1 / t, np.ones(ny - nmeas), 1 / sy]))
+    R = np.diag(np.concatenate([t, np.ones(nu - ncon), su]))
+    S0 = L @ np.block([[P.nominal.A, P.nominal.B], [P.nominal.C, P.nominal.D]]) @ R
+    g = control.ss(S0[:n, :n], S0[:n, n:], S0[n:, :n], S0[n:, n:], P.nominal.dt)
+    return UncertainStateSpace(g, [L @ b @ R for b in P.basis])
+
+
+@pytest.mark.parametrize("discrete", [False, True])
+def test_badly_scaled_plant_gives_the_design_of_the_well_scaled_one(discrete):
+    """States 1e±12 apart and controls/measurements in units 1e±6 off: same problem.
+
+    Balancing ``A`` alone does not see the units of ``u`` and ``y`` (``SB10HD`` found
+    ``D12`` rank deficient); the joint scaling of ``[A B; C D]`` does.
+    """
+    from ctrl_uncertain.robust import sampled_problem
+
+    u = _toy_dual_stage()
+    if discrete:
+        sp = sampled_problem(u, 1e-4, 5e-5)
+        P, kw = sp.P, {"feedthrough": True}
+    else:
+        P, kw = track_following_problem(u)[0], {}
+    Pb = _rescaled(P, 1, 2, spread=12)
+    K, Kb = nominal_h2syn(P, 1, 2, **kw), nominal_h2syn(Pb, 1, 2, **kw)
+    h, hb = h2_norm(P.nominal.lft(K)), h2_norm(Pb.nominal.lft(Kb))
+    assert hb == pytest.approx(h, rel=1e-6)
+    opts = {"max_iter": 20, "n_samples": 30, "analysis_samples": 50, "bound": False}
+    r = robust_h2syn(P, 1, 2, progress=False, **opts, **kw)
+    rb = robust_h2syn(Pb, 1, 2, progress=False, **opts, **kw)
+    assert len(rb.history["cost"]) > 0 and rb.analysis.robustly_stable
+    assert rb.worst_h2 == pytest.approx(r.worst_h2, rel=2e-3)
+    assert rb.worst_h2 < rb.analysis_nominal.worst
+
+
+def _toy_dual_stage(scale=1e7):
+    """Rigid body (VCM) and a 1.5 kHz resonance on both inputs; ±10 % on ωn², PZT gain."""
+    wn, z = 2 * np.pi * 1500.0, 0.02
+    A = np.array([[0, 1, 0, 0], [0, 0, 0, 0], [0, 0, 0, 1], [0, 0, -(wn**2), -2 * z * wn]])
+    B = np.array([[0, 0], [1, 0], [0, 0], [0.3, 4]]) * scale
+    g = control.ss(A, B, [[1.0, 0, 1, 0]], [[0.0, 0.0]], inputs=["vcm", "pzt"], outputs=["y"])
+    ranges = {("A", 3, 2): (-1.1 * wn**2, -0.9 * wn**2), ("B", 3, 1): (3.4 * scale, 4.6 * scale)}
+    return UncertainStateSpace.from_ranges(g, ranges)
+
+
+def test_robust_design_warns_when_the_stages_stall():
+    """A control gain b = 1 + 2δ vanishes at δ = −1/2: no K stabilises the whole box.
+
+    ``ẋ = x + b u + w``: unstable and uncontrollable at b = 0, so the box never grows past
+    1/2; the design must say so rather than return quietly.
+    """
+    g = control.ss(1.0, [[1.0, 0.0, 1.0]], [[1.0], [0.0], [1.0]],
+                   [[0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])  # fmt: skip
+    S1 = np.zeros((4, 4))
+    S1[0, 3] = 2.0
+    P = UncertainStateSpace(g, [S1])
+    opts = {"max_iter": 15, "n_samples": 20, "analysis_samples": 50, "bound": False}
+    with pytest.warns(UserWarning, match="stages stalled.*box reached size"):
+        res = robust_h2syn(P, 1, 1, max_stages=4, progress=False, **opts)
+    assert 0 < max(res.history["stage_alpha"]) < 0.5
+    # the vertex δ = −1 is unstable for the returned controller (python-control)
+    assert np.max(P([-1.0]).lft(res.K).poles().real) > 0

@@ -3,10 +3,13 @@
 Nominal design
 --------------
 :func:`nominal_h2syn` calls :func:`control.h2syn` (SLICOT ``SB10HD``) on the
-time-scaled, state-balanced plant ``P̃(s) = P(ω₀ s)`` (``A/ω₀, B/ω₀, C, D`` then
-a diagonal similarity) and maps the controller back, ``K(s) = K̃(s/ω₀)``:
-``A_K = ω₀ Ã_K``, ``B_K = ω₀ B̃_K``, ``C_K = C̃_K``.  On the HDD problem in raw
-units ``SB10HD`` returns a destabilising controller; scaled, it is optimal.
+time-scaled, jointly scaled plant ``P̃(s) = P(ω₀ s)`` (``A/ω₀, B/ω₀, C, D``, then a
+diagonal state similarity and scalings of the controls and measurements chosen on
+the whole ``[A B; C D]``, :mod:`._scaling`) and maps the controller back,
+``K(s) = S_u K̃(s/ω₀) S_y⁻¹``: ``A_K = ω₀ Ã_K``, ``B_K = ω₀ B̃_K S_y⁻¹``,
+``C_K = S_u C̃_K``.  On the HDD problem in raw units ``SB10HD`` returns a
+destabilising controller; scaled, it is optimal.  The robust design optimises the
+controller of the same scaled plant.
 
 Robust design
 -------------
@@ -60,16 +63,16 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass
 
 import control
 import numpy as np
 from tqdm.auto import tqdm
 
 from .._validation import check_positive_int
-from ..linalg import balance_states, time_scale
+from ..linalg import balance_states
 from ..reduction.truncation import balanced_truncation
 from ..uncertainty.uss import UncertainStateSpace
+from ._scaling import _PlantScaling
 from ._scenarios import _bfgs, _pack_theta, _Scenarios, _softmax, _unpack_theta
 from .analysis import _corners, robust_h2_analysis
 from .closedloop import _is_discrete
@@ -102,36 +105,6 @@ def _check_plant(P, nmeas, ncon) -> tuple[UncertainStateSpace, int, int]:
     if not _is_discrete(P.dt) and np.any(D11 != 0):
         raise ValueError("P: D11 (from w to z) must be zero for every delta (finite H2 norm)")
     return P, nmeas, ncon
-
-
-@dataclass(frozen=True)
-class _PlantScaling:
-    w0: float
-    d: np.ndarray
-
-    @classmethod
-    def of(cls, A: np.ndarray, discrete: bool = False) -> _PlantScaling:
-        if discrete:  # no time scaling in discrete time: balanced states only
-            return cls(1.0, balance_states(A))
-        w0 = time_scale(A)
-        return cls(w0, balance_states(A / w0))
-
-    def plant(self, S: np.ndarray, n: int) -> np.ndarray:
-        """Scaled packed ``[A B; C D]`` (stacked), ``(T⁻¹AT/ω₀, T⁻¹B/ω₀, CT, D)``."""
-        d, w0 = self.d, self.w0
-        out = np.array(S, dtype=float, copy=True)
-        out[..., :n, :n] = S[..., :n, :n] / d[:, None] * d[None, :] / w0
-        out[..., :n, n:] = S[..., :n, n:] / d[:, None] / w0
-        out[..., n:, :n] = S[..., n:, :n] * d[None, :]
-        return out
-
-    def controller_back(self, Ak, Bk, Ck, Dk=None, dt=0) -> control.StateSpace:
-        w0 = self.w0
-        if Dk is None:
-            Dk = np.zeros((Ck.shape[0], Bk.shape[1]))
-        if _is_discrete(dt):
-            return control.ss(Ak, Bk, Ck, Dk, dt)
-        return control.ss(Ak * w0, Bk * w0, Ck, Dk)
 
 
 def nominal_h2syn(P, nmeas: int, ncon: int, feedthrough: bool = False) -> Controller:
@@ -192,19 +165,33 @@ def nominal_h2syn(P, nmeas: int, ncon: int, feedthrough: bool = False) -> Contro
     P, nmeas, ncon = _check_plant(P, nmeas, ncon)
     feedthrough = _check_feedthrough(P, nmeas, ncon, feedthrough)
     labels = (P.nominal.input_labels, P.nominal.output_labels, nmeas, ncon)
-    if _is_discrete(P.dt):
-        return label_controller(nominal_dh2syn(P, nmeas, ncon, feedthrough), *labels, "K_h2")
     nom = P.nominal
+    joint = _PlantScaling.of_plant(P, nmeas, ncon)
+    try:
+        K = _nominal_scaled(nom, nmeas, ncon, feedthrough, joint)
+    except ValueError:
+        # the optimum does not depend on the scaling: retry on the plant with A balanced
+        # only (both fail only when the problem itself is ill-posed or marginal)
+        K = _nominal_scaled(
+            nom, nmeas, ncon, feedthrough, _PlantScaling.of(nom.A, _is_discrete(nom.dt))
+        )
+    return label_controller(K, *labels, "K_h2")
+
+
+def _nominal_scaled(nom, nmeas: int, ncon: int, feedthrough: bool, sc: _PlantScaling):
+    """The nominal H2 controller computed on the plant scaled by ``sc``."""
     n = nom.nstates
-    sc = _PlantScaling.of(np.asarray(nom.A, float))
     S = sc.plant(np.block([[nom.A, nom.B], [nom.C, nom.D]]), n)
-    Ps = control.ss(S[:n, :n], S[:n, n:], S[n:, :n], S[n:, n:])
+    Ps = control.ss(S[:n, :n], S[:n, n:], S[n:, :n], S[n:, n:], nom.dt)
+    if _is_discrete(nom.dt):
+        Ks = nominal_dh2syn(UncertainStateSpace(Ps, []), nmeas, ncon, feedthrough)
+        return sc.controller_back(*(np.asarray(m) for m in (Ks.A, Ks.B, Ks.C, Ks.D)), nom.dt)
     try:
         Ks = control.h2syn(Ps, nmeas, ncon)
     except (ValueError, ArithmeticError) as exc:
         raise ValueError(f"P: control.h2syn failed on the scaled nominal plant ({exc})") from exc
     if np.any(np.asarray(Ks.D) != 0):
-        warnings.warn("nominal_h2syn: h2syn returned D_K != 0; it is dropped", stacklevel=2)
+        warnings.warn("nominal_h2syn: h2syn returned D_K != 0; it is dropped", stacklevel=3)
     K = sc.controller_back(np.asarray(Ks.A), np.asarray(Ks.B), np.asarray(Ks.C))
     poles = nom.lft(K).poles()
     if poles.size and np.max(poles.real) >= 0:
@@ -212,7 +199,7 @@ def nominal_h2syn(P, nmeas: int, ncon: int, feedthrough: bool = False) -> Contro
             "P: the nominal H2 controller does not stabilise the plant (check "
             "stabilisability/detectability and the rank conditions of control.h2syn)"
         )
-    return label_controller(K, *labels, "K_h2")
+    return K
 
 
 def _reduced_start(P: UncertainStateSpace, K0, order: int, feedthrough: bool):
@@ -249,6 +236,25 @@ def _reduced_start(P: UncertainStateSpace, K0, order: int, feedthrough: bool):
             "stabilise the nominal plant"
         )
     return Kr
+
+
+def _warn_stalled(history: dict, alpha: float, n_bad: int) -> None:
+    """Warn that the continuation ended before a robustly stable design of the full box."""
+    n_it = len(history["cost"])
+    its = f"{n_it} BFGS iterations" if n_it else "no BFGS step accepted"
+    if alpha < 1.0:
+        what = (
+            f"the box reached size {alpha:.3g} < 1 (stages {np.round(history['stage_alpha'], 3)})"
+        )
+    else:
+        what = f"a fresh sample of the full box still has {n_bad} unstable points"
+    warnings.warn(
+        f"robust_h2syn: the stages stalled ({its}): {what}; K is not shown robustly "
+        "stable on the full box (see result.analysis; try more max_stages or max_iter, a "
+        "smaller box, or check the plant's scaling and fixed modes near the stability "
+        "boundary)",
+        stacklevel=3,
+    )
 
 
 def robust_h2syn(
@@ -344,6 +350,14 @@ def robust_h2syn(
     linearly with ``max_iter``, ``n_samples`` and the number of vertices (``2^k``);
     ``bound=True`` adds the bound's time (see :func:`guaranteed_h2_bound`).
 
+    Warns
+    -----
+    UserWarning
+        If the continuation stalls: the box stays below full size, or a fresh sample
+        of the full box is still destabilised (the result is then robust only on the
+        box of ``history["stage_alpha"]``); or the nominal controller has a lower
+        numerical order than ``order``.
+
     Raises
     ------
     ValueError
@@ -391,12 +405,10 @@ def robust_h2syn(
     if order > K0.nstates:
         raise ValueError(f"order: must be at most the plant order {K0.nstates}, got {order}")
     Kinit = K0 if order == K0.nstates else _reduced_start(P, K0, order, feedthrough)
-    sc = _PlantScaling.of(np.asarray(P.nominal.A, float), discrete)
-    # controller in scaled time: K̃(s) = K(ω₀ s) -> (A/ω₀, B/ω₀, C)
-    Ak = np.asarray(Kinit.A, float) / sc.w0
-    Bk = np.asarray(Kinit.B, float) / sc.w0
-    Ck = np.asarray(Kinit.C, float)
-    Dk = np.asarray(Kinit.D, float) if feedthrough else None
+    sc = _PlantScaling.of_plant(P, nmeas, ncon)
+    # the controller of the scaled plant (time, states, controls, measurements)
+    Ak, Bk, Ck, Dk = sc.controller_to(Kinit)
+    Dk = Dk if feedthrough else None
     # balance the controller states too
     dk = balance_states(Ak) if order else np.ones(0)
     Ak, Bk, Ck = Ak / dk[:, None] * dk[None, :], Bk / dk[:, None], Ck * dk[None, :]
@@ -437,7 +449,11 @@ def robust_h2syn(
             return scen.cost(a, b, c, grad=grad, Dk=d)
         return scen.cost(a, b, c, grad, margin=margin)
 
-    margin = 1e-6  # abscissa margin (scaled units, i.e. 1e-6 ω₀ rad/s)
+    # abscissa margin (scaled units, i.e. 1e-6 ω₀ rad/s; discrete: ln ρ < −1e-6), but
+    # never more than half the nominal start's own: modes no controller moves (a
+    # narrowband RRO filter at ρ = 1 − 1e-10) would otherwise fail it at any box size
+    a0 = float(abscissa(scen_for(np.zeros((1, k))), Ak, Bk, Ck, Dk)[0])
+    margin = min(1e-6, -0.5 * a0) if a0 < 0 else 1e-6
 
     def alpha_max(deltas, Ak, Bk, Ck, Dk) -> float:
         if not np.all(abscissa(scen_for(deltas), Ak, Bk, Ck, Dk) < -margin):
@@ -451,7 +467,7 @@ def robust_h2syn(
 
     history: dict = {"stage_alpha": [], "stage_worst": [], "cost": [], "n_scenarios": []}
     extra = np.zeros((0, k))
-    alpha = 0.0
+    alpha, n_bad = 0.0, 0
     bar = tqdm(total=max_stages + 1, desc="robust_h2syn", unit="stage", disable=not progress)
     last_refresh = [time.perf_counter()]
     for stage in range(max_stages):
@@ -510,13 +526,19 @@ def robust_h2syn(
             f"box {alpha:.3g}, worst H2 {history['stage_worst'][-1]:.4g}, "
             f"{len(history['cost'])} iterations"
         )
-        if alpha >= 1.0 and stage > 0:
+        if alpha >= 1.0 and (stage > 0 or stage == max_stages - 1):
             # accept only if a fresh, larger sample of the box is stable too
             chk = rng.uniform(-1.0, 1.0, size=(max(n_samples, analysis_samples), k))
-            bad = chk[abscissa(scen_for(chk), Ak, Bk, Ck, Dk) >= -margin] if k else chk[:0]
-            if bad.shape[0] == 0:
+            if k and chk.shape[0]:
+                bad = chk[abscissa(scen_for(chk), Ak, Bk, Ck, Dk) >= -margin]
+            else:
+                bad = chk[:0]
+            n_bad = bad.shape[0]
+            if n_bad == 0:
                 break
             extra = np.vstack([extra[-3 * n_worst :], bad[: max(n_worst, 1)]])
+    if alpha > 0 and (alpha < 1.0 or n_bad):
+        _warn_stalled(history, alpha, n_bad)
     labels = (P.nominal.input_labels, P.nominal.output_labels, nmeas, ncon)
     K = label_controller(sc.controller_back(Ak, Bk, Ck, Dk, P.dt), *labels, "K_robust")
     t_opt = time.perf_counter() - t_start
