@@ -192,3 +192,31 @@ def test_errors():
         discretization_error(u, 0.01, omega=[1.0, 1e4])
     with pytest.raises(ValueError, match="n_samples"):
         discretization_error(u, 0.01, n_samples=-1)
+
+
+def test_delayed_feedthrough_is_d_one_sample_later():
+    """``delayed_feedthrough=True``: ``G_d(z) = ZOH(C, (sI − A)⁻¹ B)(z) + D z⁻¹`` at ε = 0."""
+    g = control.ss([[0.0, 1.0], [-4.0, -0.4]], [[0.0, 0.0], [1.0, 2.0]], [[1.0, 0.0]],
+                   [[0.0, 0.3]])  # fmt: skip
+    Ts = 0.1
+    z = np.exp(1j * np.linspace(0.05, 3.0, 40))
+    strict = control.c2d(control.ss(g.A, g.B, g.C, 0 * g.D), Ts, "zoh")(z)
+    for delay, m in ((0.0, 0), (2 * Ts, 2)):
+        ref = (strict + np.asarray(g.D)[..., None] / z) * z ** (-m)
+        out = c2d_delay(g, Ts, delay, delayed_feedthrough=True)(z)
+        np.testing.assert_allclose(out, ref, rtol=1e-10, atol=1e-12)
+    # a fractional delay is D z⁻¹ anyway (eq. DZ); D = 0: nothing changes
+    np.testing.assert_allclose(
+        c2d_delay(g, Ts, 0.05, delayed_feedthrough=True)(z), c2d_delay(g, Ts, 0.05)(z)
+    )
+    g0 = control.ss(g.A, g.B, g.C, 0 * g.D)
+    assert c2d_delay(g0, Ts, delayed_feedthrough=True).nstates == 2
+    # the affine model is built the same way
+    S1 = np.zeros((3, 4))
+    S1[1, 0], S1[2, 3] = 0.4, 0.05  # stiffness and feedthrough uncertain
+    u = UncertainStateSpace(g, [S1])
+    ud = c2d_uncertain(u, Ts, delayed_feedthrough=True)
+    ex = c2d_exact(u, [[0.0], [0.7]], Ts, delayed_feedthrough=True)
+    np.testing.assert_allclose(ud.matrices([[0.0]])[0], ex[0], rtol=1e-12, atol=1e-14)
+    assert np.abs(ud.matrices([[0.7]])[0] - ex[1]).max() < 1e-2 * np.abs(ex[1]).max()
+    np.testing.assert_allclose(ex[1][-1, -2:], [0.0, 0.0])  # no instantaneous D at any δ

@@ -381,3 +381,53 @@ def test_robust_design_on_exact_scenarios_is_analysed_on_them():
     assert not np.all(np.isfinite(aff.vertex_h2))
     with pytest.raises(ValueError, match="^scenarios:"):
         robust_h2_analysis(sp.P, res.K, n_samples=0, bound=False, scenarios=1.0)
+
+
+def _with_stiffness(wn_s=2 * np.pi * 400e3, gain=0.02, zeta=0.02):
+    """:func:`_dual_stage` with a PZT feedthrough ``D`` and the stiff mode it stands for.
+
+    Returns the design model (listed modes + ``D``) and the true, strictly proper plant
+    (listed modes + a mode at ``wn_s`` of static gain ``D``).
+    """
+    u = _dual_stage()
+    g = u.nominal
+    D = np.array([[0.0, gain]])
+    model = UncertainStateSpace(
+        control.ss(g.A, g.B, g.C, D, inputs=["vcm", "pzt"], outputs=["y"]), list(u.basis)
+    )
+    stiff = control.ss(
+        [[0.0, 1.0], [-(wn_s**2), -2 * zeta * wn_s]], [[0.0, 0.0], [0.0, gain * wn_s**2]],
+        [[1.0, 0.0]], [[0.0, 0.0]],
+    )  # fmt: skip
+    true = control.parallel(control.ss(g.A, g.B, g.C, g.D), stiff)
+    return model, true
+
+
+def test_out_of_band_stiffness_is_sampled_one_sample_later_at_zero_delay():
+    """D z⁻¹ at delay 0: the exact sampled true plant agrees; feedthrough designs work."""
+    model, true = _with_stiffness()
+    Ts = 1e-4
+    sp = sampled_problem(model, Ts)  # delay 0: delayed feedthrough by default
+    assert sp.delayed_feedthrough and np.all(sp.P.nominal.D[-1, -2:] == 0)
+    # the model against the exactly sampled strictly proper plant (python-control ZOH)
+    z = np.exp(1j * np.linspace(0.01, 0.99, 300) * np.pi)
+    ref = control.c2d(true, Ts, "zoh")(z)
+    late = c2d_delay(model.nominal, Ts, delayed_feedthrough=True)(z)
+    now = c2d_delay(model.nominal, Ts)(z)
+    err_late, err_now = np.max(np.abs(late - ref)), np.max(np.abs(now - ref))
+    # what is left is the stiff mode's ringing after one sample, about e^{−ζ ωs T}
+    assert err_now == pytest.approx(2 * 0.02, rel=0.05)  # |D (1 − z⁻¹)| near Nyquist
+    assert err_late < 1.5 * np.exp(-0.02 * 2 * np.pi * 400e3 * Ts) * err_now
+    # affine model, exact points and plant_matrices agree on the same state order
+    d = np.array([[0.0, 0.0], [0.5, -0.5]])
+    S = sp.matrices(d)
+    np.testing.assert_allclose(sp.P.matrices(d[:1])[0], S[0], rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(sp.plant_matrices([model(d[1])])[0], S[1], rtol=1e-12, atol=1e-3)
+    K = nominal_h2syn(sp.P, 1, 2, feedthrough=True)  # refused with an instantaneous D
+    assert np.any(np.asarray(K.D) != 0)
+    Pd, _, _ = track_following_problem(control.c2d(true, Ts, "zoh"))
+    assert np.max(np.abs(Pd.nominal.lft(K).poles())) < 1  # stable on the true plant
+    with pytest.raises(ValueError, match="^feedthrough:"):
+        nominal_h2syn(sampled_problem(model, Ts, delayed_feedthrough=False).P, 1, 2, True)
+    with pytest.raises(ValueError, match="^delayed_feedthrough:"):
+        c2d_uncertain(model, Ts, delayed_feedthrough="yes")

@@ -74,6 +74,8 @@ class SampledProblem:
         The disturbances of the problem (None: those of ``weights``).
     stroke_limit : float or None
         The PZT stroke limit of the problem (None: ``weights.stroke``).
+    delayed_feedthrough : bool
+        The plant's ``D`` is sampled as ``D z⁻¹`` (see :func:`sampled_problem`).
 
     Examples
     --------
@@ -97,6 +99,7 @@ class SampledProblem:
     stroke_states: tuple = field(default=())
     disturbances: tuple | None = None
     stroke_limit: float | None = None
+    delayed_feedthrough: bool = False
 
     def _exact_problems(self, Sd: np.ndarray) -> np.ndarray:
         nom = self.plant_d.nominal
@@ -139,7 +142,8 @@ class SampledProblem:
         >>> bool(np.allclose(sp.matrices([[0.0]])[0], sp.P.matrices([[0.0]])[0]))
         True
         """
-        Sd = c2d_exact(self.plant, deltas, self.Ts, self.delay)
+        late = self.delayed_feedthrough
+        Sd = c2d_exact(self.plant, deltas, self.Ts, self.delay, delayed_feedthrough=late)
         return self._exact_problems(Sd)
 
     def plant_matrices(self, models) -> np.ndarray:
@@ -181,7 +185,7 @@ class SampledProblem:
                     f"models[{i}]: (states, outputs, inputs) = {dims} differ from the "
                     f"plant's {self.plant.shape}"
                 )
-            gd = c2d_delay(g, self.Ts, self.delay)
+            gd = c2d_delay(g, self.Ts, self.delay, delayed_feedthrough=self.delayed_feedthrough)
             Sd.append(np.block([[gd.A, gd.B], [gd.C, gd.D]]))
         nom = self.plant_d.nominal
         shape = (nom.nstates + nom.noutputs, nom.nstates + nom.ninputs)
@@ -196,6 +200,7 @@ def sampled_problem(
     *,
     disturbances=None,
     stroke_limit: float | None = None,
+    delayed_feedthrough: bool | None = None,
 ) -> SampledProblem:
     """The track-following problem of a continuous uncertain plant at the sample rate.
 
@@ -214,6 +219,16 @@ def sampled_problem(
         filters; their discrete equivalents are used).
     stroke_limit : float, optional
         As for :func:`~ctrl_uncertain.robust.track_following_problem`.
+    delayed_feedthrough : bool, optional
+        Sample the plant's feedthrough ``D`` as ``D z⁻¹`` (the ε → 0⁺ limit of the
+        delayed ZOH, :mod:`ctrl_uncertain.uncertainty.discretize`): a ``D`` standing
+        for out-of-band stiffness settles within one sample in the real, strictly
+        proper plant, so the sample at ``kT`` sees the previous held input.  Then
+        ``D₂₂ = 0`` and a controller with feedthrough (``robust_h2syn(...,
+        feedthrough=True)``) is possible at ``delay = 0``, without a fake delay.
+        Default (None): on for ``delay = 0`` (for ``delay > 0`` the delayed ZOH does it
+        already unless the delay is a whole number of samples).  No effect when ``D``
+        is zero for every δ.
 
     Returns
     -------
@@ -236,13 +251,26 @@ def sampled_problem(
     0.0001
     """
     plant = _check_continuous(plant, "plant")
-    ud = c2d_uncertain(plant, Ts, delay)
+    if delayed_feedthrough is None:
+        delayed_feedthrough = isinstance(delay, (int, float, np.number)) and delay == 0
+    ud = c2d_uncertain(plant, Ts, delay, delayed_feedthrough=delayed_feedthrough)
     dists = None if disturbances is None else tuple(disturbances)
     P, sel = _track_following(ud, weights, None, dists, stroke_limit)
     if weights is None:
         weights = TrackFollowingWeights()
     return SampledProblem(
-        plant, float(Ts), float(delay), weights, ud, P, 1, 2, tuple(sel), dists, stroke_limit
+        plant,
+        float(Ts),
+        float(delay),
+        weights,
+        ud,
+        P,
+        1,
+        2,
+        tuple(sel),
+        dists,
+        stroke_limit,
+        bool(delayed_feedthrough),
     )
 
 

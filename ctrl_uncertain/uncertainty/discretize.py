@@ -19,6 +19,16 @@ all read off one matrix exponential ``exp([[A, B], [0, 0]] t) = [[e^{At}, Γ(t)]
 
     G_d(z) = z^{−m} [ C (zI − Φ)⁻¹ (Γ₀ + Γ₁ z⁻¹) + D z⁻¹ ].                        (DZ)
 
+Delayed feedthrough.  With ε = 0 the feedthrough ``D`` acts at once, ``y_k = … + D u_{k−m}``.
+When ``D`` stands for stiff modes far above the band (out-of-band stiffness), the real
+plant is strictly proper: those modes settle within one sample, so at ``t = kT`` they
+show the static response to the *previous* held input.  ``delayed_feedthrough=True``
+samples ``D`` as ``D z⁻¹``, i.e. the ε → 0⁺ limit of the ε > 0 formula (``Γ₀ = Γ``,
+``Γ₁ = 0``, ``y_k = C x_k + D u_{k−m−1}``); it has no effect on a model whose ``D`` is
+zero for every δ.  The functions here default to the exact ZOH;
+:func:`~ctrl_uncertain.robust.sampled_problem` (the design model) turns it on for
+``delay = 0``.
+
 The past inputs ``u_{k−1}, …, u_{k−M}`` (``M = m + 1`` if ε > 0, else ``m``) become
 ``M · nu`` extra states after the plant's, ``z_1 = u_{k−1}`` first, so the result is an
 ordinary state-space model ``(A_d, B_d, C_d, D_d)`` of order ``n + M nu``; with ε > 0 its
@@ -103,6 +113,17 @@ def _check_sampling(Ts, delay) -> tuple[float, float, int, float]:
     elif Ts - eps < tol:
         m, eps = m + 1, 0.0
     return Ts, delay, m, eps
+
+
+def _delays_d(uss, eps: float, delayed_feedthrough) -> bool:
+    """Whether ``D`` is sampled as ``D z⁻¹`` (module docstring; ε > 0 does it anyway)."""
+    if not isinstance(delayed_feedthrough, (bool, np.bool_)):
+        raise ValueError(
+            f"delayed_feedthrough: expected True or False, got {delayed_feedthrough!r}"
+        )
+    n = uss.shape[0]
+    has_d = np.any(uss.nominal.D != 0) or np.any(uss.basis[:, n:, n:] != 0)
+    return bool(delayed_feedthrough) and eps == 0 and bool(has_d)
 
 
 def _check_continuous(uss, name: str) -> UncertainStateSpace:
@@ -200,11 +221,15 @@ def _assemble(Phi, G0, G1, C, D, m: int, const: bool) -> np.ndarray:
     return S
 
 
-def _exact(S: np.ndarray, n: int, Ts: float, m: int, eps: float, s: np.ndarray) -> np.ndarray:
+def _exact(
+    S: np.ndarray, n: int, Ts: float, m: int, eps: float, s: np.ndarray, late_d: bool = False
+) -> np.ndarray:
     M = _augmented(S, n)
     EM_T = _expm_scaled(M, Ts, s)
     EM_0 = _expm_scaled(M, Ts - eps, s) if eps > 0 else None
     Phi, G0, G1 = _zoh_parts(EM_T, EM_0, n)
+    if late_d:  # D z⁻¹: the ε → 0⁺ limit, Γ₁ = 0
+        G1 = np.zeros_like(G0)
     return _assemble(Phi, G0, G1, S[:, n:, :n], S[:, n:, n:], m, const=True)
 
 
@@ -229,12 +254,15 @@ def _like(uss: UncertainStateSpace, S0: np.ndarray, nd: int, Ts: float) -> contr
 
 
 # ------------------------------------------------------------------------- public API
-def c2d_delay(sys, Ts: float, delay: float = 0.0) -> control.StateSpace:
+def c2d_delay(
+    sys, Ts: float, delay: float = 0.0, *, delayed_feedthrough: bool = False
+) -> control.StateSpace:
     """Exact ZOH discretisation of a continuous plant with an input (computation) delay.
 
     See the module docstring: ``τ = m T + ε``; the past inputs become ``M nu`` extra
     states (``M = m + 1`` if ε > 0, else ``m``), and eq. (DZ) is the transfer function.
-    With ``delay = 0`` this is :func:`control.c2d` with ``method="zoh"``.
+    With ``delay = 0`` this is :func:`control.c2d` with ``method="zoh"`` (unless
+    ``delayed_feedthrough``).
 
     Parameters
     ----------
@@ -244,6 +272,10 @@ def c2d_delay(sys, Ts: float, delay: float = 0.0) -> control.StateSpace:
         Sample time T in s, > 0.
     delay : float, optional
         Input delay τ ≥ 0 in s (computation, DAC): any multiple or fraction of ``Ts``.
+    delayed_feedthrough : bool, optional
+        Sample ``D`` as ``D z⁻¹`` when the delay is a whole number of samples (module
+        docstring: out-of-band stiffness settles within one sample); default False,
+        the exact ZOH.  No effect when ``D`` is zero for every δ.
 
     Returns
     -------
@@ -271,12 +303,14 @@ def c2d_delay(sys, Ts: float, delay: float = 0.0) -> control.StateSpace:
     """
     check_statespace(sys, "sys")
     uss = _check_continuous(sys, "sys")
-    S = c2d_exact(uss, np.zeros((1, 0)), Ts, delay)[0]
+    S = c2d_exact(uss, np.zeros((1, 0)), Ts, delay, delayed_feedthrough=delayed_feedthrough)[0]
     nd = S.shape[0] - sys.noutputs
     return _like(uss, S, nd, float(Ts))
 
 
-def c2d_exact(uss, deltas, Ts: float, delay: float = 0.0) -> np.ndarray:
+def c2d_exact(
+    uss, deltas, Ts: float, delay: float = 0.0, *, delayed_feedthrough: bool = False
+) -> np.ndarray:
     """Exact ZOH discretisation (with input delay) of an uncertain model at many δ.
 
     For every row ``δ`` of ``deltas`` the continuous ``[A B; C D](δ)`` is sampled
@@ -294,6 +328,10 @@ def c2d_exact(uss, deltas, Ts: float, delay: float = 0.0) -> np.ndarray:
         Sample time in s, > 0.
     delay : float, optional
         Input delay τ ≥ 0 in s.
+    delayed_feedthrough : bool, optional
+        Sample ``D`` as ``D z⁻¹`` when the delay is a whole number of samples (module
+        docstring: out-of-band stiffness settles within one sample); default False,
+        the exact ZOH.  No effect when ``D`` is zero for every δ.
 
     Returns
     -------
@@ -319,12 +357,15 @@ def c2d_exact(uss, deltas, Ts: float, delay: float = 0.0) -> np.ndarray:
     """
     uss = _check_continuous(uss, "uss")
     Ts, _, m, eps = _check_sampling(Ts, delay)
+    late_d = _delays_d(uss, eps, delayed_feedthrough)
     n = uss.shape[0]
     S = uss.matrices(deltas)
-    return _exact(S, n, Ts, m, eps, _model_scaling(uss))
+    return _exact(S, n, Ts, m, eps, _model_scaling(uss), late_d)
 
 
-def c2d_uncertain(uss, Ts: float, delay: float = 0.0) -> UncertainStateSpace:
+def c2d_uncertain(
+    uss, Ts: float, delay: float = 0.0, *, delayed_feedthrough: bool = False
+) -> UncertainStateSpace:
     """First-order affine ZOH discretisation (with input delay) of an uncertain model.
 
     Nominal: the exact discretisation of the nominal continuous model.  Basis: the
@@ -343,6 +384,10 @@ def c2d_uncertain(uss, Ts: float, delay: float = 0.0) -> UncertainStateSpace:
         Sample time in s, > 0.
     delay : float, optional
         Input (computation) delay τ ≥ 0 in s.
+    delayed_feedthrough : bool, optional
+        Sample ``D`` as ``D z⁻¹`` when the delay is a whole number of samples (module
+        docstring: out-of-band stiffness settles within one sample); default False,
+        the exact ZOH.  No effect when ``D`` is zero for every δ.
 
     Returns
     -------
@@ -366,10 +411,11 @@ def c2d_uncertain(uss, Ts: float, delay: float = 0.0) -> UncertainStateSpace:
     """
     uss = _check_continuous(uss, "uss")
     Ts, _, m, eps = _check_sampling(Ts, delay)
+    late_d = _delays_d(uss, eps, delayed_feedthrough)
     n, k = uss.shape[0], uss.n_params
     s = _model_scaling(uss)
     S0 = uss.matrices(np.zeros((1, k)))
-    nom = _exact(S0, n, Ts, m, eps, s)[0]
+    nom = _exact(S0, n, Ts, m, eps, s, late_d)[0]
     nd = nom.shape[0] - uss.shape[1]
     basis = []
     if k:
@@ -378,6 +424,7 @@ def c2d_uncertain(uss, Ts: float, delay: float = 0.0) -> UncertainStateSpace:
         LT = _expm_derivative(M0, Mi, Ts, s, order=1)
         L0 = _expm_derivative(M0, Mi, Ts - eps, s, order=1) if eps > 0 else None
         Phi, G0, G1 = _zoh_parts(LT, L0, n)
+        G1 = np.zeros_like(G0) if late_d else G1
         Cb, Db = uss.basis[:, n:, :n], uss.basis[:, n:, n:]
         basis = list(_assemble(Phi, G0, G1, Cb, Db, m, const=False))
     return type(uss)(_like(uss, nom, nd, Ts), basis, names=uss.names, ranges=uss.ranges)
