@@ -1,5 +1,7 @@
 """Robust H2 at the sample rate: discrete norms, DARE controller, sampled problem, Tustin."""
 
+import itertools
+
 import control
 import numpy as np
 import pytest
@@ -431,3 +433,35 @@ def test_out_of_band_stiffness_is_sampled_one_sample_later_at_zero_delay():
         nominal_h2syn(sampled_problem(model, Ts, delayed_feedthrough=False).P, 1, 2, True)
     with pytest.raises(ValueError, match="^delayed_feedthrough:"):
         c2d_uncertain(model, Ts, delayed_feedthrough="yes")
+
+
+def test_servo_design_at_the_servo_rate_by_default_tustin_on_request_warns():
+    """5 kHz servo, 1.5 kHz resonance: Tustin of the continuous design is unstable there."""
+    from ctrl_uncertain.data.measurement import Measurement
+    from ctrl_uncertain.robust import servo_design
+
+    u = _dual_stage()
+    Ts = 2e-4
+    kw = {"max_iter": 10, "n_samples": 20, "analysis_samples": 30, "bound": False}
+    kw |= {"seed": 0, "progress": False}
+    res = servo_design(u, Measurement(sample_time=Ts), **kw)  # the default route
+    assert res.K.dt == Ts and res.analysis.robustly_stable
+    with pytest.warns(UserWarning, match="unstable on the exactly sampled model"):
+        tus = servo_design(u, Ts, route="tustin", **kw)
+    assert tus.K.dt == Ts and not tus.analysis.robustly_stable
+    # python-control on the exactly sampled plants at the vertices
+    for d in itertools.product((-1.0, 1.0), repeat=2):
+        Pd, _, _ = track_following_problem(c2d_delay(u(np.array(d)), Ts))
+        assert np.max(np.abs(Pd.nominal.lft(res.K).poles())) < 1
+    rho_t = [
+        np.max(np.abs(track_following_problem(c2d_delay(u(np.array(d)), Ts))[0]
+                      .nominal.lft(tus.K).poles()))
+        for d in itertools.product((-1.0, 1.0), repeat=2)
+    ]  # fmt: skip
+    assert max(rho_t) > 1
+    cont = servo_design(u, None, **kw)
+    assert cont.K.dt == 0
+    with pytest.raises(ValueError, match="^route:"):
+        servo_design(u, None, route="tustin", **kw)
+    with pytest.raises(ValueError, match="^route:"):
+        servo_design(u, Ts, route="zoh", **kw)

@@ -17,6 +17,8 @@
   measured PSDs and their spectral factors, RRO harmonics) for the problem and evaluators;
 * :mod:`.nyquist`, :mod:`.frf_checks` — model-free closed-loop checks on measured FRFs
   (Nyquist count on a finite band, all margins, max ``|S|``, predicted PES);
+* :mod:`.servo` — the design at the servo rate by default (Tustin only on request,
+  checked on the sampled model);
 * :mod:`.classical` — a classical dual-stage baseline designed from the FRFs;
 * :mod:`.intersample`, :mod:`.simulate` — the expected 3σ of the true continuous position
   of the sampled loop (exact periodic covariance), and its time-domain check;
@@ -44,6 +46,7 @@ from .intersample import SampledPES, sampled_pes
 from .nyquist import LoopMargins, NyquistCount, loop_margins, low_grid, nyquist_count
 from .problem import TrackFollowingWeights, default_disturbances, track_following_problem
 from .sampled import SampledH2Analysis, SampledProblem, sampled_h2_analysis, sampled_problem
+from .servo import servo_design, tustin_controller
 from .simulate import SimulatedPES, simulate_sampled_loop
 from .spectral import SpectralFit, fit_spectral_factor, psd_of
 from .synthesis import RobustH2Result, nominal_h2syn, robust_h2syn
@@ -94,7 +97,9 @@ __all__ = [
     "robust_h2syn",
     "sampled_h2_analysis",
     "sampled_problem",
+    "servo_design",
     "select",
     "series",
     "track_following_problem",
+    "tustin_controller",
 ]
