@@ -1,6 +1,7 @@
 """Robust H2 at the sample rate: discrete norms, DARE controller, sampled problem, Tustin."""
 
 import itertools
+import warnings
 
 import control
 import numpy as np
@@ -465,3 +466,47 @@ def test_servo_design_at_the_servo_rate_by_default_tustin_on_request_warns():
         servo_design(u, None, route="tustin", **kw)
     with pytest.raises(ValueError, match="^route:"):
         servo_design(u, Ts, route="zoh", **kw)
+
+
+def test_sampled_analysis_never_calls_stable_what_the_measured_frfs_contradict(tmp_path):
+    """An unmodelled 2.5 kHz mode destabilises the design on the real plants; the model
+    points are all stable.  Given the measured FRFs, the verdict follows the data."""
+    import ctrl_uncertain as cu
+    from ctrl_uncertain.data.measurement import Measurement
+
+    u = _dual_stage()
+    Ts, tau = 1e-4, 5e-5
+    sp = sampled_problem(u, Ts, tau)
+    K = nominal_h2syn(sp.P, 1, 2, feedthrough=True)
+    wm = 2 * np.pi * 2500.0
+    mode = control.ss([[0, 1], [-(wm**2), -2 * 0.01 * wm]], [[0, 0], [6e6, 3e7]],
+                      [[1.0, 0]], [[0, 0]])  # fmt: skip
+    g = u.nominal
+    plants = [control.parallel(control.ss(g.A, g.B, g.C, g.D), k * mode) for k in (1.0, 1.1)]
+    omega = 2 * np.pi * np.linspace(50.0, 4900.0, 800)
+    z = np.exp(1j * omega * Ts)
+    frf = np.stack([c2d_delay(p, Ts, tau)(z) for p in plants])
+    data = cu.FRFBatch(omega, frf, ["vcm", "pzt"], ["y"], measurement=Measurement(Ts, delay=tau))
+    # the truth: python-control on the exactly sampled plants
+    rho = [np.max(np.abs(track_following_problem(c2d_delay(p, Ts, tau))[0]
+                         .nominal.lft(K).poles())) for p in plants]  # fmt: skip
+    assert min(rho) > 1
+    model_only = sampled_h2_analysis(sp, K, n_samples=20)
+    assert model_only.stable and model_only.data_stable is None  # what the issue saw
+    with pytest.warns(UserWarning):  # frf_loop_checks: the measured loops are fragile
+        an = sampled_h2_analysis(sp, K, n_samples=20, data=data)
+    assert an.model_stable and an.data_stable is False and not an.stable
+    assert np.all(an.data_checks.unstable_poles >= 1)
+    assert "data contradict the model" in an.summary()
+    an.save(tmp_path / "an.json")  # the checks are kept with the analysis
+    back = type(an).load(tmp_path / "an.json")
+    assert not back.stable and back.summary() == an.summary()
+    # a loop the data confirm keeps the verdict
+    good = cu.FRFBatch(omega, np.stack([c2d_delay(u(d), Ts, tau)(z) for d in ([0, 0], [1, -1])]),
+                       ["vcm", "pzt"], ["y"], measurement=Measurement(Ts, delay=tau))  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # margins may be below the thresholds
+        ok = sampled_h2_analysis(sp, K, n_samples=20, data=good)
+    assert ok.stable and ok.data_stable and "verdict: robustly stable" in ok.summary()
+    with pytest.raises(ValueError, match="^data:"):
+        sampled_h2_analysis(sp, K, data=data.frf)

@@ -32,10 +32,14 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from .._validation import check_positive_int
+from ..data.frf import FRFBatch
 from ..uncertainty.discretize import _check_continuous, c2d_delay, c2d_exact, c2d_uncertain
 from ..uncertainty.persist import PersistentResult
 from ..uncertainty.uss import UncertainStateSpace
 from .closedloop import ClosedLoopScaling, _check_timebases, closed_loop_points, points_h2
+from .controller import as_lft_controller
+from .frf_checks import FRFLoopCheck, MarginThresholds, frf_loop_checks
+from .nyquist import LoopMargins, NyquistCount
 from .problem import TrackFollowingWeights, _track_following
 
 __all__ = ["SampledH2Analysis", "SampledProblem", "sampled_h2_analysis", "sampled_problem"]
@@ -302,6 +306,11 @@ class SampledH2Analysis(PersistentResult):
         Their spectral radii.
     times : dict
         Seconds spent building the sampled problems and evaluating the loops.
+    data_checks : FRFLoopCheck or None
+        The model-free checks of the loop on every measured FRF
+        (:func:`~ctrl_uncertain.robust.frf_loop_checks`), when the data were given: the
+        evidence that overrides the model (:attr:`stable` is False when a measured
+        loop is Nyquist-unstable).
 
     Examples
     --------
@@ -320,6 +329,12 @@ class SampledH2Analysis(PersistentResult):
     model_h2: np.ndarray
     model_radius: np.ndarray
     times: dict = field(default_factory=dict)
+    data_checks: FRFLoopCheck | None = None
+
+    @classmethod
+    def _persist_types(cls) -> dict[str, type]:
+        types = (FRFLoopCheck, MarginThresholds, LoopMargins, NyquistCount)
+        return {t.__name__: t for t in types}
 
     @staticmethod
     def _max(x: np.ndarray) -> float:
@@ -347,10 +362,26 @@ class SampledH2Analysis(PersistentResult):
         return float(np.max(vals))
 
     @property
-    def stable(self) -> bool:
-        """Every evaluated closed loop has spectral radius < 1."""
+    def model_stable(self) -> bool:
+        """Every evaluated model loop (nominal, vertices, samples, plants) has ρ < 1."""
         radii = [self.nominal_radius, *self.vertex_radius, *self.sample_radius]
         return bool(np.all(np.array([*radii, *self.model_radius]) < 1.0))
+
+    @property
+    def data_stable(self) -> bool | None:
+        """Every measured loop is Nyquist-stable (None: no data given)."""
+        if self.data_checks is None:
+            return None
+        return bool(np.all(self.data_checks.stable))
+
+    @property
+    def stable(self) -> bool:
+        """Every model loop is stable **and** no measured FRF says otherwise.
+
+        The data are the evidence: a loop the measured FRFs show unstable is never
+        called stable, however the model points look.
+        """
+        return self.model_stable and self.data_stable is not False
 
     def summary(self) -> str:
         """One line: the worst discrete H2 norms and whether every loop is stable.
@@ -363,13 +394,26 @@ class SampledH2Analysis(PersistentResult):
         radii = np.array(
             [self.nominal_radius, *self.vertex_radius, *self.sample_radius, *self.model_radius]
         )
-        return (
+        text = (
             f"SampledH2Analysis: H2 nominal {self.nominal:.6g}, worst vertex "
             f"{self.worst_vertex:.6g}, worst of {self.sample_h2.size} samples "
             f"{self.worst_sample:.6g}, worst of {self.model_h2.size} plants "
             f"{self.worst_model:.6g}; largest spectral radius {radii.max():.6g} "
-            f"({'all stable' if self.stable else 'UNSTABLE points'})"
+            f"({'all stable' if self.model_stable else 'UNSTABLE points'})"
         )
+        if self.data_checks is None:
+            return text + "; measured FRFs not checked"
+        w = self.data_checks.worst
+        n = len(self.data_checks.plants)
+        data = (
+            f"measured FRFs: {w['n_unstable']} of {n} loops unstable (Nyquist), worst GM "
+            f"{w['gain_margin_db']:.3g} dB, PM {w['phase_margin_deg']:.3g} deg, max |S| "
+            f"{w['max_sensitivity_db']:.3g} dB"
+        )
+        verdict = "robustly stable" if self.stable else "NOT robustly stable"
+        if self.model_stable and not self.data_stable:
+            verdict += " (the data contradict the model)"
+        return f"{text}; {data}; verdict: {verdict}"
 
 
 def sampled_h2_analysis(
@@ -380,6 +424,7 @@ def sampled_h2_analysis(
     models=None,
     vertices: bool = True,
     progress: bool = False,
+    data: FRFBatch | None = None,
 ) -> SampledH2Analysis:
     """Discrete closed-loop H2 of a controller on exactly sampled plants.
 
@@ -405,11 +450,17 @@ def sampled_h2_analysis(
         Evaluate the ``2^k`` vertices (refused above 16 parameters).
     progress : bool, optional
         Show a progress bar over the two steps (exact sampled plants, closed loops).
+    data : FRFBatch, optional
+        The measured, sampled FRFs (``sample_time = problem.Ts``): the loop is also
+        checked on each of them (:func:`~ctrl_uncertain.robust.frf_loop_checks`, with
+        the problem's disturbances for the predicted 3σ, warnings on), and the
+        verdict :attr:`SampledH2Analysis.stable` is False if any measured loop is
+        unstable.  Without it the verdict rests on the model alone.
 
     Returns
     -------
     SampledH2Analysis
-        Norms and spectral radii per point.
+        Norms and spectral radii per point, and the data checks.
 
     Notes
     -----
@@ -421,7 +472,8 @@ def sampled_h2_analysis(
     ------
     ValueError
         If ``problem`` is not a :class:`SampledProblem`, ``K`` is not a discrete
-        controller of the problem's sample time and size, or the arguments are invalid.
+        controller of the problem's sample time and size, ``data`` is not an FRFBatch
+        sampled at ``problem.Ts``, or the arguments are invalid.
 
     Examples
     --------
@@ -445,6 +497,7 @@ def sampled_h2_analysis(
             f"Ts = {problem.Ts:g} s; discretise it first (e.g. control.c2d(K, Ts, 'tustin'))"
         )
     _check_timebases(problem.P, K)
+    _check_data(data, problem.Ts)
     n_samples = check_positive_int(n_samples, "n_samples", minimum=0)
     k = problem.plant.n_params
     if vertices and k > 16:
@@ -482,4 +535,24 @@ def sampled_h2_analysis(
         model_h2=h[im],
         model_radius=rho[im],
         times={"build": t_build, "evaluate": time.perf_counter() - t0 - t_build},
+        data_checks=_data_checks(data, K, problem),
     )
+
+
+def _check_data(data, Ts: float) -> None:
+    if data is None:
+        return
+    if not isinstance(data, FRFBatch):
+        raise ValueError(f"data: expected an FRFBatch, got {type(data).__name__}")
+    m = data.measurement
+    if m is None or m.sample_time is None or not np.isclose(m.sample_time, Ts, rtol=1e-9):
+        got = None if m is None else m.sample_time
+        raise ValueError(f"data: must be sampled at Ts = {Ts:g} s (measurement), got {got}")
+
+
+def _data_checks(data, K, problem: SampledProblem) -> FRFLoopCheck | None:
+    """The model-free checks on the measured FRFs, u = +K·y (warns when fragile)."""
+    if data is None:
+        return None
+    dists = problem.disturbances
+    return frf_loop_checks(data, as_lft_controller(K), 1, disturbances=dists)
