@@ -510,3 +510,53 @@ def test_sampled_analysis_never_calls_stable_what_the_measured_frfs_contradict(t
     assert ok.stable and ok.data_stable and "verdict: robustly stable" in ok.summary()
     with pytest.raises(ValueError, match="^data:"):
         sampled_h2_analysis(sp, K, data=data.frf)
+
+
+def test_sign_convention_is_the_stated_one_and_contradictions_are_refused():
+    """u = +K·pes, pes = +position: ``P.lft(K)`` and ``control.feedback(G, K.negative)``
+    are the same stable loop; an explicit ``sign=`` contradicting a Controller raises."""
+    import inspect
+
+    import ctrl_uncertain as cu
+    from ctrl_uncertain.data.measurement import Measurement
+    from ctrl_uncertain.robust import (
+        ClassicalDesign,
+        RobustH2Result,
+        classical_design,
+        frf_loop_checks,
+        sampled_pes,
+        servo_design,
+        tustin_controller,
+    )
+
+    u = _dual_stage()
+    Ts, tau = 1e-4, 5e-5
+    sp = sampled_problem(u, Ts, tau)
+    K = nominal_h2syn(sp.P, 1, 2, feedthrough=True)
+    Gd = c2d_delay(u.nominal, Ts, tau)
+    neg = control.feedback(Gd, K.negative)  # python-control's negative feedback
+    pos = control.feedback(Gd, K, sign=1)  # the same law written as positive feedback
+    assert np.max(np.abs(neg.poles())) < 1
+    np.testing.assert_allclose(np.sort_complex(neg.poles()), np.sort_complex(pos.poles()))
+    assert np.max(np.abs(control.feedback(Gd, K).poles())) > 1  # the other sign is unstable
+    # pes = +position (the plant's own output): with a positive rigid-body gain the VCM
+    # path of K is negative at low frequency
+    assert np.real(K(np.exp(1j * 2 * np.pi * 50.0 * Ts))[0, 0]) < 0
+    omega = 2 * np.pi * np.linspace(50.0, 4900.0, 400)
+    z = np.exp(1j * omega * Ts)
+    data = cu.FRFBatch(omega, Gd(z)[None], ["vcm", "pzt"], ["y"],
+                       measurement=Measurement(Ts, delay=tau))  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        a, b = frf_loop_checks(data, K), frf_loop_checks(data, K.negative)
+    np.testing.assert_allclose(a.loop, b.loop, rtol=1e-12)
+    assert a.stable.all()
+    with pytest.raises(ValueError, match="^sign:"):
+        frf_loop_checks(data, K.negative, 1)
+    with pytest.raises(ValueError, match="^sign:"):
+        sampled_pes(u.nominal, K, Ts, tau, sign=-1)
+    # stated at every controller the package returns
+    for obj in (nominal_h2syn, robust_h2syn, RobustH2Result, classical_design, ClassicalDesign,
+                tustin_controller, servo_design, cu.robust.controller):  # fmt: skip
+        doc = inspect.getdoc(obj)
+        assert "u = +K" in doc and "+position" in doc, obj

@@ -62,6 +62,7 @@ from scipy.signal import find_peaks
 
 from .._validation import as_finite_array
 from ..data.frf import FRFBatch
+from .controller import Controller
 from .frf_checks import FRFLoopCheck, MarginThresholds, frf_loop_checks
 
 __all__ = ["ClassicalDesign", "Notch", "classical_design"]
@@ -111,9 +112,10 @@ class ClassicalDesign:
 
     Parameters
     ----------
-    K : control.StateSpace
-        The controller, ``u = +K y`` (package convention), input ``pes``, outputs
-        ``u_vcm``, ``u_pzt``; discrete at the data's sample time or continuous.
+    K : Controller
+        The controller, ``u = +K·pes`` (package convention, ``pes = +position``; sign
+        +1), input ``pes``, outputs ``u_vcm``, ``u_pzt``; discrete at the data's sample
+        time or continuous.  ``control.feedback(G, K.negative)`` is the loop.
     crossover_hz : float
         Design crossover ``f_c``.
     handoff_hz : float
@@ -146,6 +148,8 @@ class ClassicalDesign:
     def K_negative(self) -> control.StateSpace:
         """``−K``, for ``u = −K y`` (:func:`control.feedback` convention)."""
         K = self.K
+        if isinstance(K, Controller):
+            return K.negative
         return control.ss(
             K.A,
             K.B,
@@ -473,7 +477,9 @@ def classical_design(
     Returns
     -------
     ClassicalDesign
-        The controller (``u = +K y``), its parameters and its data check.
+        The controller (a :class:`~ctrl_uncertain.robust.Controller`, ``u = +K·pes``
+        with ``pes = +position``; ``.K.negative`` for ``control.feedback``), its
+        parameters and its data check.
 
     Raises
     ------
@@ -551,4 +557,5 @@ def classical_design(
             "returned one comes closest (see .candidates)",
             stacklevel=2,
         )
+    K = Controller.from_statespace(K, 1, name="K_classical (u = +K y)")
     return ClassicalDesign(K, float(fc), float(fh), notches, chk, table, ok)

@@ -13,8 +13,16 @@ and which says how it closes the loop:
   ``control.feedback(G, K.negative)``, the closed loop from a disturbance at the plant
   input to the position.
 
+The measurement is the **position error signal**, ``y = pes = +position``: the head's
+position relative to the track plus sensor noise, the output of the plant with its own
+sign (``pes = G [u_vcm; u_pzt] + d + n``, :mod:`ctrl_uncertain.robust.problem`), not
+the error ``r − y`` of a textbook loop.  So ``u = +K·pes`` closes the loop by the
+positive-feedback LFT ``F_l(P, K)``; a stabilising ``K`` has, e.g., a *negative* VCM
+gain at crossover for a plant with positive rigid-body gain.
+
 The two describe the same control law (``K.negative == −K``); the analysis functions
-accept either and read the sign.  ``K.negative`` / ``K.positive`` convert; the sign is
+accept either and read the sign (an explicit ``sign=`` that contradicts a
+:class:`Controller`'s own is refused).  ``K.negative`` / ``K.positive`` convert; the sign is
 also in the name (``"K_h2 (u = +K y)"``) so that it shows in printouts and plots.
 Arithmetic on a controller gives a plain ``control.StateSpace`` (the convention of a
 product is the user's); :func:`control.c2d` keeps the class and the sign.
@@ -199,3 +207,23 @@ def as_lft_controller(K):
     if isinstance(K, Controller) and K.sign == -1:
         return K.positive
     return K
+
+
+def _resolve_sign(K, sign) -> int:
+    """The sign convention of ``K`` for a ``sign=`` argument (None: read it from ``K``).
+
+    A :class:`Controller` carries its sign; a plain ``StateSpace`` is u = +K·y unless
+    ``sign`` says otherwise.  An explicit ``sign`` that contradicts a Controller's own
+    is refused: it would silently flip the loop.
+    """
+    own = K.sign if isinstance(K, Controller) else None
+    if sign is None:
+        return 1 if own is None else own
+    if sign not in _SIGNS:
+        raise ValueError(f"sign: expected +1 (u = +K y) or -1 (u = -K y), got {sign!r}")
+    if own is not None and own != sign:
+        raise ValueError(
+            f"sign: {sign:+d} contradicts the controller's own convention ({K.name}); "
+            "leave sign=None or pass K.positive / K.negative"
+        )
+    return int(sign)

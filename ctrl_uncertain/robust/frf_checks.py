@@ -45,6 +45,7 @@ import control
 import numpy as np
 
 from ..data.frf import FRFBatch
+from .controller import _resolve_sign
 from .disturbances import Disturbance, PeriodicDisturbance
 from .frf_pes import predict
 from .nyquist import NyquistCount, loop_margins, low_grid, nyquist_count
@@ -375,7 +376,7 @@ def _low_frequency_plant(batch, iv, ip, integrators):
 def frf_loop_checks(
     batch: FRFBatch,
     K,
-    sign: int = 1,
+    sign: int | None = None,
     *,
     disturbances=None,
     integrators=None,
@@ -391,12 +392,15 @@ def frf_loop_checks(
         Measured FRFs, one output (position), inputs VCM and PZT (by label, else in
         that order); sampled (``batch.measurement.sample_time = T``) for a discrete
         controller, continuous for a continuous one.
-    K : control.StateSpace or control.TransferFunction
-        Controller, one input (PES), outputs VCM and PZT (labels ``u_vcm``/``u_pzt`` or
-        ``vcm``/``pzt``, else in that order); discrete with ``dt = T`` or continuous.
+    K : control.StateSpace, Controller or control.TransferFunction
+        Controller, one input (PES, ``pes = +position``), outputs VCM and PZT (labels
+        ``u_vcm``/``u_pzt`` or ``vcm``/``pzt``, else in that order); discrete with
+        ``dt = T`` or continuous.
     sign : {1, -1}, optional
-        ``+1`` (default): ``u = +K y``, the package's convention; ``−1``: ``u = −K y``
+        ``+1``: ``u = +K y``, the package's convention; ``−1``: ``u = −K y``
         (:func:`control.feedback`).  ``L = −sign G K``, ``S = 1/(1 + L)`` (eq. N1).
+        Default: a :class:`~ctrl_uncertain.robust.Controller`'s own sign, else +1; a
+        value contradicting a Controller's sign is refused.
     disturbances : sequence of Disturbance or PeriodicDisturbance, optional
         For the predicted PES (units of :mod:`~ctrl_uncertain.robust.disturbances`);
         none: margins and stability only.
@@ -420,7 +424,8 @@ def frf_loop_checks(
     ------
     ValueError
         If the batch is not one-output two-input, the controller's size or time base
-        does not match the data, ``sign`` is not ±1, or an argument is of the wrong type.
+        does not match the data, ``sign`` is not ±1 or contradicts a Controller's own
+        sign, or an argument is of the wrong type.
 
     Examples
     --------
@@ -440,13 +445,12 @@ def frf_loop_checks(
             f"batch: expected 1 output and 2 inputs (vcm, pzt), got {batch.n_outputs} and "
             f"{batch.n_inputs}"
         )
+    sign = _resolve_sign(K, sign)
     K = _as_ss(K, "K")
     if K.ninputs != 1 or K.noutputs != 2:
         raise ValueError(
             f"K: expected 1 input (PES) and 2 outputs, got {K.ninputs} and {K.noutputs}"
         )
-    if sign not in (1, -1):
-        raise ValueError(f"sign: expected +1 (u = +K y) or -1 (u = -K y), got {sign!r}")
     thresholds = MarginThresholds() if thresholds is None else thresholds
     if not isinstance(thresholds, MarginThresholds):
         raise ValueError(

@@ -51,6 +51,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from .._validation import check_positive_int
+from .controller import _resolve_sign
 from .sampled_loop import SampledLoop, build_loop, noise_gramian, zoh_blocks
 
 __all__ = ["SampledPES", "sampled_pes"]
@@ -294,7 +295,7 @@ def sampled_pes(
     delay: float = 0.0,
     disturbances=None,
     *,
-    sign: int = 1,
+    sign: int | None = None,
     hold_divisions: int = 1,
     n_grid: int = 64,
     stroke: bool = True,
@@ -316,7 +317,9 @@ def sampled_pes(
     disturbances : sequence of Disturbance or PeriodicDisturbance, optional
         Default :func:`~ctrl_uncertain.robust.default_disturbances`.
     sign : {1, -1}, optional
-        ``+1``: ``u = +K y`` (the package's convention); ``−1``: ``u = −K y``.
+        ``+1``: ``u = +K y`` (the package's convention); ``−1``: ``u = −K y``.  Default: a
+        :class:`~ctrl_uncertain.robust.Controller`'s own sign, else +1 (a contradicting
+        value is refused).  ``y = pes = +position``.
     hold_divisions : int, optional
         DAC updates per sample ``N`` (multirate hold: each command held ``Ts/N``).
     n_grid : int, optional
@@ -351,6 +354,7 @@ def sampled_pes(
     (True, '1.694', '0.900')
     """
     n_grid = check_positive_int(n_grid, "n_grid", minimum=4)
+    sign = _resolve_sign(K, sign)
     lp = build_loop(plant, K, Ts, delay, disturbances, sign, hold_divisions, stroke)
     mp = _maps(lp, n_grid)
     Fchi = mp.F[:, :-1]

@@ -16,7 +16,8 @@ class RobustH2Result(PersistentResult):
     """Result of :func:`~ctrl_uncertain.robust.robust_h2syn` (H2 norms in the plant's units).
 
     Both controllers are :class:`~ctrl_uncertain.robust.controller.Controller` objects
-    in the LFT convention **u = +K·y** (``P.lft(K)``, ``robust_h2_analysis(P, K)``),
+    in the LFT convention **u = +K·y** with ``y = pes = +position`` (positive feedback,
+    ``P.lft(K)``, ``robust_h2_analysis(P, K)``),
     labelled with the plant's measurement and control names (``["pes"]`` →
     ``["u_vcm", "u_pzt"]`` for the dual-stage problem).  For python-control's negative
     feedback use ``K.negative`` (= −K): ``control.feedback(G, result.K.negative)`` is

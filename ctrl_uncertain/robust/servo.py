@@ -99,7 +99,8 @@ def tustin_controller(
     Returns
     -------
     Controller
-        ``control.c2d(K, problem.Ts, method)``, same labels and sign convention.
+        ``control.c2d(K, problem.Ts, method)``, same labels and sign convention
+        (``u = +K·pes``, ``pes = +position``, unless ``K`` is a Controller of sign −1).
 
     Warns
     -----

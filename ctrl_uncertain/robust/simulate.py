@@ -21,6 +21,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from .._validation import check_positive_int
+from .controller import _resolve_sign
 from .sampled_loop import build_loop, noise_gramian, zoh_blocks
 
 __all__ = ["SimulatedPES", "simulate_sampled_loop"]
@@ -114,7 +115,7 @@ def simulate_sampled_loop(
     delay: float = 0.0,
     disturbances=None,
     *,
-    sign: int = 1,
+    sign: int | None = None,
     hold_divisions: int = 1,
     n_samples: int = 100_000,
     substeps: int = 16,
@@ -137,7 +138,9 @@ def simulate_sampled_loop(
     disturbances : sequence of Disturbance or PeriodicDisturbance, optional
         Default :func:`~ctrl_uncertain.robust.default_disturbances`.
     sign : {1, -1}, optional
-        ``+1``: ``u = +K y``; ``−1``: ``u = −K y``.
+        ``+1``: ``u = +K y``; ``−1``: ``u = −K y``.  Default: a
+        :class:`~ctrl_uncertain.robust.Controller`'s own sign, else +1 (a contradicting
+        value is refused).  ``y = pes = +position``.
     hold_divisions : int, optional
         DAC updates per sample; must divide ``substeps``.
     n_samples : int, optional
@@ -178,6 +181,7 @@ def simulate_sampled_loop(
     """
     n_samples = check_positive_int(n_samples, "n_samples")
     S = check_positive_int(substeps, "substeps")
+    sign = _resolve_sign(K, sign)
     lp = build_loop(plant, K, Ts, delay, disturbances, sign, hold_divisions, stroke)
     N, T = lp.N, lp.T
     if S % N:

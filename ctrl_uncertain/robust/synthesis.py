@@ -141,7 +141,8 @@ def nominal_h2syn(P, nmeas: int, ncon: int, feedthrough: bool = False) -> Contro
         ``control.StateSpace`` of the plant's order, in the plant's units and time
         base, strictly proper unless ``feedthrough``; inputs the plant's measurement
         labels (``["pes"]``), outputs its control labels (``["u_vcm", "u_pzt"]``),
-        named ``"K_h2 (u = +K y)"``.  **Sign convention u = +K·y** (LFT / h2syn:
+        named ``"K_h2 (u = +K y)"``.  **Sign convention u = +K·y**, ``y = pes = +position``
+        for the track-following problem (positive-feedback LFT / h2syn:
         ``P.lft(K)``); for ``control.feedback(G, ·)`` (negative feedback) use
         ``K.negative``.
 
@@ -337,7 +338,8 @@ def robust_h2syn(
         The controller, analyses of it and of the nominal design, and history.
         ``result.K`` is a :class:`~ctrl_uncertain.robust.controller.Controller`
         labelled like the plant (``["pes"]`` → ``["u_vcm", "u_pzt"]``), named
-        ``"K_robust (u = +K y)"``: **u = +K·y** (LFT); close python-control's negative
+        ``"K_robust (u = +K y)"``: **u = +K·y** (``y = pes = +position``, the
+        positive-feedback LFT); close python-control's negative
         feedback with ``control.feedback(G, result.K.negative)``.
 
     Notes
