@@ -560,3 +560,58 @@ def test_sign_convention_is_the_stated_one_and_contradictions_are_refused():
                 tustin_controller, servo_design, cu.robust.controller):  # fmt: skip
         doc = inspect.getdoc(obj)
         assert "u = +K" in doc and "+position" in doc, obj
+
+
+def _mode_at_nyquist(scale=1e7):
+    """:func:`_dual_stage` plus a PZT mode at 5 kHz, the Nyquist frequency at T = 0.1 ms."""
+    wn, z, w2, z2 = 2 * np.pi * 1500.0, 0.02, 2 * np.pi * 5000.0, 0.005
+    A = np.zeros((6, 6))
+    A[0, 1] = A[2, 3] = A[4, 5] = 1.0
+    A[3, 2:4] = -(wn**2), -2 * z * wn
+    A[5, 4:6] = -(w2**2), -2 * z2 * w2
+    B = np.array([[0, 0], [1, 0], [0, 0], [0.3, 4], [0, 0], [0.5, 3]]) * scale
+    g = control.ss(A, B, [[1.0, 0, 1, 0, 1, 0]], [[0.0, 0.0]], inputs=["vcm", "pzt"])
+    return UncertainStateSpace.from_ranges(g, {("A", 3, 2): (-1.1 * wn**2, -0.9 * wn**2)})
+
+
+def test_intersample_criterion_sees_the_ringing_between_samples():
+    """A design on the samples rings between them (+40 % mean square over time, exact
+    :func:`sampled_pes`); the fine-grid criterion predicts the true mean square over
+    time and its design removes the ringing."""
+    from ctrl_uncertain.robust import sampled_pes
+
+    u = _mode_at_nyquist()
+    Ts, tau = 1e-4, 5e-5
+    w = TrackFollowingWeights(pzt_effort=0.1, vcm_effort=0.1)
+    sp0 = sampled_problem(u, Ts, tau, w)
+    spf = sampled_problem(u, Ts, tau, w, intersample=8)
+    assert spf.P.shape == (sp0.P.shape[0], sp0.P.shape[1] + 7, sp0.P.shape[2])
+    K0 = nominal_h2syn(sp0.P, 1, 2, feedthrough=True)
+    Kf = nominal_h2syn(spf.P, 1, 2, feedthrough=True)
+    t0 = sampled_pes(u.nominal, K0, Ts, tau, stroke=False)
+    tf = sampled_pes(u.nominal, Kf, Ts, tau, stroke=False)
+
+    def total(v):
+        return sum(v.values())
+
+    # the truth (exact periodic covariance over the period): K0 rings, Kf does not
+    assert total(t0.variance) > 1.3 * total(t0.variance_samples)
+    assert total(tf.variance) < 0.8 * total(t0.variance)
+    assert total(tf.variance) < 1.05 * total(tf.variance_samples)
+
+    def pes_part(sp, K, rows):
+        cl = sp.P.nominal.lft(K)
+        return h2_norm(control.ss(cl.A, cl.B, cl.C[rows], cl.D[rows], cl.dt)) ** 2
+
+    fine, samples = pes_part(spf, K0, list(range(8))), pes_part(sp0, K0, [0])
+    truth = total(t0.variance)
+    # the sample criterion misses the ringing; the fine grid finds it (rectangle rule)
+    assert abs(fine - truth) < 0.05 * truth < abs(samples - truth)
+    # exact points and the affine model carry the same rows (first order in δ)
+    d = np.array([[0.0], [0.6]])
+    S, Sa = spf.matrices(d), spf.P.matrices(d)
+    np.testing.assert_allclose(Sa[0], S[0], rtol=1e-12, atol=1e-12 * np.abs(S[0]).max())
+    assert np.abs(Sa[1] - S[1]).max() < 1e-2 * np.abs(S[1]).max()
+    np.testing.assert_allclose(spf.plant_matrices([u(d[1])])[0], S[1], rtol=1e-9, atol=1e-6)
+    with pytest.raises(ValueError, match="^intersample:"):
+        sampled_problem(u, Ts, tau, w, intersample=1)

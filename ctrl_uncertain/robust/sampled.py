@@ -10,6 +10,10 @@ A continuous uncertain plant ``G(δ)``, a sample time ``T`` and a computation de
   ``c2d_exact(G, δ, T, τ)``, for designing on (``robust_h2syn(..., scenarios=
   problem.matrices)``) and for evaluating worst cases.
 
+With ``intersample=N`` the position-error output holds the error at ``N`` points of
+each sample interval (exact under the hold and the delay, :mod:`._fine_grid`), so the
+discrete H2 norm measures the position over time, not only at the samples.
+
 ``P`` is affine in the plant's matrices (every plant block is multiplied only by
 certain weights), so the exact problems of ``N`` points come out of one call of the
 problem builder on an uncertain plant whose basis holds the ``N`` deviations
@@ -23,6 +27,7 @@ ones, each discretised exactly), and reports discrete H2 norms and spectral radi
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import time
 from dataclasses import dataclass, field
@@ -33,9 +38,15 @@ from tqdm.auto import tqdm
 
 from .._validation import check_positive_int
 from ..data.frf import FRFBatch
-from ..uncertainty.discretize import _check_continuous, c2d_delay, c2d_exact, c2d_uncertain
+from ..uncertainty.discretize import (
+    _check_continuous,
+    c2d_delay,
+    c2d_exact,
+    c2d_uncertain,
+)
 from ..uncertainty.persist import PersistentResult
 from ..uncertainty.uss import UncertainStateSpace
+from ._fine_grid import fine_problems, with_fine_rows
 from .closedloop import ClosedLoopScaling, _check_timebases, closed_loop_points, points_h2
 from .controller import as_lft_controller
 from .frf_checks import FRFLoopCheck, MarginThresholds, frf_loop_checks
@@ -80,6 +91,9 @@ class SampledProblem:
         The PZT stroke limit of the problem (None: ``weights.stroke``).
     delayed_feedthrough : bool
         The plant's ``D`` is sampled as ``D z⁻¹`` (see :func:`sampled_problem`).
+    intersample : int
+        Points per sample of the fine-grid position error (0: the samples only; see
+        :func:`sampled_problem`).
 
     Examples
     --------
@@ -104,8 +118,9 @@ class SampledProblem:
     disturbances: tuple | None = None
     stroke_limit: float | None = None
     delayed_feedthrough: bool = False
+    intersample: int = 0
 
-    def _exact_problems(self, Sd: np.ndarray) -> np.ndarray:
+    def _exact_problems(self, Sd: np.ndarray, Sc: np.ndarray | None = None) -> np.ndarray:
         nom = self.plant_d.nominal
         S0 = np.block([[nom.A, nom.B], [nom.C, nom.D]])
         out = []
@@ -116,7 +131,13 @@ class SampledProblem:
                 g, self.weights, self.stroke_states, self.disturbances, self.stroke_limit
             )
             out.append(Pt.matrices(np.eye(dev.shape[0])))
-        return np.concatenate(out) if out else np.zeros((0, *self.P.basis.shape[1:]))
+        if not out:
+            return np.zeros((0, *self.P.basis.shape[1:]))
+        out = np.concatenate(out)
+        if self.intersample:
+            # the sample-only problem of the exact points, then its fine-grid rows
+            out = fine_problems(self, out, Sc)
+        return out
 
     def matrices(self, deltas) -> np.ndarray:
         """Exact sampled generalised plants ``[A B; C D]`` at many δ.
@@ -148,7 +169,8 @@ class SampledProblem:
         """
         late = self.delayed_feedthrough
         Sd = c2d_exact(self.plant, deltas, self.Ts, self.delay, delayed_feedthrough=late)
-        return self._exact_problems(Sd)
+        Sc = self.plant.matrices(deltas) if self.intersample else None
+        return self._exact_problems(Sd, Sc)
 
     def plant_matrices(self, models) -> np.ndarray:
         """Exact sampled generalised plants of certain continuous plants.
@@ -193,7 +215,10 @@ class SampledProblem:
             Sd.append(np.block([[gd.A, gd.B], [gd.C, gd.D]]))
         nom = self.plant_d.nominal
         shape = (nom.nstates + nom.noutputs, nom.nstates + nom.ninputs)
-        return self._exact_problems(np.array(Sd).reshape(len(Sd), *shape))
+        Sc = np.array([np.block([[g.A, g.B], [g.C, g.D]]) for g in models]).reshape(
+            len(models), *self.plant.basis.shape[1:]
+        )
+        return self._exact_problems(np.array(Sd).reshape(len(Sd), *shape), Sc)
 
 
 def sampled_problem(
@@ -205,6 +230,7 @@ def sampled_problem(
     disturbances=None,
     stroke_limit: float | None = None,
     delayed_feedthrough: bool | None = None,
+    intersample: int = 0,
 ) -> SampledProblem:
     """The track-following problem of a continuous uncertain plant at the sample rate.
 
@@ -233,6 +259,14 @@ def sampled_problem(
         Default (None): on for ``delay = 0`` (for ``delay > 0`` the delayed ZOH does it
         already unless the delay is a whole number of samples).  No effect when ``D``
         is zero for every δ.
+    intersample : int, optional
+        ``N ≥ 2``: an intersample-aware 3σ criterion — the sample's position-error
+        output ``z_pes`` is replaced by ``N`` outputs, the error at ``kT + jT/N``
+        (``j = 0 … N−1``, exact under the hold and the delay, :mod:`._fine_grid`),
+        weighted ``1/√N``, so that the H2 norm holds the mean square of the position
+        over time rather than at the samples only (a design on the samples can ring
+        between them).  Position disturbances keep their sample-instant value.
+        Default 0: the samples only.
 
     Returns
     -------
@@ -262,7 +296,7 @@ def sampled_problem(
     P, sel = _track_following(ud, weights, None, dists, stroke_limit)
     if weights is None:
         weights = TrackFollowingWeights()
-    return SampledProblem(
+    sp = SampledProblem(
         plant,
         float(Ts),
         float(delay),
@@ -276,6 +310,12 @@ def sampled_problem(
         stroke_limit,
         bool(delayed_feedthrough),
     )
+    intersample = check_positive_int(intersample, "intersample", minimum=0)
+    if intersample == 1:
+        raise ValueError("intersample: use 0 (samples only) or N >= 2 points per sample")
+    if intersample:
+        sp = with_fine_rows(dataclasses.replace(sp, intersample=intersample))
+    return sp
 
 
 @dataclass(frozen=True, repr=False)

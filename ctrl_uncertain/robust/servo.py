@@ -5,7 +5,9 @@ computation delay.  :func:`servo_design` therefore designs **at the servo rate**
 default — :func:`~ctrl_uncertain.robust.sampled_problem` (exact ZOH with the delay, a
 feedthrough ``D`` one sample later at zero delay) and the discrete
 :func:`~ctrl_uncertain.robust.robust_h2syn` on the exactly sampled scenarios — whenever
-a sample time is known (given, or the ``measurement`` of an FRF batch).
+a sample time is known (given, or the ``measurement`` of an FRF batch), on the
+intersample-aware 3σ criterion (the position error on a grid of 8 points a sample,
+exact under the hold and the delay) unless ``intersample=0``.
 
 The continuous route (``track_following_problem`` + continuous ``robust_h2syn``, then a
 Tustin discretisation) ignores the hold, the delay and everything that aliases; it is
@@ -160,6 +162,7 @@ def servo_design(
     disturbances=None,
     stroke_limit: float | None = None,
     feedthrough: bool = True,
+    intersample: int = 8,
     **options,
 ) -> RobustH2Result:
     """Robust dual-stage track-following controller, at the servo rate when sampled.
@@ -187,6 +190,11 @@ def servo_design(
     feedthrough : bool, optional
         Route ``"sampled"``: allow ``D_K`` (``u_k`` uses ``y_k``; needs ``D₂₂ = 0``,
         which the sampled problem gives).
+    intersample : int, optional
+        Sampled routes: points per sample of the intersample-aware 3σ criterion
+        (:func:`~ctrl_uncertain.robust.sampled_problem`; default 8: the position
+        error over time, not only at the samples, where a design can ring unseen);
+        0 for the samples only.
     **options
         Passed to :func:`~ctrl_uncertain.robust.robust_h2syn` (``max_iter``,
         ``n_samples``, ``seed``, ``progress``, ...).
@@ -227,8 +235,9 @@ def servo_design(
         raise ValueError(f"route: {route!r} needs a sample time (sampling=)")
     delay = (d0 or 0.0) if delay is None else delay
     problem_kw = {"disturbances": disturbances, "stroke_limit": stroke_limit}
+    sampled_kw = {**problem_kw, "intersample": intersample}
     if route == "sampled":
-        sp = sampled_problem(plant, Ts, delay, weights, **problem_kw)
+        sp = sampled_problem(plant, Ts, delay, weights, **sampled_kw)
         return robust_h2syn(
             sp.P, sp.nmeas, sp.ncon, feedthrough=feedthrough, scenarios=sp.matrices, **options
         )
@@ -236,7 +245,7 @@ def servo_design(
     res = robust_h2syn(Pc, nm, nc, **options)
     if route == "continuous":
         return res
-    sp = sampled_problem(plant, Ts, delay, weights, **problem_kw)
+    sp = sampled_problem(plant, Ts, delay, weights, **sampled_kw)
     n_check = int(options.get("analysis_samples", 1000))
     seed = options.get("seed", 0)
     Kd = tustin_controller(res.K, sp, n_samples=n_check, seed=seed)
