@@ -615,3 +615,26 @@ def test_intersample_criterion_sees_the_ringing_between_samples():
     np.testing.assert_allclose(spf.plant_matrices([u(d[1])])[0], S[1], rtol=1e-9, atol=1e-6)
     with pytest.raises(ValueError, match="^intersample:"):
         sampled_problem(u, Ts, tau, w, intersample=1)
+
+
+def test_vcm_disturbances_without_dc_power_warn_the_problem_is_singular_at_dc():
+    """A band-pass rotational vibration alone leaves the rigid body unexcited at DC: the
+    H2 controller keeps a closed-loop pole at z = 1 (the benchmark's stalled design)."""
+    from ctrl_uncertain.robust import Disturbance, default_disturbances
+
+    u = _dual_stage()
+    w = 2 * np.pi
+    rv = Disturbance(
+        "rv", "vcm", control.ss(control.tf([w * 3.0, 0.0], [1, w * 310, w * w * 3e3]))
+    )
+    runout, _, noise = default_disturbances()
+    with pytest.warns(UserWarning, match="zero at s = 0"):
+        sp = sampled_problem(u, 1e-4, 5e-5, disturbances=[runout, rv, noise])
+    K = nominal_h2syn(sp.P, 1, 2, feedthrough=True)
+    rho = np.max(np.abs(np.linalg.eigvals(sp.P.nominal.lft(K).A)))
+    assert 1 - rho < 1e-8  # the pole the warning speaks of
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        sp = sampled_problem(u, 1e-4, 5e-5, disturbances=default_disturbances())
+    K = nominal_h2syn(sp.P, 1, 2, feedthrough=True)
+    assert 1 - np.max(np.abs(np.linalg.eigvals(sp.P.nominal.lft(K).A))) > 1e-3

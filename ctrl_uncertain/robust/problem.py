@@ -330,7 +330,29 @@ def _check_disturbances(disturbances, weights) -> list[Disturbance]:
             "rigid-body double integrator; the H2 assumptions fail at omega = 0",
             stacklevel=3,
         )
+    elif not any(_has_dc(d.filter) for d in out if d.entry == "vcm"):
+        # a zero at s = 0 cancels the excitation of the rigid body at DC: the estimator
+        # Riccati equation leaves a closed-loop pole on s = 0 (z = 1), e.g. 1 − 8e-10
+        warnings.warn(
+            "disturbances: every VCM-input disturbance has a zero at s = 0 (e.g. a "
+            "band-pass rotational vibration), so nothing excites the rigid body at DC; "
+            "the H2 problem is singular at omega = 0 (a closed-loop pole stays at s = 0 / "
+            "z = 1 and the robust design stalls); add a VCM-input disturbance with DC "
+            "gain, e.g. a small windage",
+            stacklevel=3,
+        )
     return out
+
+
+def _has_dc(h: control.StateSpace) -> bool:
+    """``|H(0)|`` is not zero relative to the filter's gain at its pole magnitudes."""
+    A, B, C, D = (np.asarray(m, float) for m in (h.A, h.B, h.C, h.D))
+    if A.shape[0] == 0:
+        return bool(np.any(D != 0))
+    dc = np.abs(C @ np.linalg.solve(-A, B) + D).max()
+    w = np.abs(np.linalg.eigvals(A))
+    peak = max(np.abs(h(1j * wk)).max() for wk in w[w > 0]) if np.any(w > 0) else dc
+    return bool(dc > 1e-6 * max(peak, dc))
 
 
 def _filters(dists: list[Disturbance], dt) -> list[tuple]:
