@@ -633,6 +633,9 @@ def test_vcm_disturbances_without_dc_power_warn_the_problem_is_singular_at_dc():
     K = nominal_h2syn(sp.P, 1, 2, feedthrough=True)
     rho = np.max(np.abs(np.linalg.eigvals(sp.P.nominal.lft(K).A)))
     assert 1 - rho < 1e-8  # the pole the warning speaks of
+    with warnings.catch_warnings():  # said once: not again for every exact point
+        warnings.simplefilter("error", UserWarning)
+        sp.matrices(np.zeros((3, 2)))
     with warnings.catch_warnings():
         warnings.simplefilter("error", UserWarning)
         sp = sampled_problem(u, 1e-4, 5e-5, disturbances=default_disturbances())

@@ -30,6 +30,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import control
@@ -127,9 +128,11 @@ class SampledProblem:
         for i in range(0, Sd.shape[0], _CHUNK):
             dev = Sd[i : i + _CHUNK] - S0
             g = UncertainStateSpace(nom, list(dev))
-            Pt, _ = _track_following(
-                g, self.weights, self.stroke_states, self.disturbances, self.stroke_limit
-            )
+            with warnings.catch_warnings():  # said once, when the problem was built
+                warnings.filterwarnings("ignore", "disturbances:", UserWarning)
+                Pt, _ = _track_following(
+                    g, self.weights, self.stroke_states, self.disturbances, self.stroke_limit
+                )
             out.append(Pt.matrices(np.eye(dev.shape[0])))
         if not out:
             return np.zeros((0, *self.P.basis.shape[1:]))
