@@ -506,7 +506,7 @@ def fit_spectral_factor(
     >>> import numpy as np, control
     >>> H = control.tf([1e3], [1.0, 200.0, 4e6])           # a resonance at 318 Hz
     >>> f = np.logspace(0.5, 4, 300)
-    >>> fit = fit_spectral_factor(f, psd_of(H, f))
+    >>> fit = fit_spectral_factor(f, psd_of(H, f), relative_degree=2)  # H falls as f⁻²
     >>> fit.order, fit.rms_db < 1e-6
     (2, True)
     """
