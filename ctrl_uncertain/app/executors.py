@@ -76,7 +76,7 @@ def executor_from_config(table: dict | None) -> Iterator[cf.Executor | None]:
 
     Examples
     --------
-    >>> from ctrl_uncertain.data.parallel import executor_from_config
+    >>> from ctrl_uncertain.app.executors import executor_from_config
     >>> with executor_from_config({"mode": "serial"}) as ex:
     ...     print(ex)
     None
