@@ -20,10 +20,34 @@ parameters, instead of two O(m³) products).
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg as sla
-from scipy.linalg.lapack import dtrsyl
+from scipy.linalg.lapack import dgees, dtrsyl
 
 __all__: list[str] = []
+
+_LWORK: dict[int, int] = {}
+
+
+def _schur(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Real Schur form ``A = U T Uᵀ`` by LAPACK's ``dgees``, as ``scipy.linalg.schur``.
+
+    The same call with the same optimal workspace (queried once per size) as
+    ``scipy.linalg.schur(A, output="real", check_finite=False)``, so the same bits,
+    without its per-call workspace query and argument handling (about a fifth of the
+    time of a 38-state closed loop).
+    """
+    m = A.shape[0]
+    lwork = _LWORK.get(m)
+    if lwork is None:
+        lwork = int(dgees(_no_sort, A, lwork=-1)[-2][0].real)
+        _LWORK[m] = lwork
+    T, _sdim, _wr, _wi, U, _work, info = dgees(_no_sort, A, lwork=lwork)
+    if info != 0:  # pragma: no cover - QR iterations failed (a NaN entry)
+        raise np.linalg.LinAlgError(f"dgees: info {info}")
+    return T, U
+
+
+def _no_sort(re, im):  # pragma: no cover - never called with sort_t=0
+    return None
 
 
 def _lyap_schur(T: np.ndarray, Q: np.ndarray, transposed: bool) -> np.ndarray:
@@ -87,7 +111,7 @@ class _Scenarios:
         Ps = np.empty((N, m, m))
         Qs = np.empty((N, m, m)) if grad else None
         for s in range(N):
-            T, U = sla.schur(A[s], output="real", check_finite=False)
+            T, U = _schur(A[s])
             if margin is not None and np.max(np.diag(T)) >= -margin:
                 return np.full(N, np.inf), None
             Bt, Ct = U.T @ B[s], C[s] @ U

@@ -457,12 +457,25 @@ def robust_h2syn(
     a0 = float(abscissa(scen_for(np.zeros((1, k))), Ak, Bk, Ck, Dk)[0])
     margin = min(1e-6, -0.5 * a0) if a0 < 0 else 1e-6
 
+    def all_stable(deltas, Ak, Bk, Ck, Dk, first) -> tuple[bool, np.ndarray]:
+        # the scenarios ``first`` (the last ones found unstable) are checked before the
+        # rest, which is needed only when they are all stable: the same answer as
+        # checking all at once, for a fraction of the eigenvalues in a bisection
+        rest = np.setdiff1d(np.arange(deltas.shape[0]), first)
+        for idx in (first, rest):
+            if idx.size:
+                a = abscissa(scen_for(deltas[idx]), Ak, Bk, Ck, Dk)
+                if not np.all(a < -margin):
+                    return False, idx[a >= -margin]
+        return True, first
+
     def alpha_max(deltas, Ak, Bk, Ck, Dk) -> float:
-        if not np.all(abscissa(scen_for(deltas), Ak, Bk, Ck, Dk) < -margin):
+        ok, bad = all_stable(deltas, Ak, Bk, Ck, Dk, np.zeros(0, dtype=int))
+        if not ok:
             lo, hi = 0.0, 1.0
             for _ in range(12):
                 mid = 0.5 * (lo + hi)
-                ok = np.all(abscissa(scen_for(mid * deltas), Ak, Bk, Ck, Dk) < -margin)
+                ok, bad = all_stable(mid * deltas, Ak, Bk, Ck, Dk, bad)
                 lo, hi = (mid, hi) if ok else (lo, mid)
             return lo
         return 1.0
