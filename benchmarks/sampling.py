@@ -61,7 +61,7 @@ def main() -> None:
     print(f"grid: {args.freqs} frequencies, {args.samples} samples")
 
     cores = len(os.sched_getaffinity(0))
-    timings = {}
+    timings, cpus = {}, {}
     for path in ("numpy", "compiled"):
         os.environ["CTRL_UNCERTAIN_NUMBA"] = "1" if path == "compiled" else "0"
         if path == "compiled" and not modal_kernel.available():
@@ -78,7 +78,7 @@ def main() -> None:
             wall = time.perf_counter() - t0
             if wall < best:
                 best, cpu = wall, time.process_time() - c0
-        timings[path] = best
+        timings[path], cpus[path] = best, cpu
         print(
             f"{path} path: {best:.3f} s wall, {cpu:.3f} s CPU (best of {args.repeat}, {cores} "
             f"cores; first call {first:.2f} s), output {frf.nbytes / 1e6:.0f} MB"
@@ -86,19 +86,24 @@ def main() -> None:
     os.environ.pop("CTRL_UNCERTAIN_NUMBA")
 
     systems = uss.sample(args.loop, seed=0)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     ref = np.stack([control.frequency_response(s, omega).frdata for s in systems])
-    loop = time.perf_counter() - t0
+    loop, loop_cpu = time.perf_counter() - t0, time.process_time() - c0
     per = loop / args.loop
-    full = per * args.samples
+    full, full_cpu = per * args.samples, loop_cpu / args.loop * args.samples
     print(
-        f"loop of control.frequency_response: {per * 1e3:.2f} ms/sample, "
-        f"{loop:.2f} s for {args.loop} -> {full:.1f} s extrapolated to {args.samples}"
+        f"loop of control.frequency_response: {per * 1e3:.2f} ms/sample "
+        f"({loop_cpu / args.loop * 1e3:.2f} ms CPU), {loop:.2f} s for {args.loop} -> "
+        f"{full:.1f} s wall, {full_cpu:.1f} s CPU extrapolated to {args.samples}"
     )
     err = np.max(np.abs(frf[: args.loop] - ref) / np.abs(ref))
     print(f"max relative difference on the common samples: {err:.2e}")
+    # wall times depend on the load of a shared machine; CPU times much less so
     for path, best in timings.items():
-        print(f"speed-up, {path} path: {full / best:.0f}x  (target >= 600x)")
+        print(
+            f"speed-up, {path} path: {full / best:.0f}x wall, "
+            f"{full_cpu / cpus[path]:.0f}x CPU  (target >= 600x)"
+        )
 
 
 if __name__ == "__main__":

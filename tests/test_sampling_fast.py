@@ -106,6 +106,20 @@ def test_modal_path_mimo_and_every_block_certain():
     assert _rel(uss.frequency_response(OMEGA, delta=delta), _reference(uss, OMEGA, delta)) < 1e-12
 
 
+@pytest.mark.parametrize(
+    ("ny", "nu", "position_output"), [(1, 1, False), (1, 3, True), (3, 1, False)]
+)
+def test_modal_path_odd_channel_counts(ny, nu, position_output):
+    # the compiled kernel takes channels in pairs: an odd count leaves a padded row
+    rng = np.random.default_rng(10 + ny + nu)
+    A, B, C, D = _modal(rng, 3, position_output=position_output, real_poles=1, ny=ny, nu=nu)
+    uss = _uncertain(A, B, C, D, rng)
+    delta = uss.sample_delta(15, seed=3)
+    frf = uss.frequency_response(OMEGA, delta=delta)
+    assert frf.shape == (15, ny, nu, OMEGA.size)
+    assert _rel(frf, _reference(uss, OMEGA, delta)) < 1e-12
+
+
 def test_general_path_when_the_basis_breaks_the_block_pattern():
     rng = np.random.default_rng(5)
     A, B, C, D = _modal(rng, 3)

@@ -2,8 +2,10 @@
 
 The numpy path of :func:`~ctrl_uncertain.uncertainty.sampling.batch_frequency_response`
 makes several passes over per-chunk basis arrays; this kernel makes one: per sample
-it walks the frequencies once per block, keeps the sums for every channel in two
-rows of length L that stay in the L1 cache, and writes each complex output once.
+it walks the frequencies once per varying block and pair of channels (``1/(x² + y²)``
+computed once for both), keeps the sums for every channel in two rows of length L
+that stay in the L1 cache, and writes each complex output once, in the pass of the
+last varying block.
 It computes the same expression term by term (eq. 6 per block, continuous time)
 
     G(jω) = Σ_k (Q_k + jω P_k)(x_k + j y_k) r_k + D,
@@ -86,7 +88,8 @@ def modal_response(alpha, beta, gamma, Q, P, D, omega, out) -> None:
     )
     _check_no_pole_on_grid(alpha, beta, gamma, omega)
     fixed, fixed_xr, fixed_yr = _fixed_rows(alpha, beta, gamma, omega)
-    _kernel.kernel(alpha, beta, gamma, fixed, fixed_xr, fixed_yr, Q, P, D, omega, out)
+    paired = _pairs_safe(alpha, beta, gamma, fixed, omega)
+    _kernel.kernel(alpha, beta, gamma, fixed, fixed_xr, fixed_yr, Q, P, D, omega, out, paired)
 
 
 def _check_no_pole_on_grid(alpha, beta, gamma, omega) -> None:
@@ -106,6 +109,23 @@ def _fixed_rows(alpha, beta, gamma, omega):
     with np.errstate(divide="ignore", invalid="ignore"):
         r = np.where(fixed[:, None], 1.0 / (x * x + y * y), 0.0)
     return fixed, x * r, y * r
+
+
+def _pairs_safe(alpha, beta, gamma, fixed, omega) -> bool:
+    """Whether two varying blocks may share one division, ``t = 1/(d₁ d₂)``.
+
+    ``d = x² + y²`` lies in ``[(β ω_min)², (|α| + |γ| ω_max²)² + (β ω_max)²]`` (``y = βω``,
+    ``x = α + γω²``), so ``d₁ d₂`` neither overflows nor underflows when every block's
+    bounds lie within ``1e∓150``; an undamped varying block (``β = 0``) is never paired.
+    """
+    vary = ~fixed
+    if not np.any(vary):
+        return False
+    a, b = np.abs(alpha[:, vary]), np.abs(beta[:, vary])
+    w_lo, w_hi = np.min(omega), np.max(omega)
+    upper = (a + np.abs(gamma[vary]) * w_hi * w_hi) ** 2 + (b * w_hi) ** 2
+    lower = (b * w_lo) ** 2
+    return bool(np.max(upper) < 1e150 and np.min(lower) > 1e-150)
 
 
 def affine_modal_response(delta, S0, basis, n: int, blocks, omega, out) -> None:
@@ -163,6 +183,7 @@ def affine_modal_response(delta, S0, basis, n: int, blocks, omega, out) -> None:
     gamma = np.concatenate([np.zeros(one.size), -np.ones(two.shape[0])])
     _check_no_pole_on_grid(alpha, beta, gamma, omega)
     fixed, fixed_xr, fixed_yr = _fixed_rows(alpha, beta, gamma, omega)
+    paired = _pairs_safe(alpha, beta, gamma, fixed, omega)
     _kernel.affine_kernel(
-        delta, S0, basis, n, one, two, alpha, beta, fixed, fixed_xr, fixed_yr, omega, out
+        delta, S0, basis, n, one, two, alpha, beta, fixed, fixed_xr, fixed_yr, omega, out, paired
     )
