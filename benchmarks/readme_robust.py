@@ -33,12 +33,15 @@ def _snippets() -> tuple[str, str]:
     return ident, robust
 
 
-def _timed(code: str, env: dict) -> list[tuple[str, float]]:
+def _timed(code: str, env: dict) -> list[tuple[str, float, float]]:
+    """``(statement, wall s, CPU s)`` per statement (CPU: this process, all threads)."""
     out = []
     for stmt in [s for s in code.splitlines() if s.strip() and not s.startswith("#")]:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         exec(compile(stmt, "README.md", "exec"), env)  # noqa: S102 - the README's code
-        out.append((stmt.split("#")[0].strip(), time.perf_counter() - t0))
+        out.append(
+            (stmt.split("#")[0].strip(), time.perf_counter() - t0, time.process_time() - c0)
+        )
     return out
 
 
@@ -56,13 +59,16 @@ def main(argv=None) -> None:
             rows += _timed("design_b = cu.robust_h2syn(P, nmeas, ncon, bound=True)", env)
         os.chdir(ROOT)
     print()
-    width = max(len(s) for s, _ in rows)
-    for stmt, t in rows:
-        print(f"{stmt:{width}s}  {t:7.1f} s")
-    robust_t = sum(t for s, t in rows if "robust_h2syn" in s or "track_following" in s)
-    total = sum(t for _, t in rows)
+    width = max(len(s) for s, _, _ in rows)
+    print(f"{'statement':{width}s}  {'wall':>9s}  {'CPU':>9s}")
+    for stmt, t, c in rows:
+        print(f"{stmt:{width}s}  {t:7.1f} s  {c:7.1f} s")
+    robust = [(t, c) for s, t, c in rows if "robust_h2syn" in s or "track_following" in s]
+    robust_t, robust_c = (sum(v) for v in zip(*robust, strict=True))
+    total = sum(t for _, t, _ in rows)
     print(
-        f"\nrobust part {robust_t:.1f} s, whole snippet {total:.1f} s "
+        f"\nrobust part {robust_t:.1f} s wall, {robust_c:.1f} s CPU (issue 18 target for the "
+        f"design: 20 s); whole snippet {total:.1f} s "
         f"(target {TARGET_S:.0f} s: {'met' if total <= TARGET_S else 'NOT met'}); "
         f"before: {BEFORE_S:.0f} s, ratio before / now {BEFORE_S / total:.1f}x"
     )
