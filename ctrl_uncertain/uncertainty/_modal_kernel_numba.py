@@ -8,6 +8,8 @@ import numba
 import numpy as np
 
 FAST = {"nsz", "contract"}
+#: samples per task of the parallel loop (its buffers are allocated once per task)
+_CHUNK = 64
 
 
 @numba.njit(inline="always", cache=True, fastmath=FAST)
@@ -116,7 +118,9 @@ def _two_blocks(re, im, c, k1, k2, alpha, beta, gamma, qs, ps, omega, w2):
 
 
 @numba.njit(inline="always", cache=True, fastmath=FAST)
-def _sample(out, re, im, alpha, beta, gamma, fixed, fixed_xr, fixed_yr, qs, ps, omega, w2, paired):
+def _sample(
+    out, re, im, alpha, beta, gamma, fixed, varying, fixed_xr, fixed_yr, qs, ps, omega, w2, paired
+):
     """One sample: ``out[c] = Σ_k (Q_k + jω P_k)(x_k + j y_k) r_k`` + the ``re``, ``im``
     it starts from (the feedthrough), ``qs``/``ps`` of shape ``(K, channels + pad)``.
 
@@ -124,21 +128,25 @@ def _sample(out, re, im, alpha, beta, gamma, fixed, fixed_xr, fixed_yr, qs, ps, 
     ones two channels per pass (and two blocks per pass if ``paired``); the last
     varying block writes ``out``."""
     n_ch = out.shape[0]
-    n_pad = qs.shape[1]
-    varying = np.empty(alpha.size, dtype=np.int64)
-    nv = 0
+    nv = varying.size
     for kk in range(alpha.size):
         if fixed[kk]:
             for c in range(n_ch):
                 _accumulate(re[c], im[c], fixed_xr[kk], fixed_yr[kk], qs[kk, c], ps[kk, c], omega)
-        else:
-            varying[nv] = kk
-            nv += 1
     if nv == 0:
         for c in range(n_ch):
             for i in range(omega.size):
                 out[c, i] = complex(re[c, i], im[c, i])
-        return
+    else:
+        _varying_blocks(out, re, im, alpha, beta, gamma, varying, qs, ps, omega, w2, paired)
+
+
+@numba.njit(inline="always", cache=True, fastmath=FAST)
+def _varying_blocks(out, re, im, alpha, beta, gamma, varying, qs, ps, omega, w2, paired):
+    """The varying blocks of one sample (at least one), the last one writing ``out``."""
+    n_ch = out.shape[0]
+    n_pad = qs.shape[1]
+    nv = varying.size
     m = 0
     if paired:
         while m + 2 < nv:  # pairs of blocks, the last block kept for the write
@@ -172,33 +180,38 @@ def kernel(alpha, beta, gamma, fixed, fixed_xr, fixed_yr, q, p, d, omega, out, p
     n_pad = n_channels + n_channels % 2  # channels in pairs; a padded row of zeros
     n_freq = omega.size
     w2 = omega * omega
-    for s in numba.prange(n_samples):
-        re = np.empty((n_pad, n_freq))
+    varying = np.flatnonzero(~fixed)
+    n_chunks = (n_samples + _CHUNK - 1) // _CHUNK
+    for chunk in numba.prange(n_chunks):  # buffers once per chunk of samples
+        re = np.zeros((n_pad, n_freq))
         im = np.zeros((n_pad, n_freq))
         qs = np.zeros((n_blocks, n_pad))
         ps = np.zeros((n_blocks, n_pad))
-        for c in range(n_channels):
-            dc = d[s, c]
-            for i in range(n_freq):
-                re[c, i] = dc
-            for kk in range(n_blocks):
-                qs[kk, c], ps[kk, c] = q[s, c, kk], p[s, c, kk]
-        _sample(
-            out[s],
-            re,
-            im,
-            alpha[s],
-            beta[s],
-            gamma,
-            fixed,
-            fixed_xr,
-            fixed_yr,
-            qs,
-            ps,
-            omega,
-            w2,
-            paired,
-        )
+        for s in range(chunk * _CHUNK, min(n_samples, (chunk + 1) * _CHUNK)):
+            for c in range(n_channels):
+                dc = d[s, c]
+                for i in range(n_freq):
+                    re[c, i] = dc
+                    im[c, i] = 0.0
+                for kk in range(n_blocks):
+                    qs[kk, c], ps[kk, c] = q[s, c, kk], p[s, c, kk]
+            _sample(
+                out[s],
+                re,
+                im,
+                alpha[s],
+                beta[s],
+                gamma,
+                fixed,
+                varying,
+                fixed_xr,
+                fixed_yr,
+                qs,
+                ps,
+                omega,
+                w2,
+                paired,
+            )
 
 
 @numba.njit(parallel=True, cache=True, fastmath=FAST)
@@ -218,48 +231,54 @@ def affine_kernel(
     w2 = omega * omega
     gamma = np.full(n_blocks, -1.0)
     gamma[:n_one] = 0.0
-    for s in numba.prange(n_samples):
-        S = S0.copy()
-        for i in range(k):
-            di = delta[s, i]
-            if di != 0.0:
-                for r in range(rows):
-                    for c in range(cols):
-                        S[r, c] += di * basis[i, r, c]
-        re = np.empty((n_pad, n_freq))
+    varying = np.flatnonzero(~fixed)
+    n_chunks = (n_samples + _CHUNK - 1) // _CHUNK
+    for chunk in numba.prange(n_chunks):  # buffers once per chunk of samples
+        S = np.empty_like(S0)
+        re = np.zeros((n_pad, n_freq))
         im = np.zeros((n_pad, n_freq))
         qs = np.zeros((n_blocks, n_pad))
         ps = np.zeros((n_blocks, n_pad))
-        for o in range(ny):
-            for j in range(nu):
-                ch = o * nu + j
-                dc = S[n + o, n + j]
-                for i in range(n_freq):
-                    re[ch, i] = dc
-                for kk in range(n_blocks):
-                    if kk < n_one:  # 1×1 block: Q = c b, P = 0
-                        q0 = one[kk]
-                        qs[kk, ch] = S[n + o, q0] * S[q0, n + j]
-                    else:  # 2×2 block: P = C_k B_k, Q = C_k [[−d, b], [c, −a]] B_k
-                        i0, i1 = two[kk - n_one, 0], two[kk - n_one, 1]
-                        a_, b_, c_, d_ = S[i0, i0], S[i0, i1], S[i1, i0], S[i1, i1]
-                        c0, c1 = S[n + o, i0], S[n + o, i1]
-                        b0, b1 = S[i0, n + j], S[i1, n + j]
-                        ps[kk, ch] = c0 * b0 + c1 * b1
-                        qs[kk, ch] = c0 * (b_ * b1 - d_ * b0) + c1 * (c_ * b0 - a_ * b1)
-        _sample(
-            out[s],
-            re,
-            im,
-            alpha[s],
-            beta[s],
-            gamma,
-            fixed,
-            fixed_xr,
-            fixed_yr,
-            qs,
-            ps,
-            omega,
-            w2,
-            paired,
-        )
+        for s in range(chunk * _CHUNK, min(n_samples, (chunk + 1) * _CHUNK)):
+            S[:] = S0
+            for i in range(k):
+                di = delta[s, i]
+                if di != 0.0:
+                    for r in range(rows):
+                        for c in range(cols):
+                            S[r, c] += di * basis[i, r, c]
+            for o in range(ny):
+                for j in range(nu):
+                    ch = o * nu + j
+                    dc = S[n + o, n + j]
+                    for i in range(n_freq):
+                        re[ch, i] = dc
+                        im[ch, i] = 0.0
+                    for kk in range(n_blocks):
+                        if kk < n_one:  # 1×1 block: Q = c b, P = 0
+                            q0 = one[kk]
+                            qs[kk, ch] = S[n + o, q0] * S[q0, n + j]
+                        else:  # 2×2 block: P = C_k B_k, Q = C_k [[−d, b], [c, −a]] B_k
+                            i0, i1 = two[kk - n_one, 0], two[kk - n_one, 1]
+                            a_, b_, c_, d_ = S[i0, i0], S[i0, i1], S[i1, i0], S[i1, i1]
+                            c0, c1 = S[n + o, i0], S[n + o, i1]
+                            b0, b1 = S[i0, n + j], S[i1, n + j]
+                            ps[kk, ch] = c0 * b0 + c1 * b1
+                            qs[kk, ch] = c0 * (b_ * b1 - d_ * b0) + c1 * (c_ * b0 - a_ * b1)
+            _sample(
+                out[s],
+                re,
+                im,
+                alpha[s],
+                beta[s],
+                gamma,
+                fixed,
+                varying,
+                fixed_xr,
+                fixed_yr,
+                qs,
+                ps,
+                omega,
+                w2,
+                paired,
+            )
