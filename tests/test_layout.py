@@ -30,6 +30,7 @@ RANKS = {
     "linalg": 0,
     "atomic": 0,
     "modal_sum": 0,
+    "zoh_delay": 0,
     "data": 1,
     "modal": 2,
     "reduction": 3,

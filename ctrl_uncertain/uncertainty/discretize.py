@@ -2,23 +2,16 @@
 
 Exact ZOH with an input delay
 -----------------------------
-A continuous plant ``ẋ = A x + B u(t − τ)``, ``y = C x + D u(t − τ)``, driven by a
-zero-order hold at sample time ``T`` and sampled at ``t = kT``, with the delay split
-as ``τ = m T + ε``, ``m`` an integer and ``0 ≤ ε < T``, is exactly (Åström &
-Wittenmark, *Computer-Controlled Systems*, 3rd ed. 1997, §2.3; Franklin, Powell &
-Workman, *Digital Control of Dynamic Systems*, 3rd ed. 1998, §4.3.4, the modified
-z-transform)::
+The exactly sampled plant with ``τ = m T + ε`` (``0 ≤ ε < T``) is eq. (DZ) of
+:mod:`ctrl_uncertain.zoh_delay` (Åström & Wittenmark 1997, §2.3; the modified
+z-transform), shared with :func:`ctrl_uncertain.data.zoh_response` so that the data
+and the design sample a plant with the same expression::
 
-    x_{k+1} = Φ x_k + Γ₀ u_{k−m} + Γ₁ u_{k−m−1},     y_k = C x_k + D u_{k−m−1}   (ε > 0)
-    x_{k+1} = Φ x_k + Γ  u_{k−m},                    y_k = C x_k + D u_{k−m}     (ε = 0)
+    G_d(z) = z^{−m} [ C (zI − Φ)⁻¹ (Γ₀ + Γ₁ z⁻¹) + D z⁻¹ ],                          (DZ)
 
-    Φ = e^{AT},  Γ(t) = ∫₀ᵗ e^{As} ds B,  Γ = Γ(T),  Γ₀ = Γ(T − ε),  Γ₁ = Γ(T) − Γ(T − ε),
+    Φ = e^{AT},  Γ(t) = ∫₀ᵗ e^{As} ds B,  Γ₀ = Γ(T − ε),  Γ₁ = Γ(T) − Γ(T − ε)
 
-all read off one matrix exponential ``exp([[A, B], [0, 0]] t) = [[e^{At}, Γ(t)], [0, I]]``
-(Van Loan 1978).  In the z-domain, for ε > 0,
-
-    G_d(z) = z^{−m} [ C (zI − Φ)⁻¹ (Γ₀ + Γ₁ z⁻¹) + D z⁻¹ ].                        (DZ)
-
+(``Γ₀ = Γ(T)``, ``Γ₁ = 0`` and no ``z⁻¹`` on D when ε = 0).
 The past inputs ``u_{k−1}, …, u_{k−M}`` (``M = m + 1`` if ε > 0, else ``m``) become
 ``M · nu`` extra states after the plant's, ``z_1 = u_{k−1}`` first, so the result is an
 ordinary state-space model ``(A_d, B_d, C_d, D_d)`` of order ``n + M nu``; with ε > 0 its
@@ -74,14 +67,13 @@ import numpy as np
 import scipy.linalg as sla
 
 from .._validation import check_statespace
+from ..zoh_delay import _CHUNK, _assemble, _augmented, _exact, _scaling, _zoh_parts, split_delay
 from ._registry import as_uncertain
 
 if TYPE_CHECKING:  # annotations only: uss.py imports this module for UncertainStateSpace.c2d
     from .uss import UncertainStateSpace
 
 __all__ = ["c2d_delay", "c2d_exact", "c2d_uncertain"]
-
-_CHUNK = 64  # points per stacked matrix exponential
 
 
 # ------------------------------------------------------------------------------ checks
@@ -95,13 +87,7 @@ def _check_sampling(Ts, delay) -> tuple[float, float, int, float]:
         raise ValueError(f"Ts: sample time must be positive and finite, got {Ts!r}")
     if not (math.isfinite(delay) and delay >= 0):
         raise ValueError(f"delay: must be finite and non-negative, got {delay!r}")
-    m = int(math.floor(delay / Ts))
-    eps = delay - m * Ts
-    tol = 1e-12 * Ts
-    if eps < tol:
-        eps = 0.0
-    elif Ts - eps < tol:
-        m, eps = m + 1, 0.0
+    m, eps = split_delay(Ts, delay)
     return Ts, delay, m, eps
 
 
@@ -113,32 +99,6 @@ def _check_continuous(uss, name: str) -> UncertainStateSpace:
 
 
 # ---------------------------------------------------------------- matrix exponentials
-def _augmented(S: np.ndarray, n: int) -> np.ndarray:
-    """``[[A, B], [0, 0]]`` for stacked packed ``[A B; C D]`` (N, n + ny, n + nu)."""
-    N, nu = S.shape[0], S.shape[2] - n
-    M = np.zeros((N, n + nu, n + nu))
-    M[:, :n, :] = S[:, :n, :]
-    return M
-
-
-def _scaling(M0: np.ndarray, Mi: np.ndarray) -> np.ndarray:
-    """Diagonal similarity (powers of 2) balancing the pattern ``|M₀| + Σ|M_i|``."""
-    if M0.shape[0] == 0:
-        return np.ones(0)
-    pat = np.abs(M0) + np.abs(Mi).sum(axis=0)
-    _, (s, _) = sla.matrix_balance(pat, permute=False, separate=True)
-    return np.asarray(s, dtype=float)
-
-
-def _expm_scaled(M: np.ndarray, t: float, s: np.ndarray) -> np.ndarray:
-    """``exp(M t)`` for a stack, computed on ``T⁻¹ M T`` (``T = diag(s)``) and mapped back."""
-    out = np.empty_like(M)
-    Mt = M * t / s[:, None] * s[None, :]
-    for i in range(0, M.shape[0], _CHUNK):
-        out[i : i + _CHUNK] = sla.expm(Mt[i : i + _CHUNK])
-    return out * s[:, None] / s[None, :]
-
-
 def _expm_derivative(M0: np.ndarray, E: np.ndarray, t: float, s: np.ndarray, order: int):
     """Taylor coefficients ``(1/j!) d^j/dα^j exp((M₀ + αE_i) t)|₀`` for ``j = order``.
 
@@ -162,52 +122,6 @@ def _expm_derivative(M0: np.ndarray, E: np.ndarray, t: float, s: np.ndarray, ord
 
 
 # --------------------------------------------------------------------------- assembly
-def _zoh_parts(EM_T: np.ndarray, EM_0: np.ndarray | None, n: int):
-    """``(Φ, Γ₀, Γ₁)`` from ``exp(M T)`` and ``exp(M (T − ε))`` (None when ε = 0)."""
-    Phi, G = EM_T[:, :n, :n], EM_T[:, :n, n:]
-    if EM_0 is None:
-        return Phi, G, None
-    G0 = EM_0[:, :n, n:]
-    return Phi, G0, G - G0
-
-
-def _assemble(Phi, G0, G1, C, D, m: int, const: bool) -> np.ndarray:
-    """Packed discrete ``[A_d B_d; C_d D_d]`` (stack) with the input-delay chain.
-
-    Linear in ``(Φ, Γ₀, Γ₁, C, D)``; ``const=False`` leaves out the constant shift
-    entries of the chain (for derivatives).  States: ``x`` then ``z_1 … z_M`` with
-    ``z_j = u_{k−j}``; ``G1`` is None when ε = 0.
-    """
-    N, n, nu = G0.shape
-    ny = C.shape[1]
-    M = m + (G1 is not None)
-    nd = n + M * nu
-    S = np.zeros((N, nd + ny, nd + nu))
-
-    def col(j: int) -> slice:  # where u_{k-j} lives: the input (j = 0) or chain state z_j
-        return slice(nd, nd + nu) if j == 0 else slice(n + (j - 1) * nu, n + j * nu)
-
-    S[:, :n, :n] = Phi
-    S[:, :n, col(m)] += G0
-    if G1 is not None:
-        S[:, :n, col(m + 1)] += G1
-    S[:, nd:, :n] = C
-    S[:, nd:, col(M)] += D
-    if const and M:
-        eye = np.eye(nu)
-        for j in range(1, M + 1):  # z_j(k+1) = u_{k-j+1}
-            S[:, n + (j - 1) * nu : n + j * nu, col(j - 1)] = eye
-    return S
-
-
-def _exact(S: np.ndarray, n: int, Ts: float, m: int, eps: float, s: np.ndarray) -> np.ndarray:
-    M = _augmented(S, n)
-    EM_T = _expm_scaled(M, Ts, s)
-    EM_0 = _expm_scaled(M, Ts - eps, s) if eps > 0 else None
-    Phi, G0, G1 = _zoh_parts(EM_T, EM_0, n)
-    return _assemble(Phi, G0, G1, S[:, n:, :n], S[:, n:, n:], m, const=True)
-
-
 def _model_scaling(uss: UncertainStateSpace) -> np.ndarray:
     n = uss.shape[0]
     M0 = _augmented(uss.matrices(np.zeros((1, uss.n_params)))[0][None], n)[0]
