@@ -9,6 +9,19 @@ with ``R_k`` the (ny, nu) real residue (modal constant) matrix of mode k. A rigi
 mode is the case wn = zeta = 0, i.e. ``R_k / s^2``. Through a zero-order hold every term
 has an exact image (eqs. Z1–Z4 of :mod:`ctrl_uncertain.modal.polish`).
 
+A fractional computation delay (eq. M1 of :mod:`ctrl_uncertain.data.measurement`,
+``τ = d h + ε``, ``0 < ε < h``): per mode, with the 2-state realization (x, ẋ) of
+``1/den`` (``B = [0, 1]ᵀ``; ``C = [1, 0]`` for 1/den, ``[0, 1]`` for s/den), the exactly
+sampled response times ``e^{jωτ}`` (the known delay removed, as the fits see the data) is
+
+    e^{jωε} z⁻¹ C (zI − Φ)⁻¹ (Γ₀ z + Γ₁) = z^{ε/h − 1} (n₂ z² + n₁ z + n₀) / den_h(z),   (ZD)
+
+``Φ = e^{Ah}``, ``Γ₀ = Γ(h − ε) = [p, g](h − ε)``, ``Γ₁ = Γ(h) − Γ₀``, with the step
+response ``p(t) = (1 − e^{−σt}(cos ωd t + σ sin ωd t/ωd))/ωn²`` of 1/den and its
+derivative ``g(t) = e^{−σt} sin ωd t/ωd`` (scalar exponentials: vectorised over modes and
+frequencies, no matrix exponential); ``e^{jωε} = z^{ε/h}`` on the principal branch
+(ωh < π). A feedthrough D is seen as ``D z^{ε/h − 1}``. With ε = 0 these are eqs. Z1–Z4.
+
 Aliased modes of sampled data (§III.B): through a zero-order hold of hold time h
 (``Measurement.hold_time``) a continuous pole ``λ = −σ + jωd`` becomes the z-domain
 pole ``e^{λh}``, whose angle ``ωd h`` is only known modulo 2π. In the data (frequencies
@@ -34,12 +47,14 @@ __all__ = [
     "alias_index",
     "apparent_pole",
     "continuous_pole",
+    "delay_factor",
     "find_mode",
     "modal_frequency_response",
     "modal_statespace",
     "modal_zoh_response",
     "realization_response",
     "zoh_basis",
+    "zoh_delay_coefficients",
     "zoh_mode_coefficients",
 ]
 
@@ -219,8 +234,8 @@ def zoh_mode_coefficients(wn, zeta, sample_time: float):
     return d1, d0, n1, n0, m
 
 
-def zoh_basis(z, wn, zeta, sample_time: float):
-    """ZOH images of ``1/den(s)`` and ``s/den(s)`` on the unit circle (eqs. Z1–Z3).
+def zoh_basis(z, wn, zeta, sample_time: float, fraction: float = 0.0):
+    """ZOH images of ``1/den(s)`` and ``s/den(s)`` on the unit circle (eqs. Z1–Z3, ZD).
 
     Parameters
     ----------
@@ -231,19 +246,117 @@ def zoh_basis(z, wn, zeta, sample_time: float):
     sample_time : float
         Sample time T, s (the hold time h = T/N for a multirate hold, with
         ``z = e^{jωh}``).
+    fraction : float, optional
+        Fractional part ε (``0 ≤ ε < h``, s) of a delay of the held input: the images
+        are then those of eq. ZD (the exactly sampled response times ``e^{jωτ}``;
+        ``z = e^{jωh}`` with ωh < π). Default 0.
 
     Returns
     -------
     h_b, h_a : ndarray, shape (N, L)
         ``ZOH[1/den](z)`` and ``ZOH[s/den](z)``.
     """
+    if fraction:
+        return _delay_basis(
+            z, np.asarray(wn, float), np.asarray(zeta, float), sample_time, fraction
+        )
     d1, d0, n1, n0, m = zoh_mode_coefficients(wn, zeta, sample_time)
     z = np.asarray(z)[None]
     den = z**2 + d1[:, None] * z + d0[:, None]
     return (n1[:, None] * z + n0[:, None]) / den, m[:, None] * (z - 1.0) / den
 
 
-def modal_zoh_response(z, hold_time, wn, zeta, residues, feedthrough=None) -> np.ndarray:
+def _step_parts(wn, zeta, t: float):
+    """``e^{−σt}``, ``cos ωd t`` and ``sin(ωd t)/ωd`` (real for every ζ ≥ 0; → t as ωd → 0)."""
+    sigma = zeta * wn
+    wd = wn * np.sqrt((1.0 - zeta**2).astype(complex))  # imaginary when overdamped
+    return np.exp(-sigma * t), np.cos(wd * t).real, (t * np.sinc(wd * t / np.pi)).real
+
+
+def zoh_delay_coefficients(wn, zeta, sample_time: float, fraction: float):
+    """Coefficients of the images of ``1/den`` and ``s/den`` with a fractional delay (eq. ZD).
+
+    ``den(s) = s² + 2ζωn s + ωn²`` (``wn = 0``: the rigid body 1/s², whose s/den part is
+    ``1/s``); vectorised over modes.
+
+    Parameters
+    ----------
+    wn, zeta : array_like, shape (N,)
+        Natural frequencies (rad/s, ≥ 0) and damping ratios (> 0 unless ``wn = 0``).
+    sample_time : float
+        Hold time h in s.
+    fraction : float
+        The fractional part ε of the delay, ``0 ≤ ε < h``, in s.
+
+    Returns
+    -------
+    d1, d0 : ndarray, shape (N,)
+        ``den_h(z) = z² + d1 z + d0``, the poles of ``Φ = e^{Ah}``.
+    n2, n1, n0 : ndarray, shape (N,)
+        Image of 1/den: ``z^{ε/h − 1} (n2 z² + n1 z + n0) / den_h`` (eq. ZD).
+    m2, m1, m0 : ndarray, shape (N,)
+        Image of s/den: ``z^{ε/h − 1} (m2 z² + m1 z + m0) / den_h``.
+    """
+    wn, zeta = np.asarray(wn, float), np.asarray(zeta, float)
+    h, eps = float(sample_time), float(fraction)
+    rigid = wn == 0
+    w2 = np.where(rigid, 1.0, wn**2)
+    sigma = zeta * wn
+
+    def gamma(t):  # Γ(t) = [p(t), g(t)], p = step response of 1/den, g = p'
+        a, cos, sin_over = _step_parts(wn, zeta, t)
+        p = np.where(rigid, 0.5 * t * t, (1.0 - a * (cos + sigma * sin_over)) / w2)
+        return p, a * sin_over
+
+    a, cos, sin_over = _step_parts(wn, zeta, h)
+    # Φ = e^{−σh} [cos ωd h I + (sin ωd h/ωd)(A + σI)], A + σI = [[σ, 1], [−ωn², −σ]]
+    f11, f12 = a * (cos + sigma * sin_over), a * sin_over
+    f21, f22 = -(wn**2) * a * sin_over, a * (cos - sigma * sin_over)
+    p0, g0 = gamma(h - eps)  # Γ₀ = Γ(h − ε)
+    ph, gh = gamma(h)
+    p1, g1 = ph - p0, gh - g0  # Γ₁ = Γ(h) − Γ(h − ε) = e^{A(h−ε)} Γ(ε)
+    # C adj(zI − Φ) (Γ₀ z + Γ₁), adj = [[z − Φ22, Φ12], [Φ21, z − Φ11]], C = [1, 0] / [0, 1]
+    n2, n1, n0 = p0, p1 - f22 * p0 + f12 * g0, -f22 * p1 + f12 * g1
+    m2, m1, m0 = g0, f21 * p0 + g1 - f11 * g0, f21 * p1 - f11 * g1
+    return -(f11 + f22), f11 * f22 - f12 * f21, n2, n1, n0, m2, m1, m0
+
+
+def delay_factor(z, sample_time: float, fraction: float) -> np.ndarray:
+    """``z^{ε/h − 1}`` (= ``e^{−jω(h − ε)}`` for ``z = e^{jωh}``, ωh < π), 1 when ε = 0 (eq. ZD).
+
+    Parameters
+    ----------
+    z : ndarray
+        Points ``e^{jωh}``.
+    sample_time : float
+        Hold time h in s.
+    fraction : float
+        The fractional part ε of the delay in s.
+
+    Returns
+    -------
+    ndarray
+        The factor on the feedthrough and on every numerator of eq. ZD.
+    """
+    z = np.asarray(z, complex)
+    if not fraction:
+        return np.ones_like(z)
+    return z ** (float(fraction) / float(sample_time) - 1.0)
+
+
+def _delay_basis(z, wn, zeta, sample_time: float, fraction: float):
+    """Images (eq. ZD) of 1/den and s/den, shape (N, L) each."""
+    d1, d0, n2, n1, n0, m2, m1, m0 = (
+        c[:, None] for c in zoh_delay_coefficients(wn, zeta, sample_time, fraction)
+    )
+    z = np.asarray(z, complex)[None]
+    q = delay_factor(z, sample_time, fraction) / (z * (z + d1) + d0)
+    return ((n2 * z + n1) * z + n0) * q, ((m2 * z + m1) * z + m0) * q
+
+
+def modal_zoh_response(
+    z, hold_time, wn, zeta, residues, feedthrough=None, fraction: float = 0.0
+) -> np.ndarray:
     """Exact ZOH image of a modal sum (eqs. Z1–Z4 of :mod:`ctrl_uncertain.modal.polish`).
 
     Parameters
@@ -257,24 +370,34 @@ def modal_zoh_response(z, hold_time, wn, zeta, residues, feedthrough=None) -> np
     residues : ndarray, shape (N, ny, nu)
         Modal constants.
     feedthrough : ndarray, shape (ny, nu), optional
-        Constant term (unchanged by the hold).
+        Constant term (``D``, or ``D z^{ε/h − 1}`` with a fractional delay).
+    fraction : float, optional
+        Fractional part ε (``0 ≤ ε < h``, s) of the delay of the held input: the
+        result is then the exactly sampled response times ``e^{jωτ}`` (eq. ZD of this
+        module; multiply by ``e^{−jωτ}`` for the data). Default 0: the plain ZOH image.
 
     Returns
     -------
     ndarray, shape (ny, nu, L)
-        ``G_h(z)``, the ZOH discretisation at h of the continuous modal sum.
+        ``G_h(z)``, the ZOH discretisation at h of the continuous modal sum (with the
+        fractional delay inside the hold, known delay removed).
     """
     z = np.asarray(z, complex)
     wn, zeta = np.asarray(wn, float), np.asarray(zeta, float)
     residues = np.asarray(residues, float)
-    rigid = wn == 0
-    cols = np.empty((wn.size, z.size), complex)
-    if np.any(~rigid):
-        cols[~rigid], _ = zoh_basis(z, wn[~rigid], zeta[~rigid], hold_time)
-    cols[rigid] = hold_time**2 * (z + 1.0) / (2.0 * (z - 1.0) ** 2)  # eq. Z4
+    if fraction:
+        # eq. ZD; the rigid body is wn = 0 in the same coefficients
+        cols, _ = _delay_basis(z, wn, zeta, hold_time, fraction)
+    else:
+        rigid = wn == 0
+        cols = np.empty((wn.size, z.size), complex)
+        if np.any(~rigid):
+            cols[~rigid], _ = zoh_basis(z, wn[~rigid], zeta[~rigid], hold_time)
+        cols[rigid] = hold_time**2 * (z + 1.0) / (2.0 * (z - 1.0) ** 2)  # eq. Z4
     out = np.einsum("kij,kl->ijl", residues, cols)
     if feedthrough is not None:
-        out = out + np.asarray(feedthrough, float)[..., None]
+        feed = np.asarray(feedthrough, float)[..., None]
+        out = out + feed * delay_factor(z, hold_time, fraction)
     return out
 
 

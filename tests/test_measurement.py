@@ -113,21 +113,27 @@ def _zoh_per_mode(plant, omega, ts, delay):
 
     A ZOH discretisation is invariant under time scaling: r / (s² + 2ζωn s + ωn²) with
     period Ts is r Ts² / (σ² + 2ζa σ + a²), a = ωn Ts, with period 1. Per mode the
-    3x3 exponential of [[0, 1, 0], [-a², -2ζa, 1], [0, 0, 0]] (entries O(1..100))
-    gives Ad, Bd, and the 2x2 resolvent is written out; no raw HDD-unit matrix
-    (cond ~ 1e11) is ever formed, unlike control.c2d + tb05ad.
+    3x3 exponentials of [[0, 1, 0], [-a², -2ζa, 1], [0, 0, 0]] t (entries O(1..100)) at
+    t = 1 and t = 1 − e (e = ε/Ts, the fraction of the delay τ = d Ts + ε) give Φ, Γ and
+    Γ₀ = Γ(1 − e), Γ₁ = Γ − Γ₀, and the 2x2 resolvent is written out; no raw HDD-unit
+    matrix (cond ~ 1e11) is ever formed, unlike control.c2d + tb05ad.
     """
+    d = int(np.floor(delay / ts + 1e-9))
+    e = delay / ts - d
+    e = 0.0 if e < 1e-9 else e
     z = np.exp(1j * omega * ts)
-    g = np.asarray(plant.feedthrough, complex)[..., None] * np.ones(omega.size)
+    g = np.asarray(plant.feedthrough, complex)[..., None] * (1 / z if e else 1.0)
     for m in plant.modes:
         a = m.wn * ts
         block = np.array([[0.0, 1.0, 0.0], [-a * a, -2.0 * m.zeta * a, 1.0], [0.0, 0.0, 0.0]])
         phi = scipy.linalg.expm(block)
-        ad, bd = phi[:2, :2], phi[:2, 2]
+        ad, gam = phi[:2, :2], phi[:2, 2]
+        g0 = scipy.linalg.expm(block * (1.0 - e))[:2, 2]
+        v = g0[:, None] + (gam - g0)[:, None] / z  # Γ₀ + Γ₁ z⁻¹
         det = (z - ad[0, 0]) * (z - ad[1, 1]) - ad[0, 1] * ad[1, 0]
-        x1 = ((z - ad[1, 1]) * bd[0] + ad[0, 1] * bd[1]) / det  # first row of (zI - Ad)^-1 Bd
+        x1 = ((z - ad[1, 1]) * v[0] + ad[0, 1] * v[1]) / det  # first row of (zI - Φ)^-1 v
         g = g + np.asarray(m.residues)[..., None] * ts**2 * x1
-    return g * np.exp(-1j * omega * delay)
+    return g * z**-d
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -177,18 +183,46 @@ def _scaled_plant(rigid: bool = True):
     return control.ss(sys)
 
 
+def _lifted_c2d(sys, h, d, p, q, omega):
+    """Independent truth of eq. M1 at hold time h with the delay τ = (d + p/q) h.
+
+    ``control.c2d`` samples the plant at the fast rate h/q; one hold period is q fast
+    steps, the delayed held input being u_{k−d−1} for the first p of them and u_{k−d}
+    for the rest, so lifting the fast model over one period gives
+    ``x_{k+1} = A_f^q x_k + Σ_{j≥p} A_f^{q−1−j} B_f u_{k−d} + Σ_{j<p} A_f^{q−1−j} B_f u_{k−d−1}``
+    and ``y_k = C x_k + D u_{k−d−1}`` (p > 0): matrix powers of python-control's ZOH
+    model, no matrix exponential at h − ε.
+    """
+    fast = control.c2d(sys, h / q, "zoh")
+    af, bf, c, dd = (np.asarray(x, float) for x in (fast.A, fast.B, fast.C, fast.D))
+    pw = [np.linalg.matrix_power(af, q - 1 - j) @ bf for j in range(q)]
+    phi = np.linalg.matrix_power(af, q)
+    g0, g1 = sum(pw[p:]), sum(pw[:p]) if p else np.zeros_like(bf)
+    z = np.exp(1j * omega * h)
+    n = phi.shape[0]
+    out = []
+    for zk in z:
+        r = np.linalg.solve(zk * np.eye(n) - phi, g0 + g1 / zk)
+        out.append((c @ r + (dd / zk if p else dd)) * zk**-d)
+    return np.moveaxis(np.array(out), 0, -1)
+
+
 @pytest.mark.parametrize("n", [2, 4, 7])
-def test_zoh_response_multirate_matches_c2d_at_hold_time(n):
-    """Eq. M2: G_h(e^{jwh}) e^{-jw tau}, h = Ts/N, against control.c2d(G, h, 'zoh')."""
+def test_zoh_response_multirate_matches_lifted_c2d_at_hold_time(n):
+    """Eq. M2 with τ = 0.4 = (0.8, 1.6, 2.8) h: against a lifted fast-rate control.c2d."""
     ts, tau = 1.0, 0.4
     sys = _scaled_plant()
     omega = np.linspace(0.01, 0.99 * np.pi / ts, 200)
     m = Measurement(ts, hold_divisions=n, delay=tau)
     g = zoh_response(sys, omega, m)
     h = ts / n
-    sysd = control.c2d(sys, h, "zoh")
-    ref = sysd(np.exp(1j * omega * h), squeeze=False) * np.exp(-1j * omega * tau)
-    np.testing.assert_allclose(g, ref, rtol=1e-10, atol=0)
+    whole, frac = divmod(round(tau / h * 5), 5)  # τ/h is a multiple of 1/5 for these n
+    ref = _lifted_c2d(sys, h, whole, frac, 5, omega)
+    np.testing.assert_allclose(g, ref, rtol=1e-9, atol=0)
+    # the model before issue 15, G_h e^{−jωτ}, is wrong in the aliases by far more
+    old = control.c2d(sys, h, "zoh")(np.exp(1j * omega * h), squeeze=False)
+    old = old * np.exp(-1j * omega * tau)
+    assert np.max(np.abs(old / ref - 1)) > 1e-3
     # the hold shrinks with N: the multirate response is closer to the continuous one
     cont = sys(1j * omega, squeeze=False)
     plain = zoh_response(sys, omega, Measurement(ts, delay=tau))
@@ -213,13 +247,17 @@ def test_zoh_response_multirate_matches_simulation():
     assert abs(amp / g - 1) < 1e-3
 
 
-def test_zoh_response_plain_hold_unchanged():
-    """N = 1 is eq. M1 exactly: bit-identical to the single-rate computation."""
+@pytest.mark.parametrize("k", [0, 1, 3])
+def test_zoh_response_whole_sample_delay_is_the_old_formula(k):
+    """τ = k Ts: eq. M1 is G_zoh(e^{jωT}) e^{−jωτ} (the model before issue 15) to 1e-12."""
     import scipy.linalg
 
-    b, truth = cu.datasets.dual_stage_hdd(n_plants=1, noise=0.0, n_freq=50, sampled=True)
+    b, truth = cu.datasets.dual_stage_hdd(
+        n_plants=1, noise=0.0, n_freq=50, sampled=True, delay=k * TS
+    )
     sys = truth.plants[0].statespace()
     m = Measurement(truth.sample_time, delay=truth.delay)
+    assert m.delay_split == (k, 0.0)
     a, bb, c, d = (np.asarray(x, float) for x in (sys.A, sys.B, sys.C, sys.D))
     nx, nu = a.shape[0], bb.shape[1]
     block = np.zeros((nx + nu, nx + nu))
@@ -231,10 +269,10 @@ def test_zoh_response_plain_hold_unchanged():
         np.broadcast_to(phi[:nx, nx:], (z.size, nx, nu)),
     )
     old = (np.einsum("ik,lkj->ijl", c, res) + d[..., None]) * np.exp(-1j * b.omega * truth.delay)
-    np.testing.assert_array_equal(zoh_response(sys, b.omega, m), old)
-    np.testing.assert_array_equal(b.frf[0], old)
+    np.testing.assert_allclose(zoh_response(sys, b.omega, m), old, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(b.frf[0], old, rtol=1e-12, atol=0)
     again, _ = cu.datasets.dual_stage_hdd(
-        n_plants=1, noise=0.0, n_freq=50, sampled=True, hold_divisions=1
+        n_plants=1, noise=0.0, n_freq=50, sampled=True, hold_divisions=1, delay=k * TS
     )
     np.testing.assert_array_equal(again.frf, b.frf)
     assert again.measurement == m
@@ -254,3 +292,77 @@ def test_dataset_multirate_hold():
     for bad in (0, 2.5, True, -1):
         with pytest.raises(ValueError, match="hold_divisions"):
             cu.datasets.dual_stage_hdd(n_plants=1, n_freq=20, sampled=True, hold_divisions=bad)
+
+
+def _simulated_response(sys, ts, tau, w, n_samples=700, n_fit=120):
+    """Steady-state response at ``w`` of the sampled loop, by time-domain simulation.
+
+    The tone ``u_k = cos(w k Ts)`` is held, delayed by τ and fed to the continuous plant,
+    integrated by an explicit Runge–Kutta method (no matrix exponential) piece by piece
+    between the instants where the delayed held input steps; ``y_k = C x(kTs) +
+    D u(kTs − τ)``. The last ``n_fit`` samples are fitted by ``a cos + b sin`` (exact for
+    a tone), the response being ``a − j b``.
+    """
+    import scipy.integrate
+
+    a, b, c, d = (np.asarray(x, float) for x in (sys.A, sys.B, sys.C, sys.D))
+    k = np.arange(n_samples)
+    u = np.cos(w * k * ts)
+    steps = tau + ts * np.arange(n_samples)  # u_j is applied on [j Ts + τ, (j + 1) Ts + τ)
+    grid = np.unique(np.concatenate([k * ts, steps[steps < k[-1] * ts]]))
+    x = np.zeros(a.shape[0])
+    y = np.empty(n_samples)
+    for t0, t1 in zip(grid[:-1], grid[1:], strict=True):
+        j = int(np.floor((t0 - tau) / ts + 1e-9))
+        uj = u[j] if j >= 0 else 0.0
+        if abs(t0 / ts - round(t0 / ts)) < 1e-9:
+            kk = round(t0 / ts)
+            y[kk] = c[0] @ x + d[0, 0] * uj
+        sol = scipy.integrate.solve_ivp(
+            lambda _t, s, v=uj: a @ s + b[:, 0] * v, (t0, t1), x, method="DOP853",
+            rtol=1e-12, atol=1e-14,
+        )  # fmt: skip
+        x = sol.y[:, -1]
+    kf = k[-n_fit - 1 : -1]
+    lhs = np.column_stack([np.cos(w * kf * ts), np.sin(w * kf * ts)])
+    (ca, cb), *_ = np.linalg.lstsq(lhs, y[kf], rcond=None)
+    return ca - 1j * cb
+
+
+@pytest.mark.parametrize("tau", [0.3, 1.5, 2.75])
+def test_zoh_response_fractional_delay_matches_time_domain_simulation(tau):
+    """Eq. M1 with a fractional delay is what the sampled loop sees at the sample instants."""
+    sys = control.tf([0.05], [1.0])  # D ≠ 0: it enters as D z^{-1} z^{-d}
+    for w, z, r in ((0.7, 0.1, 0.4), (2.6, 0.08, 3.0), (5.0, 0.1, 8.0)):  # 5 > π: aliased
+        sys = sys + control.tf([r], [1.0, 2 * z * w, w**2])
+    sys = control.ss(sys)
+    omega = np.array([0.4, 1.3, 2.9])
+    g = zoh_response(sys, omega, Measurement(1.0, delay=tau))[0, 0]
+    sim = np.array([_simulated_response(sys, 1.0, tau, w) for w in omega])
+    np.testing.assert_allclose(g, sim, rtol=1e-7)
+    old = control.c2d(sys, 1.0, "zoh")(np.exp(1j * omega), squeeze=True) * np.exp(
+        -1j * omega * tau
+    )
+    assert np.max(np.abs(old / sim - 1)) > 1e-2  # the model before issue 15 misses it
+
+
+@pytest.mark.parametrize("tau", [0.0, 1e-7, 0.3, 1.0, 1.7, 3.0 - 1e-7])
+def test_closed_form_modal_image_with_fractional_delay(tau):
+    """Eq. ZD of modal_sum (scalar exponentials per mode) against the matrix exponentials
+    of zoh_response: rigid body, under-, over-damped modes, s/den terms and D."""
+    from ctrl_uncertain.modal_sum import modal_statespace, modal_zoh_response, zoh_basis
+
+    omega = np.linspace(0.05, 3.1, 80)
+    z = np.exp(1j * omega)
+    wn, zeta = np.array([0.0, 0.7, 2.6, 5.0, 1.5]), np.array([0.0, 0.02, 0.01, 0.03, 1.3])
+    res = np.array([0.3, 0.4, 3.0, 8.0, 1.0])[:, None, None]
+    feed = np.array([[0.05]])
+    m = Measurement(1.0, delay=tau)
+    _, eps = m.delay_split
+    ref = zoh_response(modal_statespace(wn, zeta, res, feed), omega, m)
+    got = modal_zoh_response(z, 1.0, wn, zeta, res, feed, fraction=eps)
+    np.testing.assert_allclose(got * np.exp(-1j * omega * tau), ref, rtol=1e-11)
+    vel = control.ss(control.tf([1.0, 0.0], [1.0, 2 * 0.02 * 0.7, 0.49]))  # s/den
+    _, h_a = zoh_basis(z, [0.7], [0.02], 1.0, eps)
+    ref = zoh_response(vel, omega, m)[0, 0]
+    np.testing.assert_allclose(h_a[0] * np.exp(-1j * omega * tau), ref, rtol=1e-10)

@@ -19,9 +19,11 @@ scatter. Measurement noise is relative complex Gaussian: ``F = G (1 + noise e)``
 with ``E|e|^2 = 1``.
 
 With ``sampled=True`` the FRF is that of the sampled-data loop: the
-zero-order-hold discretisation of the plant at sample time ``Ts`` (Nyquist
-frequency 1.26e5 rad/s, as in the paper's Fig. 5 discussion), times a
-computation delay ``exp(-j ω τ)``.
+exactly sampled response of the plant behind a zero-order hold at sample time
+``Ts`` (Nyquist frequency 1.26e5 rad/s, as in the paper's Fig. 5 discussion) with a
+computation delay τ of the held input (default half a sample), eq. M1 of
+:mod:`ctrl_uncertain.data.measurement`: the fraction of a sample enters the hold's
+input matrices, it is not a factor ``exp(-j ω τ)`` outside the hold.
 """
 
 from __future__ import annotations
@@ -98,7 +100,8 @@ def dual_stage_hdd(
         Seed of every random draw (variation and noise).
     sampled : bool, optional
         Measure through a sampled-data loop (ZOH at ``sample_time / hold_divisions``
-        plus ``delay``, eqs. M1, M2 of :mod:`ctrl_uncertain.data.measurement`).
+        with the computation ``delay`` of the held input, exactly sampled: eqs. M1, M2
+        of :mod:`ctrl_uncertain.data.measurement`).
     omega : array_like, optional
         Frequency grid in rad/s; overrides ``n_freq`` and ``f_range``.
     n_freq : int, optional
@@ -120,7 +123,7 @@ def dual_stage_hdd(
     hold_divisions : int, optional
         DAC updates per sample N ≥ 1 for ``sampled=True``: a multirate hold, the
         data are the exact ZOH discretisation at ``sample_time / N`` of the full
-        plant, times the delay (eq. M2 of :mod:`ctrl_uncertain.data.measurement`),
+        plant with the delay (eq. M2 of :mod:`ctrl_uncertain.data.measurement`),
         still only below the Nyquist frequency ``π / sample_time``. Default 1.
 
     Returns

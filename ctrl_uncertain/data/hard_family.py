@@ -238,8 +238,8 @@ def hard_dual_stage_hdd(
     sampled : bool, optional
         Measure through the servo's sampled-data loop: the exact ZOH discretisation at
         ``1 / (sample_rate · hold_divisions)`` of the full plant (modes above the Nyquist
-        frequency alias into the band), times ``delay`` (eqs. M1, M2 of
-        :mod:`ctrl_uncertain.data.measurement`).
+        frequency alias into the band) with the computation ``delay`` of the held input
+        (exactly sampled, eqs. M1, M2 of :mod:`ctrl_uncertain.data.measurement`).
     n_freq : int, optional
         Number of linearly spaced frequencies.
     f_range : tuple of float, optional

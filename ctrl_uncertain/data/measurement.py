@@ -4,14 +4,23 @@ The paper fits continuous-time models to data measured through a sampled-data
 loop and observes that the pointwise refinement then adds spurious zeros near
 the Nyquist frequency (Fig. 5 discussion, conclusion). A :class:`Measurement`
 records the loop so that the identification can model it exactly: with sample
-time T, a zero-order hold and a pure delay τ, the measured response of a
-continuous plant ``G(s) = C (sI − A)⁻¹ B + D`` is
+time T, a zero-order hold and a computation delay τ = dT + ε (d whole samples,
+0 ≤ ε < T) on the held input, the measured response of a continuous plant
+``G(s) = C (sI − A)⁻¹ B + D`` at the sample instants is (modified z-transform;
+eq. DZ of :mod:`ctrl_uncertain.zoh_delay`)
 
-    F(jω) = G_d(e^{jωT}) e^{−jωτ},   G_d(z) = C (zI − A_d)⁻¹ B_d + D,       (M1)
+    F(jω) = G_τ(e^{jωT}),                                                    (M1)
+    G_τ(z) = z^{−d} [ C (zI − Φ)⁻¹ (Γ₀ + Γ₁ z⁻¹) + D z⁻¹ ]   (ε > 0),
+    G_τ(z) = z^{−d} [ C (zI − Φ)⁻¹ Γ + D ]                   (ε = 0),
 
-with ``A_d = e^{AT}``, ``B_d = ∫₀ᵀ e^{At} dt B`` (the exact ZOH discretisation;
-D is unchanged). A continuous measurement (no sampling) is
-``Measurement()``, for which ``F(jω) = G(jω) e^{−jωτ}``.
+with ``Φ = e^{AT}``, ``Γ(t) = ∫₀ᵗ e^{As} ds B``, ``Γ = Γ(T)``, ``Γ₀ = Γ(T − ε)`` and
+``Γ₁ = Γ(T) − Γ(T − ε)``. Over one sample the delayed held input holds the previous
+value until ``kT + ε`` and the current one after it, which is why the fraction ε
+enters the input matrices and not as a factor ``e^{−jωε}`` outside the hold: the
+product ``G_zoh(e^{jωT}) e^{−jωτ}`` (the model before issue 15) is exact only when ε = 0,
+and with ε > 0 it is wrong in every alias of the plant (for ε = T/2 the odd aliases
+change sign). A continuous measurement (no sampling) is ``Measurement()``, for which
+``F(jω) = G(jω) e^{−jωτ}``.
 
 A multirate hold (``hold_divisions=N``): the DAC updates N times per sample, so
 the plant input is held for ``h = T/N`` (a zero-order hold at the fast rate)
@@ -20,13 +29,13 @@ fast rate the fast-rate loop is LTI at rate h, and keeping every N-th output
 sample does not change the tone's complex amplitude (``e^{jωmh}`` decimated is
 ``e^{jωkT}``), so
 
-    F(jω) = G_h(e^{jωh}) e^{−jωτ},   G_h(z) = C (zI − A_h)⁻¹ B_h + D,       (M2)
+    F(jω) = G_{h,τ}(e^{jωh}),                                                (M2)
 
-with ``A_h = e^{Ah}``, ``B_h = ∫₀ʰ e^{At} dt B``. It is valid below the output
-Nyquist frequency π/T (:attr:`Measurement.nyquist`; data above it are aliased);
-N = 1 is eq. M1. Everything that models the hold (the ZOH discretisation, the
-z-domain basis of the polish) uses h = :attr:`Measurement.hold_time`; the valid
-band uses T.
+eq. M1 at the hold time h (the delay split as ``τ = d h + ε``, ``0 ≤ ε < h``). It is
+valid below the output Nyquist frequency π/T (:attr:`Measurement.nyquist`; data
+above it are aliased); N = 1 is eq. M1. Everything that models the hold (the ZOH
+discretisation, the z-domain basis of the polish) uses h = :attr:`Measurement.hold_time`;
+the valid band uses T.
 """
 
 from __future__ import annotations
@@ -36,6 +45,8 @@ import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
+
+from ..zoh_delay import _augmented, _expm_scaled, _scaling, _zoh_parts, split_delay
 
 __all__ = ["Measurement", "zoh_response"]
 
@@ -57,12 +68,14 @@ class Measurement:
     hold_divisions : int, optional
         Number N ≥ 1 of DAC updates per sample (default 1, a plain ZOH, eq. M1):
         the input is held for ``h = sample_time / N`` and the data are
-        ``F = G_h(e^{jωh}) e^{−jωτ}`` (eq. M2). A single-rate controller at T
+        ``F = G_{h,τ}(e^{jωh})`` (eq. M2). A single-rate controller at T
         that holds each value for N fast steps is a ZOH at T, so a design at the
         sample rate (:mod:`ctrl_uncertain.uncertainty.discretize`) is unchanged.
     delay : float, optional
-        Pure (computation / transport) delay τ in s applied on top of the hold:
-        the data are ``F = G_h(e^{jωh}) e^{−jωτ}``. Default 0.
+        Computation / transport delay τ in s of the held input, any multiple or
+        fraction of the hold time: the data are the exactly sampled response
+        ``G_{h,τ}(e^{jωh})`` of eqs. M1, M2 (for a continuous measurement
+        ``G(jω) e^{−jωτ}``). Default 0.
 
     Raises
     ------
@@ -124,6 +137,17 @@ class Measurement:
     def hold_time(self) -> float | None:
         """Hold time h = T/N in s of the DAC (eq. M2); None for a continuous measurement."""
         return None if self.sample_time is None else self.sample_time / self.hold_divisions
+
+    @property
+    def delay_split(self) -> tuple[int, float]:
+        """The delay split at the hold time, ``τ = d h + ε`` with ``0 ≤ ε < h`` (eq. M1).
+
+        ``(d, ε)`` with d whole hold periods and ε in s (0 when τ is a multiple of h,
+        to within ``1e-12 h``); ``(0, τ)`` for a continuous measurement.
+        """
+        if self.sample_time is None:
+            return 0, self.delay
+        return split_delay(self.hold_time, self.delay)
 
     @property
     def nyquist(self) -> float:
@@ -221,8 +245,9 @@ def zoh_response(sys, omega, measurement: Measurement) -> np.ndarray:
     Returns
     -------
     ndarray, shape (ny, nu, L)
-        ``G_h(e^{jωh}) e^{−jωτ}`` with the exact ZOH discretisation ``G_h`` at the
-        hold time ``h = measurement.hold_time`` (``T/N``; ``T`` for a plain ZOH).
+        ``G_{h,τ}(e^{jωh})``, the exactly sampled response with the delay τ of the
+        held input (eq. M1 at the hold time ``h = measurement.hold_time``: ``T/N``,
+        ``T`` for a plain ZOH); for τ a multiple of h it is ``G_h(e^{jωh}) e^{−jωτ}``.
 
     Raises
     ------
@@ -230,8 +255,6 @@ def zoh_response(sys, omega, measurement: Measurement) -> np.ndarray:
         If ``sys`` is not a continuous-time state-space model or ``measurement``
         is not a :class:`Measurement`.
     """
-    import scipy.linalg
-
     from .._validation import check_statespace
 
     check_statespace(sys, "sys")
@@ -241,22 +264,38 @@ def zoh_response(sys, omega, measurement: Measurement) -> np.ndarray:
         raise ValueError(f"measurement: expected a Measurement, got {type(measurement).__name__}")
     omega = np.asarray(omega, dtype=float)
     a, b, c, d = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
-    n, nu = a.shape[0], b.shape[1]
     if measurement.sample_time is None:
-        x = 1j * omega
-        ad, bd = a, b
-    else:
-        ts = measurement.hold_time
-        block = np.zeros((n + nu, n + nu))
-        block[:n, :n], block[:n, n:] = a, b
-        phi = scipy.linalg.expm(block * ts)
-        ad, bd = phi[:n, :n], phi[:n, n:]
-        x = np.exp(1j * omega * ts)
-    if n:
-        res = np.linalg.solve(
-            x[:, None, None] * np.eye(n) - ad, np.broadcast_to(bd, (x.size, n, nu))
+        return _resolvent_response(1j * omega, a, b, c, d) * np.exp(
+            -1j * omega * measurement.delay
         )
-        g = np.einsum("ik,lkj->ijl", c, res) + d[..., None]
-    else:
-        g = np.broadcast_to(d[..., None], d.shape + (x.size,)).astype(complex)
-    return g * np.exp(-1j * omega * measurement.delay)
+    h = measurement.hold_time
+    whole, eps = measurement.delay_split
+    n = a.shape[0]
+    packed = np.block([[a, b], [c, d]])[None]
+    aug = _augmented(packed, n)
+    s = _scaling(aug[0], np.zeros((0,) + aug.shape[1:]))
+    # Φ, Γ₀ = Γ(h − ε), Γ₁ = Γ(h) − Γ(h − ε) from exp([[A, B], [0, 0]] t) (eq. DZ)
+    ex_h = _expm_scaled(aug, h, s)
+    ex_0 = _expm_scaled(aug, h - eps, s) if eps > 0 else None
+    phi, g0, g1 = (None if x is None else x[0] for x in _zoh_parts(ex_h, ex_0, n))
+    z = np.exp(1j * omega * h)
+    shift = np.exp(-1j * omega * (whole * h))  # z^{−d}
+    if g1 is None:  # ε = 0: z^{−d} [C (zI − Φ)⁻¹ Γ + D]
+        return _resolvent_response(z, phi, g0, c, d) * shift
+    # ε > 0: z^{−d} [C (zI − Φ)⁻¹ (Γ₀ + Γ₁ z⁻¹) + D z⁻¹], one solve for both input matrices
+    both = _resolvent_response(
+        z, phi, np.hstack([g0, g1]), c, np.zeros((c.shape[0], 2 * b.shape[1]))
+    )
+    nu = b.shape[1]
+    return (both[:, :nu] + (both[:, nu:] + d[..., None]) / z) * shift
+
+
+def _resolvent_response(x, a, b, c, d) -> np.ndarray:
+    """``C (xI − A)⁻¹ B + D`` at every point of ``x`` (stacked solve), shape (ny, nu, L)."""
+    n = a.shape[0]
+    if not n:
+        return np.broadcast_to(d[..., None], d.shape + (x.size,)).astype(complex)
+    res = np.linalg.solve(
+        x[:, None, None] * np.eye(n) - a, np.broadcast_to(b, (x.size,) + b.shape)
+    )
+    return np.einsum("ik,lkj->ijl", c, res) + d[..., None]

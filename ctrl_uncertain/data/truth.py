@@ -10,9 +10,10 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
-import scipy.linalg
 
 from ..modal_sum import find_mode, modal_frequency_response, modal_statespace, modal_zoh_response
+from ..zoh_delay import split_delay
+from .measurement import Measurement, zoh_response
 
 __all__ = ["BatchTruth", "TrueMode", "TruePlant"]
 
@@ -149,13 +150,16 @@ class BatchTruth:
     sample_time : float or None
         Sample time of the sampled-data measurement, None if continuous.
     delay : float
-        Pure delay in seconds applied on top of the hold (0 if continuous).
+        Computation delay in seconds of the held input (0 if continuous): the data are
+        the exactly sampled response of eq. M1 of :mod:`ctrl_uncertain.data.measurement`
+        (the fraction of a sample inside the hold, not a factor outside it).
     hold_divisions : int, optional
         DAC updates per sample N of the multirate hold (eq. M2 of
         :mod:`ctrl_uncertain.data.measurement`: ZOH at ``sample_time / N``); default 1.
     closed_form : bool, optional
         Sampled responses mode by mode in closed form instead of by the matrix
         exponential of the whole plant (equal to rounding; see ``_sampled_response``).
+        Both are the exactly sampled response with the delay (eq. M1).
     """
 
     plants: tuple[TruePlant, ...]
@@ -224,32 +228,20 @@ class BatchTruth:
 def _sampled_response(
     plant: TruePlant, omega, ts: float, delay: float, closed_form: bool = False
 ) -> np.ndarray:
-    """ZOH-equivalent response at hold time ``ts`` of the full plant, times a delay (eq. M2).
+    """Exactly sampled response at hold time ``ts`` of the full plant with its delay (eq. M1).
 
-    By the matrix exponential of the modal realization, or with ``closed_form`` mode by
-    mode (the realization is block diagonal, so the ZOH image is the sum of the modes'
-    images, eqs. Z1–Z4 of :mod:`ctrl_uncertain.modal.polish`): equal to rounding, and
-    two orders of magnitude faster for plants of many modes.
+    By :func:`~ctrl_uncertain.data.zoh_response` on the modal realization (matrix
+    exponentials), or with ``closed_form`` mode by mode (the realization is block diagonal,
+    so the sampled response is the sum of the modes' images, eqs. Z1–Z4 and, for a
+    fractional delay, ZD of :mod:`ctrl_uncertain.modal_sum`): equal to rounding, and two
+    orders of magnitude faster for plants of many modes.
     """
     omega = np.asarray(omega, float)
     if closed_form:
         _, wn, zeta, res = plant._arrays(listed_only=False)
         z = np.exp(1j * omega * ts)
-        resp = modal_zoh_response(z, ts, wn, zeta, res, plant.feedthrough)
+        _, eps = split_delay(ts, delay)
+        # eq. ZD is the sampled response times e^{jωτ}: put the whole delay back
+        resp = modal_zoh_response(z, ts, wn, zeta, res, plant.feedthrough, fraction=eps)
         return resp * np.exp(-1j * omega * delay)
-    sys = plant.statespace(listed_only=False)
-    n = sys.nstates
-    # exact ZOH: expm([[A, B], [0, 0]] Ts) = [[Ad, Bd], [0, I]]
-    block = np.zeros((n + sys.ninputs, n + sys.ninputs))
-    block[:n, :n] = sys.A
-    block[:n, n:] = sys.B
-    phi = scipy.linalg.expm(block * ts)
-    ad, bd = phi[:n, :n], phi[:n, n:]
-    z = np.exp(1j * omega * ts)
-    # C (zI - Ad)^-1 Bd + D for every z at once: solve a stacked system
-    eye = np.eye(n)
-    resolvent = np.linalg.solve(
-        z[:, None, None] * eye - ad, np.broadcast_to(bd, (z.size, n, bd.shape[1]))
-    )
-    resp = np.einsum("ik,lkj->ijl", sys.C, resolvent) + sys.D[..., None]
-    return resp * np.exp(-1j * omega * delay)
+    return zoh_response(plant.statespace(listed_only=False), omega, Measurement(ts, delay=delay))
