@@ -267,10 +267,24 @@ def zoh_basis(z, wn, zeta, sample_time: float, fraction: float = 0.0):
 
 
 def _step_parts(wn, zeta, t: float):
-    """``e^{−σt}``, ``cos ωd t`` and ``sin(ωd t)/ωd`` (real for every ζ ≥ 0; → t as ωd → 0)."""
+    """``e^{−σt} cos ωd t`` and ``e^{−σt} sin(ωd t)/ωd`` for every ζ ≥ 0 (→ t e^{−σt} as ωd → 0).
+
+    Overdamped (ζ > 1, ``ωd = jβ``): from the two real exponents ``r₁ = −ωn/(ζ + √(ζ² − 1))``
+    and ``r₁ − 2β``, ``e^{r₁t}(1 ± e^{−2βt})/2`` and ``e^{r₁t}(−expm1(−2βt))/(2β)`` — no
+    ``0 · ∞`` when ``e^{−σt}`` underflows while ``cosh βt`` overflows.
+    """
+    wn, zeta = np.asarray(wn, float), np.asarray(zeta, float)
     sigma = zeta * wn
-    wd = wn * np.sqrt((1.0 - zeta**2).astype(complex))  # imaginary when overdamped
-    return np.exp(-sigma * t), np.cos(wd * t).real, (t * np.sinc(wd * t / np.pi)).real
+    under = zeta <= 1.0
+    wd = wn * np.sqrt(np.where(under, 1.0 - zeta**2, 0.0))
+    a = np.exp(-sigma * t)
+    cos_u, sin_u = a * np.cos(wd * t), a * t * np.sinc(wd * t / np.pi)
+    root = np.sqrt(np.where(under, 0.0, zeta**2 - 1.0))
+    beta = wn * root
+    slow = np.exp(-np.divide(wn, zeta + root, out=np.zeros_like(wn), where=~under) * t)
+    fast = np.exp(-2.0 * beta * t)
+    over = np.where(beta > 0, -np.expm1(-2.0 * beta * t) / np.where(beta > 0, 2 * beta, 1.0), t)
+    return np.where(under, cos_u, 0.5 * slow * (1.0 + fast)), np.where(under, sin_u, slow * over)
 
 
 def zoh_delay_coefficients(wn, zeta, sample_time: float, fraction: float):
@@ -304,14 +318,14 @@ def zoh_delay_coefficients(wn, zeta, sample_time: float, fraction: float):
     sigma = zeta * wn
 
     def gamma(t):  # Γ(t) = [p(t), g(t)], p = step response of 1/den, g = p'
-        a, cos, sin_over = _step_parts(wn, zeta, t)
-        p = np.where(rigid, 0.5 * t * t, (1.0 - a * (cos + sigma * sin_over)) / w2)
-        return p, a * sin_over
+        cos, sin_over = _step_parts(wn, zeta, t)  # both times e^{−σt}
+        p = np.where(rigid, 0.5 * t * t, (1.0 - (cos + sigma * sin_over)) / w2)
+        return p, sin_over
 
-    a, cos, sin_over = _step_parts(wn, zeta, h)
+    cos, sin_over = _step_parts(wn, zeta, h)
     # Φ = e^{−σh} [cos ωd h I + (sin ωd h/ωd)(A + σI)], A + σI = [[σ, 1], [−ωn², −σ]]
-    f11, f12 = a * (cos + sigma * sin_over), a * sin_over
-    f21, f22 = -(wn**2) * a * sin_over, a * (cos - sigma * sin_over)
+    f11, f12 = cos + sigma * sin_over, sin_over
+    f21, f22 = -(wn**2) * sin_over, cos - sigma * sin_over
     p0, g0 = gamma(h - eps)  # Γ₀ = Γ(h − ε)
     ph, gh = gamma(h)
     p1, g1 = ph - p0, gh - g0  # Γ₁ = Γ(h) − Γ(h − ε) = e^{A(h−ε)} Γ(ε)
@@ -503,7 +517,25 @@ def _blocks(a: np.ndarray) -> list[slice] | None:
     return out if not np.any(a[~mask]) else None
 
 
-def realization_response(a, b, c, d, omega, hold_time: float | None = None) -> np.ndarray:
+def _block_response(x, ak, bk, ck) -> np.ndarray:
+    """``C_k (xI − A_k)⁻¹ B_k`` of one diagonal block, shape (ny, nu, L)."""
+    if ak.shape == (2, 2):
+        # (xI − A)⁻¹ = adj / det, adj = [[x − a22, a12], [a21, x − a11]]
+        det = (x - ak[0, 0]) * (x - ak[1, 1]) - ak[0, 1] * ak[1, 0]
+        r00, r11 = (x - ak[1, 1]) / det, (x - ak[0, 0]) / det
+        r01, r10 = ak[0, 1] / det, ak[1, 0] / det
+        res = np.array([[r00, r01], [r10, r11]])  # (2, 2, L)
+        return np.einsum("ik,klL,lj->ijL", ck, res, bk)
+    if ak.shape == (1, 1):
+        return np.einsum("i,j,L->ijL", ck[:, 0], bk[0], 1.0 / (x - ak[0, 0]))
+    eye = np.eye(ak.shape[0])
+    sol = np.linalg.solve(x[:, None, None] * eye - ak, np.broadcast_to(bk, (x.size,) + bk.shape))
+    return np.einsum("ik,Lkj->ijL", ck, sol)
+
+
+def realization_response(
+    a, b, c, d, omega, hold_time: float | None = None, fraction: float = 0.0
+) -> np.ndarray:
     """``C (xI − A)⁻¹ B + D`` of a (block-diagonal) realization at ``x = jω`` or its ZOH.
 
     For a block-diagonal A (1×1 and 2×2 blocks, as the modal realizations of this
@@ -520,17 +552,23 @@ def realization_response(a, b, c, d, omega, hold_time: float | None = None) -> n
         Frequencies, rad/s.
     hold_time : float, optional
         Hold time h of a sampled-data measurement.
+    fraction : float, optional
+        With ``hold_time``: the fractional part ε (s) of a delay of the held input. The
+        result is then the exactly sampled response times ``e^{jωτ}`` (eq. ZD of this
+        module): ``z^{ε/h − 1} [C (zI − Φ)⁻¹ (Γ₀ z + Γ₁) + D]``, ``Γ₀ = Γ(h − ε)``,
+        ``Γ₁ = Γ(h) − Γ₀``. Default 0.
 
     Returns
     -------
     ndarray, shape (ny, nu, L)
-        The response (no delay).
+        The response (no delay; the known delay removed).
     """
     import scipy.linalg
 
     a, b, c, d = (np.asarray(m, float) for m in (a, b, c, d))
     omega = np.asarray(omega, float)
     x = 1j * omega if hold_time is None else np.exp(1j * omega * hold_time)
+    frac = 0.0 if hold_time is None else float(fraction)
     out = np.broadcast_to(d[..., None], d.shape + (omega.size,)).astype(complex)
     blocks = _blocks(a) if a.size else []
     if blocks is None:
@@ -538,25 +576,18 @@ def realization_response(a, b, c, d, omega, hold_time: float | None = None) -> n
     nu = b.shape[1]
     for sl in blocks:
         ak, bk, ck = a[sl, sl], b[sl], c[:, sl]
-        if hold_time is not None:
-            m = ak.shape[0]
-            big = np.zeros((m + nu, m + nu))
-            big[:m, :m], big[:m, m:] = ak, bk
-            phi = scipy.linalg.expm(big * hold_time)
-            ak, bk = phi[:m, :m], phi[:m, m:]
-        if ak.shape == (2, 2):
-            # (xI − A)⁻¹ = adj / det, adj = [[x − a22, a12], [a21, x − a11]]
-            det = (x - ak[0, 0]) * (x - ak[1, 1]) - ak[0, 1] * ak[1, 0]
-            r00, r11 = (x - ak[1, 1]) / det, (x - ak[0, 0]) / det
-            r01, r10 = ak[0, 1] / det, ak[1, 0] / det
-            res = np.array([[r00, r01], [r10, r11]])  # (2, 2, L)
-            out = out + np.einsum("ik,klL,lj->ijL", ck, res, bk)
-        elif ak.shape == (1, 1):
-            out = out + np.einsum("i,j,L->ijL", ck[:, 0], bk[0], 1.0 / (x - ak[0, 0]))
-        else:
-            eye = np.eye(ak.shape[0])
-            sol = np.linalg.solve(
-                x[:, None, None] * eye - ak, np.broadcast_to(bk, (x.size,) + bk.shape)
-            )
-            out = out + np.einsum("ik,Lkj->ijL", ck, sol)
-    return out
+        if hold_time is None:
+            out = out + _block_response(x, ak, bk, ck)
+            continue
+        m = ak.shape[0]
+        big = np.zeros((m + nu, m + nu))
+        big[:m, :m], big[:m, m:] = ak, bk
+        phi = scipy.linalg.expm(big * hold_time)  # [[Φ, Γ(h)], [0, I]]
+        if not frac:
+            out = out + _block_response(x, phi[:m, :m], phi[:m, m:], ck)
+            continue
+        g0 = scipy.linalg.expm(big * (hold_time - frac))[:m, m:]  # Γ₀ = Γ(h − ε)
+        # C (zI − Φ)⁻¹ (Γ₀ z + Γ₁), Γ₁ = Γ(h) − Γ₀ (eq. ZD before the factor z^{ε/h − 1})
+        out = out + x * _block_response(x, phi[:m, :m], g0, ck)
+        out = out + _block_response(x, phi[:m, :m], phi[:m, m:] - g0, ck)
+    return out * delay_factor(x, hold_time, frac) if frac else out

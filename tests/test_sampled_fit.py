@@ -291,3 +291,49 @@ def test_refinement_no_spurious_dynamics_near_nyquist(listed_fits):
     assert after["fit_hi"] < 0.02  # noise level 0.5 %
     assert after["fit_hi"] < 0.2 * before["fit_hi"]
     assert after["change_hi"] < 0.1 * before["change_hi"]
+
+
+def _listed_polish(known_delay, delay):
+    """Polish of the listed modes of a noise-free sampled dual_stage_hdd plant (data of
+    the listed modes only, computational delay ``delay``), started 0.1 % / 10 % off."""
+    batch, truth = cu.datasets.dual_stage_hdd(
+        n_plants=1, noise=0.0, seed=5, sampled=True, delay=delay
+    )
+    m, plant = batch.measurement, truth.plants[0]
+    frf = zoh_response(plant.statespace(listed_only=True), batch.omega, m)
+    frf = frf * np.exp(1j * batch.omega * m.delay)  # the known delay removed, as fit_plant
+    listed = [md for md in plant.modes if md.listed]
+    groups = [
+        ModeGroup(md.channels, md.wn * (1 + 1e-3), md.zeta * 1.1)
+        if md.kind == "resonant"
+        else ModeGroup(md.channels, 0.0, 0.0, "rigid")
+        for md in listed
+    ]
+    r = polish_plant(batch.omega, frf, groups, sample_time=m.sample_time, known_delay=known_delay)
+    res = [k for k, md in enumerate(listed) if md.kind == "resonant"]
+    return {
+        "wn": max(abs(r.wn[k] / listed[k].wn - 1) for k in res),
+        "zeta": max(abs(r.zeta[k] / listed[k].zeta - 1) for k in res),
+        "b0": max(
+            abs(r.coefficients[k][c] / md.residues[c] - 1)
+            for k, md in enumerate(listed)
+            for c in md.channels
+        ),
+        "D": np.max(np.abs(r.feedthrough - plant.feedthrough)),
+    }
+
+
+def test_polish_fractional_delay_exact_and_the_old_model_biased():
+    """τ = T/2 (issue 15): the basis of eq. ZD (delay inside the hold, D z^{ε/h−1})
+    recovers ωn, ζ, b0 and D of exact data to rounding; the model before the fix (plain
+    ZOH images with the delay removed outside the hold, eq. ZD with ε = 0) is biased."""
+    ts = np.pi / 1.26e5
+    exact = _listed_polish(known_delay=ts / 2, delay=ts / 2)
+    assert max(exact["wn"], exact["zeta"], exact["b0"]) < 1e-9, exact  # seen 5e-14
+    assert exact["D"] < 1e-9, exact
+    old = _listed_polish(known_delay=0.0, delay=ts / 2)
+    # measured: ωn 4.3e-3, ζ 0.11, b0 0.13
+    assert old["wn"] > 1e-3 and old["zeta"] > 1e-2 and old["b0"] > 1e-2, old
+    # a whole number of samples is the plain ZOH: both agree and are exact
+    whole = _listed_polish(known_delay=ts, delay=ts)
+    assert max(whole["wn"], whole["zeta"], whole["b0"]) < 1e-9, whole

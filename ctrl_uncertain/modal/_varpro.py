@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..modal_sum import zoh_mode_coefficients
+from ..modal_sum import delay_factor, zoh_basis, zoh_delay_coefficients, zoh_mode_coefficients
 from ._lstsq import Gram
 
 __all__: list[str] = []
@@ -47,14 +47,26 @@ class VarPro:
         Fit a common pure delay.
     hold_time : float, optional
         ZOH hold time h of sampled data (eqs. Z1–Z4), else continuous.
+    fraction : float, optional
+        Sampled data: the fractional part ε (s, ``0 ≤ ε < h``) of the known computation
+        delay removed from the data; the basis is then the exactly sampled image with
+        the delay inside the hold (eq. ZD of :mod:`ctrl_uncertain.modal_sum`), the
+        constant column ``z^{ε/h − 1}`` (D seen through the delayed hold). Default 0.
     """
 
-    def __init__(self, omega, frf, groups, channels, noise=None, delay=False, hold_time=None):
+    def __init__(
+        self, omega, frf, groups, channels, noise=None, delay=False, hold_time=None, fraction=0.0
+    ):
         self.scale = float(omega[-1])  # s/ω_max keeps every column O(1)
         self.w = np.asarray(omega, float) / self.scale
         self.s = 1j * self.w
         self.ts = None if hold_time is None else float(hold_time) * self.scale
         self.z = None if hold_time is None else np.exp(self.s * self.ts)
+        self.frac = 0.0 if hold_time is None else float(fraction) * self.scale
+        # D through the delayed hold: D z^{ε/h − 1} (eq. ZD), D for ε = 0
+        self.feed = (
+            np.ones(self.s.size) if not self.frac else delay_factor(self.z, self.ts, self.frac)
+        )
         self.groups = list(groups)
         self.channels = [tuple(c) for c in channels]
         noise = noise or {}
@@ -131,6 +143,8 @@ class VarPro:
             db_v = -1j * im * inv2
             db_u = db_v - 2.0 * (wf**2)[:, None] * inv2
             return b, a, {"b": (db_u, db_v), "a": (self.s * db_u, self.s * db_v)}
+        if self.frac:
+            return self._delay_basis(wf, zf, derivatives)
         # sampled: exact ZOH images (eqs. Z1-Z3), h_b = (n1 z + n0)/D, h_a = m (z − 1)/D,
         # D = z² + d1 z + d0; derivatives from those of the scalar coefficients (central
         # differences in log space, cheap) by the quotient rule
@@ -154,10 +168,37 @@ class VarPro:
             out["a"].append(dm * (z - 1.0) * inv - a * q)
         return b, a, {"b": tuple(out["b"]), "a": tuple(out["a"])}
 
+    def _delay_basis(self, wf, zf, derivatives: bool):
+        """Sampled with a fractional delay: the images of eq. ZD, ``q (n2 z² + n1 z + n0)/D``
+        and ``q (m2 z² + m1 z + m0)/D`` (``q = z^{ε/h − 1}``), derivatives as in
+        :meth:`_basis` (central differences of the scalar coefficients)."""
+        z = self.z[None]
+        coef = zoh_delay_coefficients(wf, zf, self.ts, self.frac)
+        d1, d0, n2, n1, n0, m2, m1, m0 = (c[:, None] for c in coef)
+        inv = self.feed[None] / (z * (z + d1) + d0)  # q / D
+        b = ((n2 * z + n1) * z + n0) * inv
+        a = ((m2 * z + m1) * z + m0) * inv
+        if not derivatives:
+            return b, a, None
+        step = 1e-6
+        out = {"b": [], "a": []}
+        for fu, fv in ((np.exp(step), 1.0), (1.0, np.exp(step))):
+            hi = zoh_delay_coefficients(wf * fu, zf * fv, self.ts, self.frac)
+            lo = zoh_delay_coefficients(wf / fu, zf / fv, self.ts, self.frac)
+            dd1, dd0, dn2, dn1, dn0, dm2, dm1, dm0 = (
+                (up - down)[:, None] / (2 * step) for up, down in zip(hi, lo, strict=True)
+            )
+            q = (dd1 * z + dd0) * inv / self.feed[None]  # (∂D/∂θ) / D
+            out["b"].append(((dn2 * z + dn1) * z + dn0) * inv - b * q)
+            out["a"].append(((dm2 * z + dm1) * z + dm0) * inv - a * q)
+        return b, a, {"b": tuple(out["b"]), "a": tuple(out["a"])}
+
     def _rigid(self):
         """Rigid-body column: 1/s̃², or its ZOH image T̃²(z + 1)/(2(z − 1)²) (eq. Z4)."""
         if self.z is None:
             return 1.0 / self.s**2
+        if self.frac:  # eq. ZD at ωn = 0 (1/s² through the delayed hold)
+            return zoh_basis(self.z, [0.0], [0.0], self.ts, self.frac)[0][0]
         return self.ts**2 * (self.z + 1.0) / (2.0 * (self.z - 1.0) ** 2)
 
     def _layout(self, c):
@@ -190,7 +231,7 @@ class VarPro:
         blocks = [b[b_pos], a[a_pos]]
         if n_rigid:
             blocks.append(np.broadcast_to(self._rigid(), (n_rigid, self.s.size)))
-        blocks.append(np.ones((1, self.s.size)))
+        blocks.append(self.feed[None])
         cols = np.concatenate(blocks, axis=0).T * self.weight[c][:, None]
         return cols, parts
 

@@ -29,6 +29,8 @@ from ..data.frf import FRFBatch
 from ..data.noise import estimate_noise
 from ..data.parallel import map_plants
 from ..data.store import FRFStore
+from ..modal_sum import delay_factor
+from ..zoh_delay import split_delay
 from ._sampled import _hold_response, _zoh_modal_response
 from .circle import CircleFit
 from .fusion import FusedMode
@@ -138,14 +140,21 @@ def _channel_label(batch: FRFBatch, c: tuple[int, int]) -> str:
     return channel_label(batch.outputs, batch.inputs, c)
 
 
-def _nominal_fits(omega, frf, checked, noise, hold_time=None) -> dict:
+def _nominal_fits(omega, frf, checked, noise, hold_time=None, fraction=0.0) -> dict:
     """Nominal curve of every used channel, order by whiteness against its noise level.
 
     Sampled data (``hold_time``): fitted in the Tustin variable on the warped grid
-    (:mod:`ctrl_uncertain.modal.warped`), where they are exactly rational.
+    (:mod:`ctrl_uncertain.modal.warped`), where they are exactly rational — with a
+    delay fraction ε once the factor ``z^{ε/h − 1}`` of eq. ZD is divided out (the
+    data are then ``C (zI − Φ)⁻¹ (Γ₀ z + Γ₁) + D``, rational in z; the rigid body's
+    1/w term is ``(h/2 − ε)/w``, i.e. ``rigid_hold = 2ε − h``).
     """
     used = sorted({c for _, chans in checked for c in chans})
     grid = omega if hold_time is None else warp(omega, hold_time)
+    rigid_hold = 0.0 if hold_time is None else hold_time
+    if fraction:
+        frf = frf / delay_factor(np.exp(1j * omega * hold_time), hold_time, fraction)
+        rigid_hold = 2.0 * fraction - hold_time
     fits = {}
     for c in used:
         anchors = [
@@ -157,33 +166,36 @@ def _nominal_fits(omega, frf, checked, noise, hold_time=None) -> dict:
             anchors = list(warp(anchors, hold_time))
         rigid = any(c in chans and spec.kind == "rigid" for spec, chans in checked)
         fit = fit_nominal(
-            grid, frf[c], anchors=anchors, rigid=rigid, noise=noise[c],
-            rigid_hold=0.0 if hold_time is None else hold_time,
-        )  # fmt: skip
-        fits[c] = fit if hold_time is None else WarpedNominal(fit, hold_time)
+            grid, frf[c], anchors=anchors, rigid=rigid, noise=noise[c], rigid_hold=rigid_hold
+        )
+        fits[c] = fit if hold_time is None else WarpedNominal(fit, hold_time, fraction)
     return fits
 
 
-def _feedthrough(omega, frf, modes, channels, hold_time=None) -> np.ndarray:
+def _feedthrough(omega, frf, modes, channels, hold_time=None, fraction=0.0) -> np.ndarray:
     """D per channel: weighted least-squares constant of F − Σ modes (1/|F| weights).
 
     For sampled data the modes enter through their exact ZOH image at the hold
-    time; D itself is unchanged by the hold.
+    time; D itself is unchanged by the hold, but seen as ``D z^{ε/h − 1}`` through a
+    delay fraction ε (eq. ZD of :mod:`ctrl_uncertain.modal_sum`).
     """
     ny, nu = frf.shape[:2]
     tmp = ModalModel(tuple(modes), np.zeros((ny, nu)), ("",) * nu, ("",) * ny)
+    col = np.ones(omega.size)
     if hold_time is None:
         rest = frf - tmp.frequency_response(omega)
     else:
-        rest = frf - _zoh_modal_response(tmp, omega, hold_time, nuisance=False)
+        rest = frf - _zoh_modal_response(tmp, omega, hold_time, nuisance=False, fraction=fraction)
+        col = delay_factor(np.exp(1j * omega * hold_time), hold_time, fraction)
     d = np.zeros((ny, nu))
     for c in channels:
         w2 = 1.0 / np.maximum(np.abs(frf[c]), np.finfo(float).tiny) ** 2
-        d[c] = np.sum(w2 * rest[c].real) / np.sum(w2)  # argmin Σ w²|r − d|² over real d
+        # argmin Σ w²|r − d q|² over real d, |q| = 1: d = Σ w² Re(q̄ r) / Σ w²
+        d[c] = np.sum(w2 * (np.conj(col) * rest[c]).real) / np.sum(w2)
     return d
 
 
-def _polish(batch, p, checked, modes, nominal, claims, noise, delay, measurement):
+def _polish(batch, p, checked, modes, nominal, claims, noise, delay, measurement, known=0.0):
     sampled = measurement is not None and measurement.sampled
     result, groups = polish_modes(
         batch.omega,
@@ -198,6 +210,7 @@ def _polish(batch, p, checked, modes, nominal, claims, noise, delay, measurement
         sample_time=measurement.sample_time if sampled else None,
         hold_divisions=measurement.hold_divisions if sampled else 1,
         plant=batch.plants[p],
+        known_delay=known if sampled else 0.0,
     )
     polished, tied = [], []
     for k, m in enumerate(modes):
@@ -291,6 +304,9 @@ def fit_plant(
             delay = False
     checked = check_modes(modes, batch)
     omega, frf = batch.omega, batch.frf[p]
+    # sampled: the known delay is that of the held input; its fraction of a hold period
+    # enters every image (eq. M1 of ctrl_uncertain.data.measurement, eq. ZD of modal_sum)
+    frac = 0.0 if h is None else split_delay(h, known_delay)[1]
     # data-only noise level per channel (ctrl_uncertain.data.noise): no model can bias it
     used = sorted({c for _, chans in checked for c in chans})
     # (at least √eps: below that, exact data differ from any fit by rounding only)
@@ -298,17 +314,19 @@ def fit_plant(
     # nominal fit in the Tustin variable on sampled data; circle fits on the data with
     # the hold divided out (approximate)
     start = frf if h is None else frf / _hold_response(omega, h)
-    nominal = _nominal_fits(omega, frf, checked, noise, h)
+    nominal = _nominal_fits(omega, frf, checked, noise, h, frac)
     claims = claims_of_plant(checked, nominal, omega, batch.plants[p])
     names = (batch.inputs, batch.outputs)
-    found = circle_modes(omega, start, checked, nominal, claims, fuse, names, batch.plants[p], h)
+    found = circle_modes(
+        omega, start, checked, nominal, claims, fuse, names, batch.plants[p], h, frac
+    )
     terms, fitted_delay, fit_feed = (), 0.0, None
     if polish:
         found, terms, result = _polish(
-            batch, p, checked, found, nominal, claims, noise, delay, measurement
+            batch, p, checked, found, nominal, claims, noise, delay, measurement, known_delay
         )
         fitted_delay, fit_feed = result.delay, result.feedthrough
-    feed = _feedthrough(omega, frf, found, used, h)
+    feed = _feedthrough(omega, frf, found, used, h, frac)
     model = ModalModel(
         tuple(found),
         feed,
@@ -324,7 +342,9 @@ def fit_plant(
         if delay is False and h is None:
             check_delay(claims, nominal, omega, batch.plants[p])
         labels = {c: _channel_label(batch, c) for c in used}
-        check_exported(model, omega, frf, noise, labels, hold_time=h, fitted_delay=delay)
+        check_exported(
+            model, omega, frf, noise, labels, hold_time=h, fitted_delay=delay, fraction=frac
+        )
     return model, nominal
 
 

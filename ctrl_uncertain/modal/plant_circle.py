@@ -91,18 +91,19 @@ def _diag(fit: CircleFit) -> dict:
     }
 
 
-def _alias_b0(fit: CircleFit, wn, zeta, hold_time) -> float:
-    """Modal constant of the continuous mode behind an aliased arc (eqs. Z1–Z2)."""
+def _alias_b0(fit: CircleFit, wn, zeta, hold_time, fraction=0.0) -> float:
+    """Modal constant of the continuous mode behind an aliased arc (eqs. Z1–Z2; ZD with
+    the fraction ε of the known delay, which turns the alias's arc)."""
     z = np.exp(1j * fit.omega * hold_time)
     x = fit.omega * hold_time
     hold = np.exp(-0.5j * x) * np.sinc(x / (2.0 * np.pi))  # the data had the hold divided out
-    unit = zoh_basis(z, [wn], [zeta], hold_time)[0][0] / hold
+    unit = zoh_basis(z, [wn], [zeta], hold_time, fraction)[0][0] / hold
     centre, _ = fit_circle(unit)
     u, g = unit - centre, fit.points - fit.center
     return float(np.real(np.vdot(u, g)) / np.real(np.vdot(u, u)))
 
 
-def _resonant(spec, chans, claims, omega, frf, nominal, fuse, ny, nu, names, where, h):
+def _resonant(spec, chans, claims, omega, frf, nominal, fuse, ny, nu, names, where, h, frac=0.0):
     """Circle-fit (and fused) modes of one listed resonant mode."""
     inputs, outputs = names
     label = {c: channel_label(outputs, inputs, c) for c in chans}
@@ -131,7 +132,7 @@ def _resonant(spec, chans, claims, omega, frf, nominal, fuse, ny, nu, names, whe
         if not spec.alias:
             return fit_wn, fit_zeta, b0
         wn, zeta = continuous_pole(fit_wn, fit_zeta, spec.alias, h)
-        return wn, zeta, _alias_b0(fit, wn, zeta, h)
+        return wn, zeta, _alias_b0(fit, wn, zeta, h, frac)
 
     in_band = (omega >= lo) & (omega <= hi)
     if fuse and len(chans) > 1:
@@ -163,7 +164,7 @@ def _resonant(spec, chans, claims, omega, frf, nominal, fuse, ny, nu, names, whe
 
 
 def circle_modes(
-    omega, frf, checked, nominal, claims, fuse, names, plant, hold_time=None
+    omega, frf, checked, nominal, claims, fuse, names, plant, hold_time=None, fraction=0.0
 ) -> list[Mode]:
     """Circle-fit modes of one plant (eqs. 2–10), bands following its nominal poles.
 
@@ -187,6 +188,9 @@ def circle_modes(
         Plant name for messages.
     hold_time : float, optional
         Hold time of sampled data (aliased modes).
+    fraction : float, optional
+        Fractional part ε (s) of the known delay of sampled data (the aliases' images,
+        eq. ZD of :mod:`ctrl_uncertain.modal_sum`); default 0.
 
     Returns
     -------
@@ -206,7 +210,7 @@ def circle_modes(
             continue
         out += _resonant(
             spec, chans, claims[spec.name], omega, frf, nominal, fuse, ny, nu, names, where,
-            hold_time,
+            hold_time, fraction,
         )  # fmt: skip
     return out
 

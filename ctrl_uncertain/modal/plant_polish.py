@@ -35,6 +35,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..modal_sum import apparent_pole, continuous_pole, zoh_basis
+from ..zoh_delay import split_delay
 from ._varpro import VarPro
 from .nominal import above_band_pole, misfit_poles
 from .poles import group_start, nuisance_groups
@@ -238,9 +239,11 @@ def _restart(groups, result: PolishResult, drop=()) -> list[ModeGroup]:
     return out
 
 
-def _problem(omega, frf, groups, result, channels, noise, delay, hold_time):
+def _problem(omega, frf, groups, result, channels, noise, delay, hold_time, fraction=0.0):
     """The polish problem at the result's poles (and delay)."""
-    problem = VarPro(omega, frf, _restart(groups, result), channels, noise, delay, hold_time)
+    problem = VarPro(
+        omega, frf, _restart(groups, result), channels, noise, delay, hold_time, fraction
+    )
     x = problem.pack()
     if delay:
         x[-1] = result.delay * problem.scale
@@ -307,7 +310,7 @@ def _insignificant(problem: VarPro, x, n_listed: int, penalty: float) -> list[in
 
 def polish_modes(
     omega, frf, checked, modes, nominal, claims, noise, *, delay, hold_time, sample_time,
-    hold_divisions, plant,
+    hold_divisions, plant, known_delay=0.0,
 ):  # fmt: skip
     """Joint polish of one plant's listed modes with every unclaimed nominal pole.
 
@@ -333,6 +336,10 @@ def polish_modes(
         Multirate hold N.
     plant : str
         Plant name for messages.
+    known_delay : float, optional
+        Computation delay (s) of the held input removed from ``frf``; on sampled data
+        its fraction of a hold period enters the basis (eq. ZD of
+        :mod:`ctrl_uncertain.modal_sum`).
 
     Returns
     -------
@@ -351,14 +358,15 @@ def polish_modes(
     channels = list(nominal)
     kw = dict(
         channels=channels, delay=delay, sample_time=sample_time, hold_divisions=hold_divisions,
-        noise=noise,
+        noise=noise, known_delay=known_delay,
     )  # fmt: skip
+    fraction = 0.0 if hold_time is None else split_delay(hold_time, known_delay)[1]
     circle_start = _listed_groups(modes, checked, claims, hold_time, use_claims=False)
     claim_start = _listed_groups(modes, checked, claims, hold_time, use_claims=True)
     n_listed = len(circle_start)
 
     def cost_at(groups):
-        problem = VarPro(omega, frf, groups, channels, noise, delay, hold_time)
+        problem = VarPro(omega, frf, groups, channels, noise, delay, hold_time, fraction)
         return problem.evaluate(problem.pack(), jacobian=False)[0]
 
     circle_cost = cost_at(circle_start + nuisance)
@@ -374,7 +382,9 @@ def polish_modes(
         keeping them."""
         result = polish_plant(omega, frf, groups, **kw)
         for _ in range(len(groups)):
-            problem, x = _problem(omega, frf, groups, result, channels, noise, delay, hold_time)
+            problem, x = _problem(
+                omega, frf, groups, result, channels, noise, delay, hold_time, fraction
+            )
             dup, cancel = _on_listed(problem, x, result, groups, n_listed, hold_time, omega, frf)
             if cancel:
                 groups = _restart(groups, result, drop=cancel)
@@ -387,7 +397,7 @@ def polish_modes(
             options = [(dropped, polish_plant(omega, frf, dropped, **kw))]
             # the pair may stand in for a neighbour elsewhere: regrow at the new misfit
             problem_d, x_d = _problem(
-                omega, frf, dropped, options[0][1], channels, noise, delay, hold_time
+                omega, frf, dropped, options[0][1], channels, noise, delay, hold_time, fraction
             )
             regrow = _misfit_groups(problem_d, x_d, omega, frf, noise)
             if regrow:
@@ -431,12 +441,14 @@ def polish_modes(
         if trial.cost > result.cost + penalty:
             break
         groups, result = trial_groups, trial
-    problem, x = _problem(omega, frf, groups, result, channels, noise, delay, hold_time)
+    problem, x = _problem(omega, frf, groups, result, channels, noise, delay, hold_time, fraction)
     drop = _insignificant(problem, x, n_listed, penalty)
     if drop:  # nuisance pairs that only fit noise (the polish moved them there)
         groups, result = guarded(_restart(groups, result, drop=drop))
     for _ in range(omega.size // 20):  # nuisance pairs while a residual is not white
-        problem, x = _problem(omega, frf, groups, result, channels, noise, delay, hold_time)
+        problem, x = _problem(
+            omega, frf, groups, result, channels, noise, delay, hold_time, fraction
+        )
         extra = _misfit_groups(problem, x, omega, frf, noise)
         if not extra:
             break

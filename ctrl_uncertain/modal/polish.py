@@ -34,6 +34,12 @@ projection keeps its structure; a nuisance pair ``(a s + b)/den(s)`` becomes the
 general strictly proper ``(α z + β)/den_T(z)`` (Z2, Z3 span it), which also
 stands in for modes above the Nyquist frequency (aliased).
 
+A computation delay τ = d h + ε of the held input (``known_delay``, removed from the
+data as ``F e^{jωτ}``): with ε = 0 the images above are exact; with 0 < ε < h every
+term is replaced by its exactly sampled image with the delay inside the hold, and D by
+``D z^{ε/h − 1}`` (eq. ZD of :mod:`ctrl_uncertain.modal_sum`, from eq. M1 of
+:mod:`ctrl_uncertain.data.measurement`), still linear in the modal constants.
+
 A multirate hold (``hold_divisions=N``, eq. M2 of :mod:`ctrl_uncertain.data.measurement`):
 the data are the ZOH discretisation at the hold time ``h = T/N`` evaluated at
 ``z = e^{jωh}``, so eqs. Z1–Z4 hold with T replaced by h; the data must still lie
@@ -49,6 +55,7 @@ import numpy as np
 
 from .._validation import check_positive_int
 from ..modal_sum import zoh_basis, zoh_mode_coefficients
+from ..zoh_delay import split_delay
 from ._varpro import VarPro, levenberg_marquardt
 
 __all__ = ["ModeGroup", "PolishResult", "polish_plant", "zoh_mode_coefficients", "zoh_basis"]
@@ -147,6 +154,7 @@ def polish_plant(
     delay: bool = False,
     sample_time: float | None = None,
     hold_divisions: int = 1,
+    known_delay: float = 0.0,
     noise=None,
     max_nfev: int | None = 200,
     xtol: float = 1e-10,
@@ -177,6 +185,12 @@ def polish_plant(
         :mod:`ctrl_uncertain.data.measurement`): the basis is the ZOH at ``h = T/N``
         evaluated at ``z = e^{jωh}``; the Nyquist limit stays π/T. Default 1
         (plain ZOH); ignored without ``sample_time``.
+    known_delay : float, optional
+        Sampled data: the computation delay τ ≥ 0 (s) of the held input that was removed
+        from ``frf`` (``F e^{jωτ}``, as :func:`~ctrl_uncertain.fit_modal` does with
+        ``batch.measurement.delay``). Its fraction of a hold period enters the basis
+        (eq. ZD); a whole number of hold periods changes nothing. Default 0; ignored
+        without ``sample_time``.
     noise : dict, optional
         Channel → relative noise level σ_c: the weights become ``1/(σ_c |F|)`` and the
         costs are χ² (maximum likelihood for relative Gaussian noise). Default: ``1/|F|``.
@@ -197,7 +211,7 @@ def polish_plant(
     ValueError
         If a group has no channel or a starting pole is not positive, or
         ``sample_time`` is not positive or the data reach the Nyquist frequency,
-        or ``hold_divisions`` is not an integer ≥ 1.
+        ``hold_divisions`` is not an integer ≥ 1 or ``known_delay`` is negative.
     """
     groups = list(groups)
     omega = np.asarray(omega, float)
@@ -213,6 +227,10 @@ def polish_plant(
                 f"frequency {np.pi / sample_time:g} rad/s"
             )
         hold_time = sample_time / hold_divisions
+    known_delay = float(known_delay)
+    if not (np.isfinite(known_delay) and known_delay >= 0):
+        raise ValueError(f"known_delay: must be finite and non-negative, got {known_delay!r}")
+    fraction = 0.0 if hold_time is None else split_delay(hold_time, known_delay)[1]
     for k, g in enumerate(groups):
         if not g.channels:
             raise ValueError(f"groups[{k}]: a group needs at least one channel")
@@ -220,7 +238,7 @@ def polish_plant(
             raise ValueError(f"groups[{k}]: starting wn and zeta must be positive")
     if channels is None:
         channels = sorted({c for g in groups for c in g.channels})
-    problem = VarPro(omega, np.asarray(frf), groups, channels, noise, delay, hold_time)
+    problem = VarPro(omega, np.asarray(frf), groups, channels, noise, delay, hold_time, fraction)
     x0 = problem.pack()
     if x0.size == 0:
         cost = problem.evaluate(x0, jacobian=False)[0]

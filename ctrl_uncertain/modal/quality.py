@@ -29,9 +29,9 @@ __all__: list[str] = []
 ALPHA = 1e-4
 
 
-def _response(sys, omega, hold_time):
+def _response(sys, omega, hold_time, fraction=0.0):
     """The realization's response from its matrices (block by block, closed form)."""
-    return realization_response(sys.A, sys.B, sys.C, sys.D, omega, hold_time)
+    return realization_response(sys.A, sys.B, sys.C, sys.D, omega, hold_time, fraction)
 
 
 def _delay_hint(omega, ratio) -> str:
@@ -46,7 +46,9 @@ def _delay_hint(omega, ratio) -> str:
     return ""
 
 
-def check_exported(model, omega, frf, noise, labels, *, hold_time=None, fitted_delay=False):
+def check_exported(
+    model, omega, frf, noise, labels, *, hold_time=None, fitted_delay=False, fraction=0.0
+):
     """Warn, with the figures, where the exported model misses the data.
 
     Parameters
@@ -65,14 +67,17 @@ def check_exported(model, omega, frf, noise, labels, *, hold_time=None, fitted_d
         Hold time of sampled data.
     fitted_delay : bool, optional
         The model's fitted pure delay is part of what was fitted.
+    fraction : float, optional
+        Sampled data: the fractional part ε (s) of the known delay removed from ``frf``,
+        inside the hold (eq. ZD of :mod:`ctrl_uncertain.modal_sum`); default 0.
 
     Returns
     -------
     dict
         Channel → RMS relative misfit of the exported model.
     """
-    full = _response(model.to_statespace(nuisance=True), omega, hold_time)
-    listed = _response(model.to_statespace(), omega, hold_time)
+    full = _response(model.to_statespace(nuisance=True), omega, hold_time, fraction)
+    listed = _response(model.to_statespace(), omega, hold_time, fraction)
     if fitted_delay and model.delay:
         shift = np.exp(-1j * omega * model.delay)
         full, listed = full * shift, listed * shift
@@ -97,7 +102,7 @@ def check_exported(model, omega, frf, noise, labels, *, hold_time=None, fitted_d
             f"{_delay_hint(omega, ratio)}",
             stacklevel=3,
         )
-    _check_cancellation(model, omega, frf, labels, hold_time)
+    _check_cancellation(model, omega, frf, labels, hold_time, fraction)
     return out
 
 
@@ -106,7 +111,7 @@ def check_exported(model, omega, frf, noise, labels, *, hold_time=None, fitted_d
 AMPLIFICATION = 10.0
 
 
-def _check_cancellation(model, omega, frf, labels, hold_time) -> None:
+def _check_cancellation(model, omega, frf, labels, hold_time, fraction=0.0) -> None:
     """Warn when a listed mode's term alone dwarfs the data at its own peak.
 
     A listed mode is a resonance the data show: at its peak its term is of the order of
@@ -124,7 +129,7 @@ def _check_cancellation(model, omega, frf, labels, hold_time) -> None:
         peak = float(np.clip(wn * np.sqrt(max(1.0 - zeta**2, 0.0)), omega[0], omega[-1]))
         k = int(np.argmin(np.abs(omega - peak)))
         single = replace(model, modes=(mode,), nuisance=(), feedthrough=0 * model.feedthrough)
-        term = _response(single.to_statespace(), omega[k : k + 1], hold_time)[..., 0]
+        term = _response(single.to_statespace(), omega[k : k + 1], hold_time, fraction)[..., 0]
         for c in zip(*np.nonzero(mode.residues), strict=True):
             ratio = abs(term[c]) / abs(frf[c][k])
             if ratio > AMPLIFICATION:

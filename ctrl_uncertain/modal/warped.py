@@ -18,6 +18,13 @@ and near a pole ``r_w/(w − p_w) ≈ r_λ/(s − λ)`` with
 A rigid body, ``ZOH[1/s²] = h²(z + 1)/(2(z − 1)²)``, is ``1/w² − h/(2w)`` in w. The
 curve handed to the circle fits is the fit divided by the hold's own response (as the
 data are for them).
+
+With a fractional delay ε of the held input (eq. M1 of
+:mod:`ctrl_uncertain.data.measurement`), the data with the known delay removed are
+``q(z) R(z)``, ``q = z^{ε/h − 1} = e^{−jω(h − ε)}`` and R rational of the same order
+(eq. ZD of :mod:`ctrl_uncertain.modal_sum`): the fit is made on ``F / q`` (rigid body
+``1/w² + (h/2 − ε)/w`` + a constant) and q is put back wherever the fit is evaluated; at
+a pole, ``q(λ) = e^{−λ(h − ε)}`` multiplies the residue of eq. T2.
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..modal_sum import delay_factor
 from .nominal import NominalFit
 
 __all__ = ["WarpedNominal", "warp"]
@@ -64,10 +72,19 @@ class WarpedNominal:
         The fit on the warped grid Ω.
     hold_time : float
         Hold time h in s.
+    fraction : float, optional
+        Fractional part ε (s) of the known delay of the held input: ``fit`` was made on
+        the data divided by ``z^{ε/h − 1}`` (module docstring). Default 0.
     """
 
     fit: NominalFit
     hold_time: float
+    fraction: float = 0.0
+
+    def _factor(self, omega) -> np.ndarray:
+        """``z^{ε/h − 1}`` at ``omega`` (1 without a delay fraction)."""
+        z = np.exp(1j * np.asarray(omega, float) * self.hold_time)
+        return delay_factor(z, self.hold_time, self.fraction)
 
     @property
     def poles(self) -> np.ndarray:
@@ -79,8 +96,12 @@ class WarpedNominal:
 
     @property
     def residues(self) -> np.ndarray:
-        """Residues at the apparent poles, ``r_w cosh²(λh/2)`` (eq. T2)."""
-        return self.fit.residues * np.cosh(0.5 * self.hold_time * self.poles) ** 2
+        """Residues at the apparent poles, ``r_w cosh²(λh/2)`` (eq. T2), times
+        ``e^{−λ(h − ε)}`` with a delay fraction ε."""
+        r = self.fit.residues * np.cosh(0.5 * self.hold_time * self.poles) ** 2
+        if self.fraction:
+            r = r * np.exp(-self.poles * (self.hold_time - self.fraction))
+        return r
 
     @property
     def noise(self) -> float:
@@ -122,7 +143,8 @@ class WarpedNominal:
         ndarray of complex
             ``G_w(jΩ(ω)) / H(ω)``.
         """
-        return self.fit(warp(omega, self.hold_time)) / _hold(omega, self.hold_time)
+        hold = _hold(omega, self.hold_time) / self._factor(omega)
+        return self.fit(warp(omega, self.hold_time)) / hold
 
     def terms(self, omega, indices) -> np.ndarray:
         """The terms of the poles ``indices`` at ``omega`` (hold divided out).
@@ -140,4 +162,4 @@ class WarpedNominal:
             Same shape as ``omega``.
         """
         t = self.fit.terms(warp(omega, self.hold_time), indices)
-        return t / _hold(omega, self.hold_time)
+        return t * self._factor(omega) / _hold(omega, self.hold_time)
