@@ -8,7 +8,8 @@ Run::
     python benchmarks/sampled.py --multirate-only   # issue 18 item 4: N = 4 vs N = 1 fit time
 
 On ``cu.datasets.dual_stage_hdd(sampled=True)`` (exact ZOH discretisation of the full
-continuous plant at Ts = π/1.26e5 s, times a computation delay Ts/2; data up to
+continuous plant at Ts = π/1.26e5 s with a computation delay Ts/2 of the held input,
+eq. M1 of :mod:`ctrl_uncertain.data.measurement`; data up to
 20 kHz, Nyquist 20.05 kHz) and on the same batch measured without sampling, in one
 run, prints per method the max relative errors over plants of ωn, ζ and b0 per mode
 and channel:
@@ -31,7 +32,9 @@ the models then hold every mode of the data, so only the hold differs) and on th
 sampled data (where the unlisted, aliased modes also count):
 
 - before: the continuous circle-fit model fitted ignoring the hold (the paper's Fig. 5);
-- after: the ZOH-aware continuous model, discretised with ZOH (``control.c2d``);
+- after: the ZOH-aware continuous model, sampled exactly with its computation delay
+  (``c2d_delay``, eq. M1 of :mod:`ctrl_uncertain.data.measurement`: the fraction of a
+  sample inside the hold), against the raw data;
 - after+nuis: the same with the polish's nuisance terms (which stand in for the unlisted
   and aliased modes) kept as extra states.
 
@@ -204,16 +207,21 @@ def print_refine(title, fits, batch, truth):
     print(f"\npointwise refinement (weight 1/|F|) on {title}; above 0.7 x Nyquist, RMS relative:")
     print(f"{'':13s} {'J0':>10s} {'J':>10s} {'fit0':>9s} {'fit':>9s} {'change':>9s}")
     nyq = np.pi / truth.sample_time
+    from ctrl_uncertain.uncertainty import c2d_delay
+
+    ts, tau = truth.sample_time, truth.delay
     for p in range(batch.n_plants):
-        frf = batch.frf[p] * np.exp(1j * batch.omega * truth.delay)
+        frf = batch.frf[p] * np.exp(1j * batch.omega * tau)
         before = fits["ignore-hold circle"]["models"][p].to_statespace()
         mz = fits["zoh-aware"]["models"][p]
-        after = control.c2d(mz.to_statespace(), truth.sample_time)
-        rows = [("before", before), ("after", after)]
+        # the ZOH-aware model sampled exactly with its delay (eq. M1; a fractional delay
+        # sits inside the hold, so it is compared with the raw data, delay included)
+        after = c2d_delay(mz.to_statespace(), ts, tau)
+        rows = [("before", before, frf), ("after", after, batch.frf[p])]
         if mz.nuisance:
-            rows.append(("after+nuis", control.c2d(with_nuisance(mz), truth.sample_time)))
-        for label, sys in rows:
-            m = refine_metrics(sys, batch.omega, frf, nyq)
+            rows.append(("after+nuis", c2d_delay(with_nuisance(mz), ts, tau), batch.frf[p]))
+        for label, sys, data in rows:
+            m = refine_metrics(sys, batch.omega, data, nyq)
             print(
                 f"{label:10s} {p:2d} {m['J0']:10.3e} {m['J']:10.3e} {m['fit_hi_start']:9.3e} "
                 f"{m['fit_hi']:9.3e} {m['change_hi']:9.3e}",

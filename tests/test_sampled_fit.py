@@ -277,15 +277,18 @@ def _refine_hi(sys, omega, frf, x, hi):
 @pytest.mark.slow
 def test_refinement_no_spurious_dynamics_near_nyquist(listed_fits):
     """Fig. 5: a continuous model refined against sampled data (hold ignored) must bend
-    near Nyquist to follow the hold's distortion; the ZOH-aware model, discretised with
-    ZOH, already fits there (noise level) and the refinement barely moves it."""
+    near Nyquist to follow the hold's distortion; the ZOH-aware model, sampled exactly with
+    its delay (eq. M1: the fraction of a sample inside the hold), already fits there
+    (noise level) and the refinement barely moves it."""
+    from ctrl_uncertain.uncertainty import c2d_delay
+
     batch, truth, paper, zoh = listed_fits
     omega = batch.omega
     hi = omega > 0.7 * np.pi / truth.sample_time
-    frf = batch.frf[0] * np.exp(1j * omega * truth.delay)  # known delay removed for both
+    frf = batch.frf[0] * np.exp(1j * omega * truth.delay)  # known delay removed
     before = _refine_hi(paper.to_statespace(), omega, frf, 1j * omega, hi)
-    sysd = control.c2d(zoh.to_statespace(), truth.sample_time, "zoh")
-    after = _refine_hi(sysd, omega, frf, np.exp(1j * omega * truth.sample_time), hi)
+    sysd = c2d_delay(zoh.to_statespace(), truth.sample_time, truth.delay)
+    after = _refine_hi(sysd, omega, batch.frf[0], np.exp(1j * omega * truth.sample_time), hi)
     print({"before": before, "after": after})
     assert after["J"] < 0.05 * before["J"]
     assert after["fit_hi"] < 0.02  # noise level 0.5 %
