@@ -33,9 +33,10 @@ def _figures(models, truth, specs):
 def _floor(batch, truth, p):
     """Our polish from the truth with the true model form: the MLE floor."""
     frf, kw = batch.frf[p], {}
-    if batch.measurement is not None:
-        frf = frf * np.exp(1j * batch.omega * batch.measurement.delay)
-        kw = dict(sample_time=batch.measurement.sample_time)
+    m = batch.measurement
+    if m is not None:  # the known delay removed; its fraction inside the hold (eq. M1)
+        frf = frf * np.exp(1j * batch.omega * m.delay)
+        kw = dict(sample_time=m.sample_time, known_delay=m.delay)
     chans = [(0, 0), (0, 1)]
     noise = {c: float(estimate_noise(frf[c], batch.omega)) for c in chans}
     groups = [

@@ -12,6 +12,10 @@ with the hold and delay divided out approximately (the ZOH's own response
 below the Nyquist frequency; the joint polish then fits the exact ZOH image of
 the continuous modal sum (eqs. Z1–Z4 of :mod:`~ctrl_uncertain.modal.polish`),
 so the identified ωn, ζ and modal constants are those of the continuous plant.
+The known delay (``Measurement.delay``) is that of the held input, τ = d h + ε: the
+data are fitted with it removed (``F e^{jωτ}``) by the exactly sampled images times
+``e^{jωτ}``, in which the fraction ε sits inside the hold, also for D (eq. ZD of
+:mod:`ctrl_uncertain.modal_sum`; exact, eq. M1 of :mod:`ctrl_uncertain.data.measurement`).
 With a multirate hold (``hold_divisions=N``, eq. M2) every hold model uses the
 hold time ``h = T/N`` (``Measurement.hold_time``); the data stay below π/T.
 """
@@ -262,7 +266,10 @@ def fit_plant(
         ``batch.measurement``, when set, is removed as a known delay; ``True``: the
         polish fits a pure delay τ common to all channels (``G(s) e^{-sτ}``); a
         number: a known delay in s, removed from the data (``F e^{+jωτ}``) before
-        any fit.
+        any fit. On sampled data a known delay (the measurement's or a number) is that
+        of the held input: its fraction of a hold period enters the ZOH images (eq. M1
+        of :mod:`ctrl_uncertain.data.measurement`); a fitted one (``True``) stays a
+        pure delay outside the hold.
 
     Returns
     -------
@@ -425,7 +432,8 @@ def fit_modal(
         ``False``: no delay in the model form (a delay in the data is then reported
         as a misfit with a delay estimate); ``True``: the polish fits a pure delay τ
         common to all channels (``G(s) e^{-sτ}``); a number: a known delay in s,
-        removed from the data (``F e^{+jωτ}``) before any fit.
+        removed from the data (``F e^{+jωτ}``) before any fit (on sampled data: the
+        delay of the held input, see :func:`fit_plant`).
     progress : bool, optional
         Show a progress bar over plants (advanced as chunks complete).
     executor : concurrent.futures.Executor, optional

@@ -22,10 +22,11 @@ from .nominal import vector_fit
 __all__ = ["image_index"]
 
 
-def _misfit(omega, data, weight, wn, zeta, hold_time) -> float:
-    """Weighted LS misfit of ``b0 ZOH[1/den] + c0 + c1 (ω − ω̄)``, b0 real, c complex."""
+def _misfit(omega, data, weight, wn, zeta, hold_time, fraction=0.0) -> float:
+    """Weighted LS misfit of ``b0 ZOH[1/den] + c0 + c1 (ω − ω̄)``, b0 real, c complex
+    (the image with a delay fraction ε inside the hold, eq. ZD, when ``fraction``)."""
     z = np.exp(1j * omega * hold_time)
-    col = zoh_basis(z, [wn], [zeta], hold_time)[0][0]
+    col = zoh_basis(z, [wn], [zeta], hold_time, fraction)[0][0]
     x = (omega - omega.mean()) / np.ptp(omega)
     # real unknowns: b0, Re/Im c0, Re/Im c1
     cols = [col, np.ones_like(z), 1j * np.ones_like(z), x + 0j, 1j * x]
@@ -37,7 +38,9 @@ def _misfit(omega, data, weight, wn, zeta, hold_time) -> float:
     return float(r @ r)
 
 
-def image_index(omega, data, band, hold_time: float, max_image: int = 2) -> int:
+def image_index(
+    omega, data, band, hold_time: float, max_image: int = 2, fraction: float = 0.0
+) -> int:
     """The image index n (0: ordinary mode) of the resonance of ``data`` in ``band``.
 
     Parameters
@@ -45,13 +48,18 @@ def image_index(omega, data, band, hold_time: float, max_image: int = 2) -> int:
     omega : ndarray, shape (L,)
         Frequencies, rad/s (below π/h).
     data : ndarray of complex, shape (L,)
-        One channel of one plant, measured through the hold (known delay removed).
+        One channel of one plant, measured through the hold (known delay removed,
+        ``F e^{jωτ}``).
     band : (float, float)
         The resonance's band, rad/s.
     hold_time : float
         Hold time h in s.
     max_image : int, optional
         Highest image tried (continuous modes up to ``(max_image + 1) π/h``).
+    fraction : float, optional
+        Fractional part ε (s) of the known delay of the held input: the images are then
+        those with the delay inside the hold (eq. ZD of :mod:`ctrl_uncertain.modal_sum`;
+        for ε = h/2 an odd image changes sign). Default 0.
 
     Returns
     -------
@@ -76,5 +84,5 @@ def image_index(omega, data, band, hold_time: float, max_image: int = 2) -> int:
     costs = []
     for n in range(max_image + 1):
         wn, zeta = continuous_pole(wa, za, n, hold_time)
-        costs.append(_misfit(w, f, weight, wn, zeta, hold_time))
+        costs.append(_misfit(w, f, weight, wn, zeta, hold_time, fraction))
     return int(np.argmin(costs))
