@@ -226,13 +226,16 @@ def test_multirate_hold_identification(modes):
     plain, truth1 = cu.datasets.dual_stage_hdd(**kw)
     multi, truth4 = cu.datasets.dual_stage_hdd(hold_divisions=4, **kw)
     assert multi.measurement.hold_divisions == 4
+    # the plain ZOH at Ts with the delay outside the hold (delay 2 h here, so the data
+    # are those of main; a wrong model with the fraction Ts/2 inside a hold at Ts instead
+    # makes the polish crawl for over 10 minutes: see the issue-15 report)
     wrong = cu.FRFBatch(
         multi.omega,
-        multi.frf,
+        multi.frf * np.exp(1j * multi.omega * truth4.delay),
         multi.inputs,
         multi.outputs,
         multi.plants,
-        measurement=Measurement(truth4.sample_time, delay=truth4.delay),
+        measurement=Measurement(truth4.sample_time),
     )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -128,6 +128,7 @@ def _on_listed(problem, x, result: PolishResult, groups, n_listed, hold_time, om
 
     Returns (duplicates, cancelling): lists of group indices.
     """
+    fr = problem.frac / problem.scale  # the delay fraction ε of the basis, in s
     _, _, hess, _ = problem.evaluate(x)
     cov = np.linalg.pinv(hess, hermitian=True)
 
@@ -152,7 +153,7 @@ def _on_listed(problem, x, result: PolishResult, groups, n_listed, hold_time, om
             continue
         pl, sl = pole(j)
         for c in groups[j].channels:
-            w, mag = _peak(result, j, c, hold_time)
+            w, mag = _peak(result, j, c, hold_time, fr)
             level = abs(np.interp(np.clip(w, omega[0], omega[-1]), omega, np.abs(frf[c])))
             if mag <= AMPLIFICATION * level:
                 continue
@@ -162,7 +163,7 @@ def _on_listed(problem, x, result: PolishResult, groups, n_listed, hold_time, om
                 if c in groups[k].channels and abs(pole(k)[0] - pl) < max(pole(k)[1], sl)
             ]
             if near:
-                k = max(near, key=lambda k: _peak(result, k, c, hold_time)[1])
+                k = max(near, key=lambda k: _peak(result, k, c, hold_time, fr)[1])
                 if k not in cancelling:
                     cancelling.append(k)
     for parts, t, corr in problem.determination(x).values():
@@ -177,7 +178,7 @@ def _on_listed(problem, x, result: PolishResult, groups, n_listed, hold_time, om
     return duplicates, cancelling
 
 
-def _peak(result: PolishResult, k: int, c, hold_time) -> tuple[float, float]:
+def _peak(result: PolishResult, k: int, c, hold_time, fraction=0.0) -> tuple[float, float]:
     """(apparent peak frequency, magnitude of group k's term there) on channel c."""
     wn, zeta = float(result.wn[k]), float(result.zeta[k])
     p = _apparent(np.log(wn), np.log(zeta), hold_time)
@@ -187,11 +188,11 @@ def _peak(result: PolishResult, k: int, c, hold_time) -> tuple[float, float]:
     if hold_time is None:
         s = 1j * w
         return w, float(abs((a * s + b) / (s * s + 2.0 * zeta * wn * s + wn * wn)))
-    h_b, h_a = zoh_basis(np.exp([1j * w * hold_time]), [wn], [zeta], hold_time)
+    h_b, h_a = zoh_basis(np.exp([1j * w * hold_time]), [wn], [zeta], hold_time, fraction)
     return w, float(abs(a * h_a[0, 0] + b * h_b[0, 0]))
 
 
-def _swapped(result: PolishResult, groups, n_listed: int, bands, hold_time):
+def _swapped(result: PolishResult, groups, n_listed: int, bands, hold_time, fraction=0.0):
     """(listed, nuisance) pairs where a nuisance resonance dominates a listed mode's band.
 
     A listed mode is the dominant resonance of its band (that is how it claimed its
@@ -204,12 +205,12 @@ def _swapped(result: PolishResult, groups, n_listed: int, bands, hold_time):
             continue
         lo, hi = bands[j]
         for c in groups[j].channels:
-            _, listed = _peak(result, j, c, hold_time)
+            _, listed = _peak(result, j, c, hold_time, fraction)
             best = None
             for k in range(n_listed, len(groups)):
                 if c not in groups[k].channels:
                     continue
-                w, mag = _peak(result, k, c, hold_time)
+                w, mag = _peak(result, k, c, hold_time, fraction)
                 if lo <= w <= hi and mag > listed and (best is None or mag > best[1]):
                     best = (k, mag)
             if best is not None:
@@ -424,7 +425,7 @@ def polish_modes(
     specs = {spec.name: spec for spec, _ in checked}
     bands = [specs[_spec_name(m)].band if m.kind == "resonant" else None for m in modes]
     for _ in range(n_listed):  # listed modes keep the dominant resonance of their bands
-        swaps = _swapped(result, groups, n_listed, bands, hold_time)
+        swaps = _swapped(result, groups, n_listed, bands, hold_time, fraction)
         if not swaps:
             break
         trial_groups = _restart(groups, result)
