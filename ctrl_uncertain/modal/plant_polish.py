@@ -35,6 +35,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..modal_sum import apparent_pole, continuous_pole, zoh_basis
+from ..zoh_delay import split_delay
 from ._varpro import VarPro
 from .nominal import above_band_pole, misfit_poles
 from .poles import group_start, nuisance_groups
@@ -127,6 +128,7 @@ def _on_listed(problem, x, result: PolishResult, groups, n_listed, hold_time, om
 
     Returns (duplicates, cancelling): lists of group indices.
     """
+    fr = problem.frac / problem.scale  # the delay fraction ε of the basis, in s
     _, _, hess, _ = problem.evaluate(x)
     cov = np.linalg.pinv(hess, hermitian=True)
 
@@ -151,7 +153,7 @@ def _on_listed(problem, x, result: PolishResult, groups, n_listed, hold_time, om
             continue
         pl, sl = pole(j)
         for c in groups[j].channels:
-            w, mag = _peak(result, j, c, hold_time)
+            w, mag = _peak(result, j, c, hold_time, fr)
             level = abs(np.interp(np.clip(w, omega[0], omega[-1]), omega, np.abs(frf[c])))
             if mag <= AMPLIFICATION * level:
                 continue
@@ -161,7 +163,7 @@ def _on_listed(problem, x, result: PolishResult, groups, n_listed, hold_time, om
                 if c in groups[k].channels and abs(pole(k)[0] - pl) < max(pole(k)[1], sl)
             ]
             if near:
-                k = max(near, key=lambda k: _peak(result, k, c, hold_time)[1])
+                k = max(near, key=lambda k: _peak(result, k, c, hold_time, fr)[1])
                 if k not in cancelling:
                     cancelling.append(k)
     for parts, t, corr in problem.determination(x).values():
@@ -176,7 +178,7 @@ def _on_listed(problem, x, result: PolishResult, groups, n_listed, hold_time, om
     return duplicates, cancelling
 
 
-def _peak(result: PolishResult, k: int, c, hold_time) -> tuple[float, float]:
+def _peak(result: PolishResult, k: int, c, hold_time, fraction=0.0) -> tuple[float, float]:
     """(apparent peak frequency, magnitude of group k's term there) on channel c."""
     wn, zeta = float(result.wn[k]), float(result.zeta[k])
     p = _apparent(np.log(wn), np.log(zeta), hold_time)
@@ -186,11 +188,11 @@ def _peak(result: PolishResult, k: int, c, hold_time) -> tuple[float, float]:
     if hold_time is None:
         s = 1j * w
         return w, float(abs((a * s + b) / (s * s + 2.0 * zeta * wn * s + wn * wn)))
-    h_b, h_a = zoh_basis(np.exp([1j * w * hold_time]), [wn], [zeta], hold_time)
+    h_b, h_a = zoh_basis(np.exp([1j * w * hold_time]), [wn], [zeta], hold_time, fraction)
     return w, float(abs(a * h_a[0, 0] + b * h_b[0, 0]))
 
 
-def _swapped(result: PolishResult, groups, n_listed: int, bands, hold_time):
+def _swapped(result: PolishResult, groups, n_listed: int, bands, hold_time, fraction=0.0):
     """(listed, nuisance) pairs where a nuisance resonance dominates a listed mode's band.
 
     A listed mode is the dominant resonance of its band (that is how it claimed its
@@ -203,12 +205,12 @@ def _swapped(result: PolishResult, groups, n_listed: int, bands, hold_time):
             continue
         lo, hi = bands[j]
         for c in groups[j].channels:
-            _, listed = _peak(result, j, c, hold_time)
+            _, listed = _peak(result, j, c, hold_time, fraction)
             best = None
             for k in range(n_listed, len(groups)):
                 if c not in groups[k].channels:
                     continue
-                w, mag = _peak(result, k, c, hold_time)
+                w, mag = _peak(result, k, c, hold_time, fraction)
                 if lo <= w <= hi and mag > listed and (best is None or mag > best[1]):
                     best = (k, mag)
             if best is not None:
@@ -238,9 +240,11 @@ def _restart(groups, result: PolishResult, drop=()) -> list[ModeGroup]:
     return out
 
 
-def _problem(omega, frf, groups, result, channels, noise, delay, hold_time):
+def _problem(omega, frf, groups, result, channels, noise, delay, hold_time, fraction=0.0):
     """The polish problem at the result's poles (and delay)."""
-    problem = VarPro(omega, frf, _restart(groups, result), channels, noise, delay, hold_time)
+    problem = VarPro(
+        omega, frf, _restart(groups, result), channels, noise, delay, hold_time, fraction
+    )
     x = problem.pack()
     if delay:
         x[-1] = result.delay * problem.scale
@@ -354,7 +358,7 @@ def _insignificant(problem: VarPro, x, n_listed: int, penalty: float) -> list[in
 
 def polish_modes(
     omega, frf, checked, modes, nominal, claims, noise, *, delay, hold_time, sample_time,
-    hold_divisions, plant,
+    hold_divisions, plant, known_delay=0.0,
 ):  # fmt: skip
     """Joint polish of one plant's listed modes with every unclaimed nominal pole.
 
@@ -380,6 +384,10 @@ def polish_modes(
         Multirate hold N.
     plant : str
         Plant name for messages.
+    known_delay : float, optional
+        Computation delay (s) of the held input removed from ``frf``; on sampled data
+        its fraction of a hold period enters the basis (eq. ZD of
+        :mod:`ctrl_uncertain.modal_sum`).
 
     Returns
     -------
@@ -398,14 +406,15 @@ def polish_modes(
     channels = list(nominal)
     kw = dict(
         channels=channels, delay=delay, sample_time=sample_time, hold_divisions=hold_divisions,
-        noise=noise,
+        noise=noise, known_delay=known_delay,
     )  # fmt: skip
+    fraction = 0.0 if hold_time is None else split_delay(hold_time, known_delay)[1]
     circle_start = _listed_groups(modes, checked, claims, hold_time, use_claims=False)
     claim_start = _listed_groups(modes, checked, claims, hold_time, use_claims=True)
     n_listed = len(circle_start)
 
     def cost_at(groups):
-        problem = VarPro(omega, frf, groups, channels, noise, delay, hold_time)
+        problem = VarPro(omega, frf, groups, channels, noise, delay, hold_time, fraction)
         return problem.evaluate(problem.pack(), jacobian=False)[0]
 
     circle_cost = cost_at(circle_start + nuisance)
@@ -422,7 +431,9 @@ def polish_modes(
         keeping them."""
         result = polish_plant(omega, frf, groups, **kw)
         for _ in range(len(groups)):
-            problem, x = _problem(omega, frf, groups, result, channels, noise, delay, hold_time)
+            problem, x = _problem(
+                omega, frf, groups, result, channels, noise, delay, hold_time, fraction
+            )
             dup, cancel = _on_listed(problem, x, result, groups, n_listed, hold_time, omega, frf)
             if cancel:
                 groups = _restart(groups, result, drop=cancel)
@@ -435,7 +446,7 @@ def polish_modes(
             options = [(dropped, polish_plant(omega, frf, dropped, **kw))]
             # the pair may stand in for a neighbour elsewhere: regrow at the new misfit
             problem_d, x_d = _problem(
-                omega, frf, dropped, options[0][1], channels, noise, delay, hold_time
+                omega, frf, dropped, options[0][1], channels, noise, delay, hold_time, fraction
             )
             regrow = _within_room(_misfit_groups(problem_d, x_d, omega, frf, noise), dropped, room)
             if regrow:
@@ -462,7 +473,7 @@ def polish_modes(
     specs = {spec.name: spec for spec, _ in checked}
     bands = [specs[_spec_name(m)].band if m.kind == "resonant" else None for m in modes]
     for _ in range(n_listed):  # listed modes keep the dominant resonance of their bands
-        swaps = _swapped(result, groups, n_listed, bands, hold_time)
+        swaps = _swapped(result, groups, n_listed, bands, hold_time, fraction)
         if not swaps:
             break
         trial_groups = _restart(groups, result)
@@ -479,13 +490,15 @@ def polish_modes(
         if trial.cost > result.cost + penalty:
             break
         groups, result = trial_groups, trial
-    problem, x = _problem(omega, frf, groups, result, channels, noise, delay, hold_time)
+    problem, x = _problem(omega, frf, groups, result, channels, noise, delay, hold_time, fraction)
     drop = _insignificant(problem, x, n_listed, penalty)
     if drop:  # nuisance pairs that only fit noise (the polish moved them there)
         groups, result = guarded(_restart(groups, result, drop=drop))
     warned = False
     for _ in range(omega.size // 20):  # nuisance pairs while a residual is not white
-        problem, x = _problem(omega, frf, groups, result, channels, noise, delay, hold_time)
+        problem, x = _problem(
+            omega, frf, groups, result, channels, noise, delay, hold_time, fraction
+        )
         wanted = _misfit_groups(problem, x, omega, frf, noise)
         extra = _within_room(wanted, groups, room)
         if len(extra) < len(wanted) and not warned:

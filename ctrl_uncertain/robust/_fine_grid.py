@@ -30,14 +30,12 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..uncertainty.discretize import (
-    _assemble,
-    _augmented,
     _check_sampling,
     _delays_d,
     _expm_derivative,
-    _expm_scaled,
     _model_scaling,
 )
+from ..zoh_delay import _assemble, _augmented, _expm_scaled
 from .problem import _channel, _check_disturbances, _check_weights, _filters
 
 
