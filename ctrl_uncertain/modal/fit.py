@@ -31,6 +31,7 @@ from ..data.parallel import map_plants
 from ..data.store import FRFStore
 from ._sampled import _hold_response, _zoh_modal_response
 from .circle import CircleFit
+from .common import match_nuisance
 from .fusion import FusedMode
 from .model import ModalModel, Mode, NuisanceTerm, register_identification
 from .nominal import fit_nominal
@@ -69,6 +70,9 @@ class ModalFit:
     errors : dict of int to str, optional
         Failed plant index → ``"ExceptionType: message"`` (see
         :func:`fit_modal`); empty when every plant was identified.
+    hold_time : float, optional
+        Hold time of sampled data (``Measurement.hold_time``), ``None`` for
+        continuous-time data: the models' nuisance terms then stand for ZOH images.
 
     Notes
     -----
@@ -85,6 +89,7 @@ class ModalFit:
     nominal: tuple[dict, ...] = field(default=(), repr=False)
     plant_indices: tuple[int, ...] = ()
     errors: dict[int, str] = field(default_factory=dict)
+    hold_time: float | None = None
 
     def __post_init__(self) -> None:
         if not self.plant_indices:
@@ -123,15 +128,99 @@ class ModalFit:
             rows.append(v)
         return names, np.array(rows)
 
-    def statespaces(self) -> list:
-        """Canonical modal realization of every plant (eq. 6).
+    def statespaces(self, nuisance: bool | str | None = None, data=None) -> list:
+        """Canonical modal realization of every plant (eq. 6), one common structure.
+
+        Parameters
+        ----------
+        nuisance : {None, False, True, "spread", "certain"}, optional
+            Export the nuisance terms (the unlisted, out-of-band and, on sampled data,
+            aliased modes the joint polish found beside the listed ones) as states.
+            They are matched across the plants by channel and pole
+            (:func:`~ctrl_uncertain.modal.common.match_nuisance`: mutual nearest
+            neighbours; a group found in at most half the plants is dropped with a
+            warning, one found in a majority is filled with its batch median where
+            absent), so every plant has the same structure. ``True`` or
+            ``"spread"``: each plant keeps its own terms (their batch spread becomes
+            uncertainty in ``UncertainStateSpace.from_models``); ``"certain"``:
+            every plant gets the batch median of each term; ``False``: the listed
+            modes only (the paper's model, with the in-band ``feedthrough``).
+            ``None`` (default): ``"spread"`` for sampled data — there the listed
+            modes alone miss the aliased resonances and designs on them are
+            unstable on the true plants — and ``False`` for continuous-time data,
+            where the terms lie above or at the edge of the band (the paper's
+            10-state model; ask for ``"spread"`` to reproduce the data to the noise
+            over the whole band, see :func:`~ctrl_uncertain.uncertainty.unmodelled_bound`).
+        data : FRFBatch, optional
+            The batch this fit came from: then every matched term the data show above
+            the noise is kept and each plant's nuisance numerators and constant are
+            re-fitted to its own data at the common poles (linear least squares), so
+            that every exported model reproduces its data (recommended).
 
         Returns
         -------
         list of ModalStateSpace
             One per model.
+
+        Raises
+        ------
+        ValueError
+            If ``nuisance`` is not one of the options.
         """
-        return [m.to_statespace() for m in self.models]
+        if nuisance is None:
+            nuisance = "spread" if self.hold_time is not None else False
+        if nuisance is True:
+            nuisance = "spread"
+        if nuisance is False:
+            return [m.to_statespace() for m in self.models]
+        if nuisance not in ("spread", "certain"):
+            raise ValueError(
+                f"nuisance: expected None, False, True, 'spread' or 'certain', got {nuisance!r}"
+            )
+        models = self.common_models(nuisance, data)
+        return [m.to_statespace(nuisance=True) for m in models]
+
+    def common_models(self, nuisance: str = "spread", data=None) -> list[ModalModel]:
+        """The models with their nuisance terms matched to one structure (see :meth:`statespaces`).
+
+        Parameters
+        ----------
+        nuisance : {"spread", "certain"}, optional
+            Each plant's own matched terms, or the batch median of each.
+        data : FRFBatch, optional
+            The batch this fit came from (see :meth:`statespaces`).
+
+        Returns
+        -------
+        list of ModalModel
+            One per model, all with the same nuisance terms (channel, order).
+
+        Raises
+        ------
+        ValueError
+            If ``nuisance`` is not one of the options or there is no model.
+        """
+        if nuisance not in ("spread", "certain"):
+            raise ValueError(f"nuisance: expected 'spread' or 'certain', got {nuisance!r}")
+        if not self.models:
+            raise ValueError("models: no plant was identified (see ModalFit.errors)")
+        pair = None if data is None else self._data_of(data)
+        models, _ = match_nuisance(
+            self.models, self.hold_time, spread=nuisance == "spread", data=pair
+        )
+        return models
+
+    def _data_of(self, data) -> tuple[np.ndarray, np.ndarray]:
+        """``(omega, frf)`` of the fitted plants with each model's delay removed."""
+        if not isinstance(data, FRFBatch):
+            raise ValueError(f"data: expected the FRFBatch of this fit, got {type(data).__name__}")
+        if max(self.plant_indices) >= data.n_plants or any(
+            data.plants[p] != m.name for p, m in zip(self.plant_indices, self.models, strict=True)
+        ):
+            raise ValueError("data: the plants differ from the fitted ones (names or count)")
+        frf = data.frf[list(self.plant_indices)]
+        delay = np.array([m.delay for m in self.models])
+        return data.omega, frf * np.exp(1j * data.omega[None, :] * delay[:, None])[:, None, None]
 
 
 def _channel_label(batch: FRFBatch, c: tuple[int, int]) -> str:
@@ -318,6 +407,7 @@ def fit_plant(
         nuisance=terms,
         delay=fitted_delay + known_delay,
         nuisance_feedthrough=fit_feed,
+        noise=_noise_table(noise, frf.shape[:2]),
     )
     if polish:
         _report_delay(model, omega, fitted=delay)
@@ -326,6 +416,14 @@ def fit_plant(
         labels = {c: _channel_label(batch, c) for c in used}
         check_exported(model, omega, frf, noise, labels, hold_time=h, fitted_delay=delay)
     return model, nominal
+
+
+def _noise_table(noise: dict, shape) -> np.ndarray:
+    """Channel → noise level as an (ny, nu) table, 0 on unused channels."""
+    table = np.zeros(shape)
+    for c, sigma in noise.items():
+        table[c] = sigma
+    return table
 
 
 def _report_delay(model, omega, fitted) -> None:
@@ -502,7 +600,14 @@ def fit_modal(
         tuple(nominal for _, nominal in result.values),
         plant_indices=result.indices,
         errors=result.errors,
+        hold_time=_hold_time(batch),
     )
+
+
+def _hold_time(batch) -> float | None:
+    """Hold time of sampled data (None for continuous-time data or a store without one)."""
+    measurement = batch.measurement
+    return measurement.hold_time if measurement is not None and measurement.sampled else None
 
 
 register_identification(fit_modal)

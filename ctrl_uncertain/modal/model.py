@@ -142,6 +142,10 @@ class ModalModel:
     nuisance_feedthrough : ndarray, shape (ny, nu), optional
         The constant fitted together with the nuisance terms (the exported
         ``feedthrough`` instead absorbs their in-band level).
+    noise : ndarray, shape (ny, nu), optional
+        Data-only relative noise level per channel
+        (:func:`~ctrl_uncertain.data.noise.estimate_noise`; 0 on channels without a
+        mode), for judging misfits against the noise.
     """
 
     modes: tuple[Mode, ...]
@@ -152,6 +156,7 @@ class ModalModel:
     nuisance: tuple[NuisanceTerm, ...] = ()
     delay: float = 0.0
     nuisance_feedthrough: np.ndarray | None = None
+    noise: np.ndarray | None = None
 
     def mode(self, name: str) -> Mode:
         """The mode called ``name``.

@@ -1,0 +1,301 @@
+"""One structure for a batch: the nuisance terms of every plant matched across plants.
+
+Each plant's joint polish leaves nuisance terms (:class:`~ctrl_uncertain.modal.model.NuisanceTerm`)
+beside the listed modes: they stand for unlisted and out-of-band modes, and on sampled
+data their ZOH images stand for modes above the Nyquist frequency aliased into the band
+(a continuous term at the *apparent* pole has the true mode's z-domain pole). A design
+model without them misses the data by the size of those modes. Exported as states they
+must be one structure over the batch (``UncertainStateSpace.from_models``), but their
+number and frequencies differ from plant to plant. This module matches them.
+
+Matching (per channel, criterion without a tuned constant):
+
+* every term is a point ``λ = log p`` of its upper pole ``p = ωn e^{j(π/2 + asin ζ)}``
+  (on sampled data the apparent pole, :func:`~ctrl_uncertain.modal_sum.apparent_pole`,
+  so that two images of one z-domain pole coincide); ``|λ_i − λ_j|`` is the relative
+  distance of the poles (``≈ √((Δωn/ωn)² + Δζ²)``);
+* the plants are visited in the order of their common frequency shift (the mean log
+  shift of their listed modes from the batch median: a temperature-like factor, so that
+  consecutive plants differ least); a plant's term joins a group when the two are
+  **mutual nearest neighbours** (the term's nearest group, by the λ of the group's
+  latest member, is that group, and the group's nearest term of this plant is that
+  term); otherwise it opens a group of its own. Mutual nearest neighbours are
+  one-to-one and need no threshold; tracking along the shift follows the batch's own
+  spread (modes move by more than their spacing across the batch, but little from
+  one plant to the next);
+* a group present in a **majority** of the plants is kept (one 2×2 block of every
+  plant): where present with the plant's own values, where absent with the batch
+  median (ωn, ζ, numerator) of the group; a group present in at most half the plants
+  is dropped with a warning naming its channel, frequency, plant count and size
+  relative to the noise (its peak over the noise level ``σ |G|`` of the plant's model
+  at that frequency).
+
+With ``spread=False`` every plant gets the group median (the term is then certain in
+``from_models``); with ``spread=True`` (default) every plant keeps its own values and the
+batch spread of the terms becomes extra uncertainty.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..modal_sum import apparent_pole, realization_response, zoh_basis
+from .model import ModalModel, NuisanceTerm
+
+__all__ = ["NuisanceGroup", "match_nuisance", "refit_numerators"]
+
+
+@dataclass(frozen=True)
+class NuisanceGroup:
+    """Nuisance terms of several plants matched as one term of the common structure.
+
+    Parameters
+    ----------
+    channel : tuple of int
+        (output, input) index.
+    members : dict of int to NuisanceTerm
+        Model index → that plant's term.
+    median : NuisanceTerm
+        Batch median of ωn, ζ and the numerator over the members.
+    kept : bool
+        Part of the common structure (see :func:`match_nuisance`).
+    size_to_noise : float
+        Largest peak of a member over the noise level ``σ |G|`` of its plant's model
+        there (nan without the models' noise levels).
+    """
+
+    channel: tuple[int, int]
+    members: dict
+    median: NuisanceTerm
+    kept: bool
+    size_to_noise: float = float("nan")
+
+    @property
+    def frequency_hz(self) -> float:
+        """Natural frequency of the median term in Hz."""
+        return self.median.wn / (2.0 * np.pi)
+
+
+def _log_pole(wn, zeta, hold_time) -> complex:
+    """``log p`` of the upper pole (the apparent pole on sampled data)."""
+    if hold_time is not None and zeta < 1.0:
+        wn, zeta = (float(x) for x in apparent_pole(wn, zeta, hold_time))
+    # p = ωn e^{j(π/2 + asin ζ)}: log p = log ωn + j(π/2 + asin ζ); ζ ≥ 1 is clipped (real
+    # poles have no angle beyond π), ωn > 0 for every nuisance term
+    return complex(np.log(max(wn, np.finfo(float).tiny)), 0.5 * np.pi + np.arcsin(min(zeta, 1.0)))
+
+
+def _median_term(channel, terms) -> NuisanceTerm:
+    wn = float(np.median([t.wn for t in terms]))
+    zeta = float(np.median([t.zeta for t in terms]))
+    a = float(np.median([t.numerator[0] for t in terms]))
+    b = float(np.median([t.numerator[1] for t in terms]))
+    return NuisanceTerm(channel, wn, zeta, (a, b))
+
+
+def _group_channel(per_plant: list[list[NuisanceTerm]], order, hold_time) -> list[dict]:
+    """Mutual-nearest-neighbour tracking of one channel's terms over the ordered plants."""
+    groups: list[dict] = []  # {"members": {p: term}, "last": λ of the latest member}
+    for p in order:
+        terms = per_plant[p]
+        if not terms:
+            continue
+        pts = np.array([_log_pole(t.wn, t.zeta, hold_time) for t in terms])
+        joined = set()
+        if groups:
+            last = np.array([g["last"] for g in groups])
+            dist = np.abs(pts[:, None] - last[None, :])  # (terms, groups)
+            near_group = np.argmin(dist, axis=1)
+            near_term = np.argmin(dist, axis=0)
+            for i, g in enumerate(near_group):
+                if near_term[g] == i:  # mutual nearest neighbours
+                    groups[g]["members"][p] = terms[i]
+                    groups[g]["last"] = pts[i]
+                    joined.add(i)
+        for i, t in enumerate(terms):
+            if i not in joined:
+                groups.append({"members": {p: t}, "last": pts[i]})
+    return groups
+
+
+def _plant_order(models) -> np.ndarray:
+    """Plants in the order of their common frequency shift (a temperature-like factor).
+
+    The shift of plant p is the mean of ``log(ωn,p / median ωn)`` over the listed
+    resonant modes; in that order neighbouring plants differ least, so each term moves
+    least from one plant to the next and can be tracked.
+    """
+    wn = np.array([[m.wn for m in model.modes if m.kind == "resonant"] for model in models])
+    if wn.size == 0 or wn.shape[1] == 0:
+        return np.arange(len(models))
+    shift = np.mean(np.log(wn / np.median(wn, axis=0)), axis=1)
+    return np.argsort(shift, kind="stable")
+
+
+def _size_to_noise(model: ModalModel, term: NuisanceTerm, hold_time) -> float:
+    """Peak of ``term`` over the noise level ``σ |G|`` of the plant's model, at the peak."""
+    if model.noise is None:
+        return float("nan")
+    wn, zeta = term.wn, term.zeta
+    if hold_time is not None and zeta < 1.0:
+        wn, zeta = (float(x) for x in apparent_pole(wn, zeta, hold_time))
+    w = np.array([wn * np.sqrt(max(1.0 - zeta**2, 1e-12))])
+    one = replace(model, modes=(), nuisance=(term,), nuisance_feedthrough=None,
+                  feedthrough=np.zeros_like(model.feedthrough))  # fmt: skip
+    t = realization_response(*_abcd(one), w, hold_time)[term.channel][0]
+    g = realization_response(*_abcd(model), w, hold_time)[term.channel][0]
+    sigma = float(model.noise[term.channel])
+    return float(abs(t) / max(sigma * abs(g), np.finfo(float).tiny))
+
+
+def _abcd(model: ModalModel):
+    sys = model.to_statespace(nuisance=True)
+    return sys.A, sys.B, sys.C, sys.D
+
+
+def _term_basis(omega, terms, hold_time):
+    """Columns ``1/den`` and ``s/den`` of each term (their ZOH images on sampled data)."""
+    wn = np.array([t.wn for t in terms])
+    zeta = np.array([t.zeta for t in terms])
+    if hold_time is None:
+        s = 1j * omega[None]
+        den = s**2 + 2.0 * (zeta * wn)[:, None] * s + (wn**2)[:, None]
+        return 1.0 / den, s / den
+    return zoh_basis(np.exp(1j * omega * hold_time), wn, zeta, hold_time)
+
+
+def refit_numerators(model: ModalModel, omega, frf, hold_time=None) -> ModalModel:
+    """Numerators of the nuisance terms and their constant, by LS at the fixed poles.
+
+    With the listed modes and every term's pole fixed, the model is linear in the
+    numerators ``(a, b)`` and the constant ``D`` of each channel: minimise
+    ``Σ_ω |F − G_listed − Σ_k (a_k s + b_k)/den_k − D|² / |F|²`` (the relative misfit of
+    the joint polish), real unknowns, as a stacked real least-squares problem.
+
+    Parameters
+    ----------
+    model : ModalModel
+        One plant's model with the common nuisance terms.
+    omega : ndarray, shape (L,)
+        Frequencies, rad/s.
+    frf : ndarray, shape (ny, nu, L)
+        That plant's data, its known and fitted delay removed.
+    hold_time : float, optional
+        Hold time of sampled data (the terms enter through their exact ZOH image).
+
+    Returns
+    -------
+    ModalModel
+        The model with the re-fitted numerators and ``nuisance_feedthrough``.
+    """
+    listed = replace(model, nuisance=(), nuisance_feedthrough=None,
+                     feedthrough=np.zeros_like(model.feedthrough))  # fmt: skip
+    sys = listed.to_statespace()
+    rest = frf - realization_response(sys.A, sys.B, sys.C, sys.D, omega, hold_time)
+    terms = list(model.nuisance)
+    feed = np.array(
+        model.feedthrough if model.nuisance_feedthrough is None else model.nuisance_feedthrough,
+        dtype=float,
+    )
+    for c in sorted({t.channel for t in terms}):
+        idx = [k for k, t in enumerate(terms) if t.channel == c]
+        h_b, h_a = _term_basis(omega, [terms[k] for k in idx], hold_time)
+        w = 1.0 / np.maximum(np.abs(frf[c]), np.finfo(float).tiny)
+        cols = np.concatenate([h_a, h_b, np.ones((1, omega.size))]) * w  # a's, b's, D
+        rows = np.concatenate([cols.real, cols.imag], axis=1).T
+        rhs = np.concatenate([(rest[c] * w).real, (rest[c] * w).imag])
+        sol, *_ = np.linalg.lstsq(rows, rhs, rcond=None)
+        n = len(idx)
+        for j, k in enumerate(idx):
+            terms[k] = replace(terms[k], numerator=(float(sol[j]), float(sol[n + j])))
+        feed[c] = sol[-1]
+    return replace(model, nuisance=tuple(terms), nuisance_feedthrough=feed)
+
+
+def match_nuisance(
+    models, hold_time: float | None = None, spread: bool = True, data=None
+) -> tuple[list[ModalModel], list[NuisanceGroup]]:
+    """Give every plant the same nuisance terms, matched across the batch (module docstring).
+
+    Parameters
+    ----------
+    models : sequence of ModalModel
+        The plants' identified models (same modes).
+    hold_time : float, optional
+        Hold time of sampled data: terms are matched by their apparent (z-domain) pole.
+    spread : bool, optional
+        ``True``: each plant keeps its own matched terms (their spread over the batch
+        becomes uncertainty in ``from_models``); ``False``: every plant gets the batch
+        median of each group (certain terms).
+    data : tuple (omega, frf), optional
+        The plants' data, ``frf`` of shape (n_models, ny, nu, L) in model order with
+        each plant's delay removed. Then every group whose peak stands above the noise
+        in some plant is kept (also a minority group: the data show it) and each
+        plant's numerators and constant are re-fitted at the common poles
+        (:func:`refit_numerators`), so that each model reproduces its own data; the
+        groups under the noise are dropped.
+
+    Returns
+    -------
+    models : list of ModalModel
+        The models with one common list of nuisance terms, ordered by channel and
+        median frequency.
+    groups : list of NuisanceGroup
+        Every group found, kept or dropped.
+
+    Raises
+    ------
+    ValueError
+        If ``models`` is empty.
+
+    Warns
+    -----
+    UserWarning
+        For every dropped group (channel, frequency, plants, size relative to the noise).
+    """
+    models = list(models)
+    if not models:
+        raise ValueError("models: no model to match")
+    channels = sorted({t.channel for m in models for t in m.nuisance})
+    groups: list[NuisanceGroup] = []
+    majority = len(models) / 2.0
+    order = _plant_order(models)
+    for c in channels:
+        per_plant = [[t for t in m.nuisance if t.channel == c] for m in models]
+        for g in _group_channel(per_plant, order, hold_time):
+            members = g["members"]
+            size = max(_size_to_noise(models[p], t, hold_time) for p, t in members.items())
+            # the data decide (with data: kept where some plant shows it above the noise)
+            kept = len(members) > majority or (data is not None and size > 1.0)
+            median = _median_term(c, list(members.values()))
+            groups.append(NuisanceGroup(c, members, median, kept, size))
+    groups.sort(key=lambda g: (g.channel, g.median.wn))
+    kept = [g for g in groups if g.kept]
+    for g in groups:
+        if g.kept:
+            continue
+        out, inp = models[0].outputs[g.channel[0]], models[0].inputs[g.channel[1]]
+        warnings.warn(
+            f"nuisance term on {out}/{inp} near {g.frequency_hz:.6g} Hz "
+            f"(ζ {g.median.zeta:.3g}) found in {len(g.members)} of {len(models)} plants: "
+            f"dropped from the common structure; its peak is up to "
+            f"{g.size_to_noise:.3g} times the noise level there"
+            + (
+                "; pass the data (ModalFit.statespaces(data=batch)) to keep it and "
+                "re-fit the numerators"
+                if data is None and g.size_to_noise > 1.0
+                else ""
+            ),
+            stacklevel=3,
+        )
+    out_models = []
+    for p, m in enumerate(models):
+        terms = tuple(g.members[p] if (spread and p in g.members) else g.median for g in kept)
+        m = replace(m, nuisance=terms)
+        if data is not None and terms:
+            m = refit_numerators(m, data[0], data[1][p], hold_time)
+        out_models.append(m)
+    return out_models, groups
