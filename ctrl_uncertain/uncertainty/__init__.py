@@ -6,8 +6,9 @@ characterisation, the §V.C methodology: eqs. 32–38, 44–46), :mod:`.reductio
 :mod:`.lft` (exact LFT), :mod:`.sampling` (batched frequency responses of
 sampled realisations), :mod:`.discretize` (exact and affine ZOH discretisation
 with a computation delay, issue 9) and :mod:`.discretize_error` (the affine model's
-error); :mod:`.io` is used through ``UncertainStateSpace.save``,
-``load`` and ``to_mat``.
+error) and :mod:`.unmodelled` (the measured residual of the design models, its batch
+bound, the small-gain margin against it and an effort weight from it); :mod:`.io` is
+used through ``UncertainStateSpace.save``, ``load`` and ``to_mat``.
 
 Note: the functions ``characterize`` and ``lft`` share their names with the
 submodules ``characterize.py`` and ``lft.py``; after this package is imported the
@@ -30,6 +31,7 @@ from .discretize_error import DiscretizationError, discretization_error
 from .lft import factor_basis, lft, uss_to_lft
 from .reduction import DimensionReduction, reduce_dimension
 from .sampling import batch_frequency_response
+from .unmodelled import UnmodelledBound, unmodelled_bound, with_effort_weight
 from .uss import UncertainStateSpace
 
 __all__ = [
@@ -38,6 +40,7 @@ __all__ = [
     "DiscretizationError",
     "ScalarCharacterization",
     "UncertainStateSpace",
+    "UnmodelledBound",
     "VectorialCharacterization",
     "batch_frequency_response",
     "c2d_delay",
@@ -49,6 +52,8 @@ __all__ = [
     "lft",
     "reduce_dimension",
     "scalar_characterization",
+    "unmodelled_bound",
     "uss_to_lft",
     "vectorial_characterization",
+    "with_effort_weight",
 ]
