@@ -183,6 +183,7 @@ def main(argv=None) -> None:
     ap.add_argument("--hard-plants", type=int, default=9)
     ap.add_argument("--hard-seeds", type=int, nargs="*", default=[0])
     ap.add_argument("--hard-robust", action="store_true", help="robust designs on the hard family")
+    ap.add_argument("--no-bundled", action="store_true", help="only the hard family")
     args = ap.parse_args(argv)
     iters = 10 if args.quick else 30
     kw = {"max_iter": iters, "n_samples": 100, "analysis_samples": 200, "progress": False}
@@ -190,9 +191,11 @@ def main(argv=None) -> None:
     t0 = time.perf_counter()
     with threadpool_limits(limits=1, user_api="blas"):
         rows = {}
-        batch, truth = cu.datasets.dual_stage_hdd(n_plants=args.plants, seed=0, sampled=True)
-        modes = cu.load_modes(cu.datasets.DUAL_STAGE_MODES_FILE)
-        rows["bundled"] = run_dataset("bundled batch (dual_stage_hdd)", batch, truth, modes, kw)
+        if not args.no_bundled:
+            batch, truth = cu.datasets.dual_stage_hdd(n_plants=args.plants, seed=0, sampled=True)
+            modes = cu.load_modes(cu.datasets.DUAL_STAGE_MODES_FILE)
+            label = "bundled batch (dual_stage_hdd)"
+            rows["bundled"] = run_dataset(label, batch, truth, modes, kw)
         for seed in args.hard_seeds:
             batch, truth, table = cu.datasets.hard_dual_stage_hdd(
                 n_plants=args.hard_plants, seed=seed, sampled=True

@@ -56,3 +56,18 @@ def test_tutorial_runs_as_written(tmp_path):
 def test_robust_tutorial_runs_as_written(tmp_path):
     out = run_page("tutorial_robust.rst", tmp_path, timeout=3600)
     assert "Tustin stable" in out
+
+
+def test_controller_tutorial_is_short():
+    code = "\n".join(blocks("tutorial_controller.rst"))
+    lines = [ln for ln in code.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    assert len(lines) < 40, len(lines)
+
+
+@pytest.mark.slow
+def test_controller_tutorial_runs_as_written(tmp_path):
+    out = run_page("tutorial_controller.rst", tmp_path, timeout=1800)
+    assert (tmp_path / "controller.json").exists() and (tmp_path / "drives.npz").exists()
+    assert "stable on every FRF: True" in out
+    ratio = float(out.split("misfit / noise:")[1].split()[0])
+    assert ratio < 1.1  # the exported model reproduces the data to the noise level

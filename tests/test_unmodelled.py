@@ -68,6 +68,12 @@ def test_small_gain_margin_is_one_over_the_peak_of_the_weighted_complementary_se
     assert margin == pytest.approx(1.0 / (delta * peak), rel=1e-6)
     hinf = control.norm(control.ss(T), p="inf")  # slycot: the peak off the grid
     assert margin == pytest.approx(1.0 / (delta * hinf), rel=1e-3)
+    # a loop unstable on the model itself has no small-gain margin
+    for gain in (30.0, -1.0):
+        unstable = np.any(control.feedback(g1 * K1 * gain, 1, sign=1).poles().real >= 0)
+        assert (b.small_gain_margin(K * gain)[0] == 0.0) == unstable
+    assert not np.any(control.feedback(g1 * K1, 1, sign=1).poles().real >= 0)
+    assert np.any(control.feedback(g1 * K1 * 30.0, 1, sign=1).poles().real >= 0)
 
 
 def test_weight_is_a_tight_upper_bound(sampled_fit):

@@ -42,6 +42,7 @@ from .._validation import check_statespace
 from ..data.frf import FRFBatch
 from ..data.noise import estimate_noise
 from ..modal_sum import realization_response
+from .discretize import c2d_delay
 from .uss import UncertainStateSpace
 
 __all__ = ["UnmodelledBound", "unmodelled_bound", "with_effort_weight"]
@@ -86,6 +87,10 @@ class UnmodelledBound:
         (:func:`~ctrl_uncertain.data.noise.estimate_noise`).
     channels : tuple of tuple of int
         The channels with data (not all zero).
+    models : tuple of control.StateSpace, optional
+        The continuous design models (for the nominal stability of a loop).
+    delay : ndarray, shape (P,), optional
+        Each plant's delay in s against its model.
     """
 
     omega: np.ndarray
@@ -93,6 +98,8 @@ class UnmodelledBound:
     residual: np.ndarray
     noise: np.ndarray
     channels: tuple
+    models: tuple = ()
+    delay: np.ndarray | None = None
 
     @property
     def additive(self) -> np.ndarray:
@@ -139,8 +146,10 @@ class UnmodelledBound:
         -------
         ndarray, shape (P,)
             ``1 / max_ω μ_p(ω)`` with plant p's model as the nominal loop: > 1 means
-            the loop stays stable for every perturbation within the bound (given the
-            nominal loop is stable), on the measured band.
+            the loop stays stable for every perturbation within the bound, on the
+            measured band. 0 where the loop is unstable on the model itself (closed-loop
+            poles of the model, exactly sampled with its delay for a discrete ``K``):
+            the small-gain argument needs a stable nominal loop.
 
         Raises
         ------
@@ -161,7 +170,22 @@ class UnmodelledBound:
             mu = np.sum(W[None, 0] * np.abs(GK), axis=1) * np.abs(S)  # eq. U1
         else:
             mu = np.sum(W[None, 0] * np.abs(Kr[None, :, 0, :]), axis=1) * np.abs(S)
-        return 1.0 / np.max(mu, axis=-1)
+        margin = 1.0 / np.max(mu, axis=-1)
+        return np.where(self._nominally_stable(K), margin, 0.0)
+
+    def _nominally_stable(self, K) -> np.ndarray:
+        """Closed loop of each stored model with ``K`` stable (True without models)."""
+        if not self.models:
+            return np.ones(self.model.shape[0], bool)
+        K = control.ss(K)
+        out = []
+        for g, tau in zip(self.models, self.delay, strict=True):
+            if K.isdtime(strict=True):
+                poles = control.feedback(c2d_delay(g, float(K.dt), float(tau)), K, sign=1).poles()
+                out.append(bool(np.all(np.abs(poles) < 1.0)))
+            else:  # u = K pes, positive feedback
+                out.append(bool(np.all(control.feedback(g, K, sign=1).poles().real < 0)))
+        return np.array(out)
 
     def weight(self, channel: tuple[int, int], kind: str = "additive") -> control.TransferFunction:
         """A smooth stable minimum-phase upper bound ``|W(jω)| ≥ W_a`` (or ``W_r``).
@@ -269,7 +293,7 @@ def unmodelled_bound(batch: FRFBatch, models, delay=None) -> UnmodelledBound:
     noise = np.zeros((batch.n_plants, ny, nu))
     for c in channels:
         noise[(slice(None), *c)] = estimate_noise(batch.frf[(slice(None), *c)], w)
-    return UnmodelledBound(w, model, residual, noise, channels)
+    return UnmodelledBound(w, model, residual, noise, channels, tuple(models), tau.copy())
 
 
 def with_effort_weight(P: UncertainStateSpace, weight, ncon: int, nmeas: int = 1, scenarios=None):
