@@ -154,3 +154,21 @@ def test_bad_nuisance_option(sampled_bundled):
         fit.statespaces(nuisance="all")
     with pytest.raises(ValueError, match="data"):
         fit.statespaces(data=batch.frf)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [3, 4, 5, 6])
+def test_hard_family_draws_reproduce_to_the_noise(seed):
+    batch, truth, table = cu.datasets.hard_dual_stage_hdd(n_plants=5, seed=seed, sampled=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fit = cu.fit_modal(batch, [cu.ModeSpec(**m) for m in table], progress=False)
+        full = fit.statespaces(data=batch)
+    own = [m.to_statespace(nuisance=True) for m in fit.models]
+    # as good as each plant's own fit (which is at the noise unless its fit warned)
+    ratio, alone = _misfit_to_noise(fit, batch, full), _misfit_to_noise(fit, batch, own)
+    assert np.all(ratio < np.maximum(1.1, 1.05 * alone)), (ratio, alone)
+    assert np.all(_misfit_to_noise(fit, batch, fit.statespaces(nuisance=False)) > 20.0)
+    errors = _aliased_pole_errors(fit, fit.common_models("spread", batch), truth, batch)
+    # z-pole error / the pole's distance to the unit circle (its half-power width)
+    assert np.median(errors) < 0.01 and np.all(errors < 0.1), errors
