@@ -42,10 +42,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ..data.frf import FRFBatch
 from ..modal_sum import apparent_pole, realization_response, zoh_basis
 from .model import ModalModel, NuisanceTerm
 
-__all__ = ["NuisanceGroup", "match_nuisance", "refit_numerators"]
+__all__ = ["NuisanceGroup", "fitted_data", "match_nuisance", "refit_numerators"]
 
 
 @dataclass(frozen=True)
@@ -299,3 +300,36 @@ def match_nuisance(
             m = refit_numerators(m, data[0], data[1][p], hold_time)
         out_models.append(m)
     return out_models, groups
+
+
+def fitted_data(fit, data) -> tuple[np.ndarray, np.ndarray]:
+    """``(omega, frf)`` of a fit's plants from their batch, each model's delay removed.
+
+    Parameters
+    ----------
+    fit : ModalFit
+        The batch's identification.
+    data : FRFBatch
+        The batch it came from.
+
+    Returns
+    -------
+    omega : ndarray, shape (L,)
+        Frequencies, rad/s.
+    frf : ndarray, shape (n_models, ny, nu, L)
+        The fitted plants' data, in model order, times ``e^{+jωτ}`` (τ the model's delay).
+
+    Raises
+    ------
+    ValueError
+        If ``data`` is not an FRFBatch or its plants are not the fitted ones.
+    """
+    if not isinstance(data, FRFBatch):
+        raise ValueError(f"data: expected the FRFBatch of this fit, got {type(data).__name__}")
+    if max(fit.plant_indices) >= data.n_plants or any(
+        data.plants[p] != m.name for p, m in zip(fit.plant_indices, fit.models, strict=True)
+    ):
+        raise ValueError("data: the plants differ from the fitted ones (names or count)")
+    frf = data.frf[list(fit.plant_indices)]
+    delay = np.array([m.delay for m in fit.models])
+    return data.omega, frf * np.exp(1j * data.omega[None, :] * delay[:, None])[:, None, None]

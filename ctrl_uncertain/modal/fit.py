@@ -31,7 +31,7 @@ from ..data.parallel import map_plants
 from ..data.store import FRFStore
 from ._sampled import _hold_response, _zoh_modal_response
 from .circle import CircleFit
-from .common import match_nuisance
+from .common import fitted_data, match_nuisance
 from .fusion import FusedMode
 from .model import ModalModel, Mode, NuisanceTerm, register_identification
 from .nominal import fit_nominal
@@ -204,23 +204,11 @@ class ModalFit:
             raise ValueError(f"nuisance: expected 'spread' or 'certain', got {nuisance!r}")
         if not self.models:
             raise ValueError("models: no plant was identified (see ModalFit.errors)")
-        pair = None if data is None else self._data_of(data)
+        pair = None if data is None else fitted_data(self, data)
         models, _ = match_nuisance(
             self.models, self.hold_time, spread=nuisance == "spread", data=pair
         )
         return models
-
-    def _data_of(self, data) -> tuple[np.ndarray, np.ndarray]:
-        """``(omega, frf)`` of the fitted plants with each model's delay removed."""
-        if not isinstance(data, FRFBatch):
-            raise ValueError(f"data: expected the FRFBatch of this fit, got {type(data).__name__}")
-        if max(self.plant_indices) >= data.n_plants or any(
-            data.plants[p] != m.name for p, m in zip(self.plant_indices, self.models, strict=True)
-        ):
-            raise ValueError("data: the plants differ from the fitted ones (names or count)")
-        frf = data.frf[list(self.plant_indices)]
-        delay = np.array([m.delay for m in self.models])
-        return data.omega, frf * np.exp(1j * data.omega[None, :] * delay[:, None])[:, None, None]
 
 
 def _channel_label(batch: FRFBatch, c: tuple[int, int]) -> str:
