@@ -172,3 +172,12 @@ def test_hard_family_draws_reproduce_to_the_noise(seed):
     errors = _aliased_pole_errors(fit, fit.common_models("spread", batch), truth, batch)
     # z-pole error / the pole's distance to the unit circle (its half-power width)
     assert np.median(errors) < 0.01 and np.all(errors < 0.1), errors
+
+
+def test_certain_terms_with_data_are_one_term_for_every_plant(sampled_bundled):
+    batch, _, fit = sampled_bundled
+    models = fit.common_models("certain", batch)
+    assert all(m.nuisance == models[0].nuisance for m in models)
+    uss = cu.UncertainStateSpace.from_models([m.to_statespace(nuisance=True) for m in models])
+    n_listed = fit.models[0].to_statespace().nstates
+    assert np.all(uss.basis[:, n_listed : uss.nominal.nstates, :] == 0)

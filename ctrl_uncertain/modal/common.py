@@ -230,7 +230,8 @@ def match_nuisance(
     spread : bool, optional
         ``True``: each plant keeps its own matched terms (their spread over the batch
         becomes uncertainty in ``from_models``); ``False``: every plant gets the batch
-        median of each group (certain terms).
+        median of each group (certain terms; with ``data``, the median of the
+        re-fitted numerators).
     data : tuple (omega, frf), optional
         The plants' data, ``frf`` of shape (n_models, ny, nu, L) in model order with
         each plant's delay removed. Then every group whose peak stands above the noise
@@ -299,6 +300,13 @@ def match_nuisance(
         if data is not None and terms:
             m = refit_numerators(m, data[0], data[1][p], hold_time)
         out_models.append(m)
+    if data is not None and not spread and kept:  # certain: the median re-fitted numerators
+        common = tuple(
+            replace(t, numerator=tuple(float(x) for x in np.median(
+                [m.nuisance[k].numerator for m in out_models], axis=0)))
+            for k, t in enumerate(out_models[0].nuisance)
+        )  # fmt: skip
+        out_models = [replace(m, nuisance=common) for m in out_models]
     return out_models, groups
 
 
