@@ -10,6 +10,10 @@ A continuous uncertain plant ``G(δ)``, a sample time ``T`` and a computation de
   ``c2d_exact(G, δ, T, τ)``, for designing on (``robust_h2syn(..., scenarios=
   problem.matrices)``) and for evaluating worst cases.
 
+With ``intersample=N`` the position-error output holds the error at ``N`` points of
+each sample interval (exact under the hold and the delay, :mod:`._fine_grid`), so the
+discrete H2 norm measures the position over time, not only at the samples.
+
 ``P`` is affine in the plant's matrices (every plant block is multiplied only by
 certain weights), so the exact problems of ``N`` points come out of one call of the
 problem builder on an uncertain plant whose basis holds the ``N`` deviations
@@ -23,8 +27,10 @@ ones, each discretised exactly), and reports discrete H2 norms and spectral radi
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import control
@@ -32,10 +38,20 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from .._validation import check_positive_int
-from ..uncertainty.discretize import _check_continuous, c2d_delay, c2d_exact, c2d_uncertain
+from ..data.frf import FRFBatch
+from ..uncertainty.discretize import (
+    _check_continuous,
+    c2d_delay,
+    c2d_exact,
+    c2d_uncertain,
+)
 from ..uncertainty.persist import PersistentResult
 from ..uncertainty.uss import UncertainStateSpace
+from ._fine_grid import fine_problems, with_fine_rows
 from .closedloop import ClosedLoopScaling, _check_timebases, closed_loop_points, points_h2
+from .controller import as_lft_controller
+from .frf_checks import FRFLoopCheck, MarginThresholds, frf_loop_checks
+from .nyquist import LoopMargins, NyquistCount
 from .problem import TrackFollowingWeights, _track_following
 
 __all__ = ["SampledH2Analysis", "SampledProblem", "sampled_h2_analysis", "sampled_problem"]
@@ -70,6 +86,15 @@ class SampledProblem:
         Number of controls (2).
     stroke_states : tuple of int
         Plant states copied for the PZT stroke output (fixed for every point).
+    disturbances : tuple or None
+        The disturbances of the problem (None: those of ``weights``).
+    stroke_limit : float or None
+        The PZT stroke limit of the problem (None: ``weights.stroke``).
+    delayed_feedthrough : bool
+        The plant's ``D`` is sampled as ``D z⁻¹`` (see :func:`sampled_problem`).
+    intersample : int
+        Points per sample of the fine-grid position error (0: the samples only; see
+        :func:`sampled_problem`).
 
     Examples
     --------
@@ -91,17 +116,31 @@ class SampledProblem:
     nmeas: int
     ncon: int
     stroke_states: tuple = field(default=())
+    disturbances: tuple | None = None
+    stroke_limit: float | None = None
+    delayed_feedthrough: bool = False
+    intersample: int = 0
 
-    def _exact_problems(self, Sd: np.ndarray) -> np.ndarray:
+    def _exact_problems(self, Sd: np.ndarray, Sc: np.ndarray | None = None) -> np.ndarray:
         nom = self.plant_d.nominal
         S0 = np.block([[nom.A, nom.B], [nom.C, nom.D]])
         out = []
         for i in range(0, Sd.shape[0], _CHUNK):
             dev = Sd[i : i + _CHUNK] - S0
             g = UncertainStateSpace(nom, list(dev))
-            Pt, _ = _track_following(g, self.weights, self.stroke_states)
+            with warnings.catch_warnings():  # said once, when the problem was built
+                warnings.filterwarnings("ignore", "disturbances:", UserWarning)
+                Pt, _ = _track_following(
+                    g, self.weights, self.stroke_states, self.disturbances, self.stroke_limit
+                )
             out.append(Pt.matrices(np.eye(dev.shape[0])))
-        return np.concatenate(out) if out else np.zeros((0, *self.P.basis.shape[1:]))
+        if not out:
+            return np.zeros((0, *self.P.basis.shape[1:]))
+        out = np.concatenate(out)
+        if self.intersample:
+            # the sample-only problem of the exact points, then its fine-grid rows
+            out = fine_problems(self, out, Sc)
+        return out
 
     def matrices(self, deltas) -> np.ndarray:
         """Exact sampled generalised plants ``[A B; C D]`` at many δ.
@@ -131,8 +170,10 @@ class SampledProblem:
         >>> bool(np.allclose(sp.matrices([[0.0]])[0], sp.P.matrices([[0.0]])[0]))
         True
         """
-        Sd = c2d_exact(self.plant, deltas, self.Ts, self.delay)
-        return self._exact_problems(Sd)
+        late = self.delayed_feedthrough
+        Sd = c2d_exact(self.plant, deltas, self.Ts, self.delay, delayed_feedthrough=late)
+        Sc = self.plant.matrices(deltas) if self.intersample else None
+        return self._exact_problems(Sd, Sc)
 
     def plant_matrices(self, models) -> np.ndarray:
         """Exact sampled generalised plants of certain continuous plants.
@@ -173,14 +214,27 @@ class SampledProblem:
                     f"models[{i}]: (states, outputs, inputs) = {dims} differ from the "
                     f"plant's {self.plant.shape}"
                 )
-            gd = c2d_delay(g, self.Ts, self.delay)
+            gd = c2d_delay(g, self.Ts, self.delay, delayed_feedthrough=self.delayed_feedthrough)
             Sd.append(np.block([[gd.A, gd.B], [gd.C, gd.D]]))
         nom = self.plant_d.nominal
         shape = (nom.nstates + nom.noutputs, nom.nstates + nom.ninputs)
-        return self._exact_problems(np.array(Sd).reshape(len(Sd), *shape))
+        Sc = np.array([np.block([[g.A, g.B], [g.C, g.D]]) for g in models]).reshape(
+            len(models), *self.plant.basis.shape[1:]
+        )
+        return self._exact_problems(np.array(Sd).reshape(len(Sd), *shape), Sc)
 
 
-def sampled_problem(plant, Ts: float, delay: float = 0.0, weights=None) -> SampledProblem:
+def sampled_problem(
+    plant,
+    Ts: float,
+    delay: float = 0.0,
+    weights=None,
+    *,
+    disturbances=None,
+    stroke_limit: float | None = None,
+    delayed_feedthrough: bool | None = None,
+    intersample: int = 0,
+) -> SampledProblem:
     """The track-following problem of a continuous uncertain plant at the sample rate.
 
     Parameters
@@ -193,6 +247,29 @@ def sampled_problem(plant, Ts: float, delay: float = 0.0, weights=None) -> Sampl
         Computation (input) delay τ ≥ 0 in s.
     weights : TrackFollowingWeights, optional
         Weights; default ``TrackFollowingWeights()``.
+    disturbances : sequence of Disturbance or PeriodicDisturbance, optional
+        As for :func:`~ctrl_uncertain.robust.track_following_problem` (continuous
+        filters; their discrete equivalents are used).
+    stroke_limit : float, optional
+        As for :func:`~ctrl_uncertain.robust.track_following_problem`.
+    delayed_feedthrough : bool, optional
+        Sample the plant's feedthrough ``D`` as ``D z⁻¹`` (the ε → 0⁺ limit of the
+        delayed ZOH, :mod:`ctrl_uncertain.uncertainty.discretize`): a ``D`` standing
+        for out-of-band stiffness settles within one sample in the real, strictly
+        proper plant, so the sample at ``kT`` sees the previous held input.  Then
+        ``D₂₂ = 0`` and a controller with feedthrough (``robust_h2syn(...,
+        feedthrough=True)``) is possible at ``delay = 0``, without a fake delay.
+        Default (None): on for ``delay = 0`` (for ``delay > 0`` the delayed ZOH does it
+        already unless the delay is a whole number of samples).  No effect when ``D``
+        is zero for every δ.
+    intersample : int, optional
+        ``N ≥ 2``: an intersample-aware 3σ criterion — the sample's position-error
+        output ``z_pes`` is replaced by ``N`` outputs, the error at ``kT + jT/N``
+        (``j = 0 … N−1``, exact under the hold and the delay, :mod:`._fine_grid`),
+        weighted ``1/√N``, so that the H2 norm holds the mean square of the position
+        over time rather than at the samples only (a design on the samples can ring
+        between them).  Position disturbances keep their sample-instant value.
+        Default 0: the samples only.
 
     Returns
     -------
@@ -215,11 +292,33 @@ def sampled_problem(plant, Ts: float, delay: float = 0.0, weights=None) -> Sampl
     0.0001
     """
     plant = _check_continuous(plant, "plant")
-    ud = c2d_uncertain(plant, Ts, delay)
-    P, sel = _track_following(ud, weights)
+    if delayed_feedthrough is None:
+        delayed_feedthrough = isinstance(delay, (int, float, np.number)) and delay == 0
+    ud = c2d_uncertain(plant, Ts, delay, delayed_feedthrough=delayed_feedthrough)
+    dists = None if disturbances is None else tuple(disturbances)
+    P, sel = _track_following(ud, weights, None, dists, stroke_limit)
     if weights is None:
         weights = TrackFollowingWeights()
-    return SampledProblem(plant, float(Ts), float(delay), weights, ud, P, 1, 2, tuple(sel))
+    sp = SampledProblem(
+        plant,
+        float(Ts),
+        float(delay),
+        weights,
+        ud,
+        P,
+        1,
+        2,
+        tuple(sel),
+        dists,
+        stroke_limit,
+        bool(delayed_feedthrough),
+    )
+    intersample = check_positive_int(intersample, "intersample", minimum=0)
+    if intersample == 1:
+        raise ValueError("intersample: use 0 (samples only) or N >= 2 points per sample")
+    if intersample:
+        sp = with_fine_rows(dataclasses.replace(sp, intersample=intersample))
+    return sp
 
 
 @dataclass(frozen=True, repr=False)
@@ -250,6 +349,11 @@ class SampledH2Analysis(PersistentResult):
         Their spectral radii.
     times : dict
         Seconds spent building the sampled problems and evaluating the loops.
+    data_checks : FRFLoopCheck or None
+        The model-free checks of the loop on every measured FRF
+        (:func:`~ctrl_uncertain.robust.frf_loop_checks`), when the data were given: the
+        evidence that overrides the model (:attr:`stable` is False when a measured
+        loop is Nyquist-unstable).
 
     Examples
     --------
@@ -268,6 +372,12 @@ class SampledH2Analysis(PersistentResult):
     model_h2: np.ndarray
     model_radius: np.ndarray
     times: dict = field(default_factory=dict)
+    data_checks: FRFLoopCheck | None = None
+
+    @classmethod
+    def _persist_types(cls) -> dict[str, type]:
+        types = (FRFLoopCheck, MarginThresholds, LoopMargins, NyquistCount)
+        return {t.__name__: t for t in types}
 
     @staticmethod
     def _max(x: np.ndarray) -> float:
@@ -295,10 +405,26 @@ class SampledH2Analysis(PersistentResult):
         return float(np.max(vals))
 
     @property
-    def stable(self) -> bool:
-        """Every evaluated closed loop has spectral radius < 1."""
+    def model_stable(self) -> bool:
+        """Every evaluated model loop (nominal, vertices, samples, plants) has ρ < 1."""
         radii = [self.nominal_radius, *self.vertex_radius, *self.sample_radius]
         return bool(np.all(np.array([*radii, *self.model_radius]) < 1.0))
+
+    @property
+    def data_stable(self) -> bool | None:
+        """Every measured loop is Nyquist-stable (None: no data given)."""
+        if self.data_checks is None:
+            return None
+        return bool(np.all(self.data_checks.stable))
+
+    @property
+    def stable(self) -> bool:
+        """Every model loop is stable **and** no measured FRF says otherwise.
+
+        The data are the evidence: a loop the measured FRFs show unstable is never
+        called stable, however the model points look.
+        """
+        return self.model_stable and self.data_stable is not False
 
     def summary(self) -> str:
         """One line: the worst discrete H2 norms and whether every loop is stable.
@@ -311,13 +437,26 @@ class SampledH2Analysis(PersistentResult):
         radii = np.array(
             [self.nominal_radius, *self.vertex_radius, *self.sample_radius, *self.model_radius]
         )
-        return (
+        text = (
             f"SampledH2Analysis: H2 nominal {self.nominal:.6g}, worst vertex "
             f"{self.worst_vertex:.6g}, worst of {self.sample_h2.size} samples "
             f"{self.worst_sample:.6g}, worst of {self.model_h2.size} plants "
             f"{self.worst_model:.6g}; largest spectral radius {radii.max():.6g} "
-            f"({'all stable' if self.stable else 'UNSTABLE points'})"
+            f"({'all stable' if self.model_stable else 'UNSTABLE points'})"
         )
+        if self.data_checks is None:
+            return text + "; measured FRFs not checked"
+        w = self.data_checks.worst
+        n = len(self.data_checks.plants)
+        data = (
+            f"measured FRFs: {w['n_unstable']} of {n} loops unstable (Nyquist), worst GM "
+            f"{w['gain_margin_db']:.3g} dB, PM {w['phase_margin_deg']:.3g} deg, max |S| "
+            f"{w['max_sensitivity_db']:.3g} dB"
+        )
+        verdict = "robustly stable" if self.stable else "NOT robustly stable"
+        if self.model_stable and not self.data_stable:
+            verdict += " (the data contradict the model)"
+        return f"{text}; {data}; verdict: {verdict}"
 
 
 def sampled_h2_analysis(
@@ -328,6 +467,7 @@ def sampled_h2_analysis(
     models=None,
     vertices: bool = True,
     progress: bool = False,
+    data: FRFBatch | None = None,
 ) -> SampledH2Analysis:
     """Discrete closed-loop H2 of a controller on exactly sampled plants.
 
@@ -353,11 +493,17 @@ def sampled_h2_analysis(
         Evaluate the ``2^k`` vertices (refused above 16 parameters).
     progress : bool, optional
         Show a progress bar over the two steps (exact sampled plants, closed loops).
+    data : FRFBatch, optional
+        The measured, sampled FRFs (``sample_time = problem.Ts``): the loop is also
+        checked on each of them (:func:`~ctrl_uncertain.robust.frf_loop_checks`, with
+        the problem's disturbances for the predicted 3σ, warnings on), and the
+        verdict :attr:`SampledH2Analysis.stable` is False if any measured loop is
+        unstable.  Without it the verdict rests on the model alone.
 
     Returns
     -------
     SampledH2Analysis
-        Norms and spectral radii per point.
+        Norms and spectral radii per point, and the data checks.
 
     Notes
     -----
@@ -369,7 +515,8 @@ def sampled_h2_analysis(
     ------
     ValueError
         If ``problem`` is not a :class:`SampledProblem`, ``K`` is not a discrete
-        controller of the problem's sample time and size, or the arguments are invalid.
+        controller of the problem's sample time and size, ``data`` is not an FRFBatch
+        sampled at ``problem.Ts``, or the arguments are invalid.
 
     Examples
     --------
@@ -393,6 +540,7 @@ def sampled_h2_analysis(
             f"Ts = {problem.Ts:g} s; discretise it first (e.g. control.c2d(K, Ts, 'tustin'))"
         )
     _check_timebases(problem.P, K)
+    _check_data(data, problem.Ts)
     n_samples = check_positive_int(n_samples, "n_samples", minimum=0)
     k = problem.plant.n_params
     if vertices and k > 16:
@@ -430,4 +578,24 @@ def sampled_h2_analysis(
         model_h2=h[im],
         model_radius=rho[im],
         times={"build": t_build, "evaluate": time.perf_counter() - t0 - t_build},
+        data_checks=_data_checks(data, K, problem),
     )
+
+
+def _check_data(data, Ts: float) -> None:
+    if data is None:
+        return
+    if not isinstance(data, FRFBatch):
+        raise ValueError(f"data: expected an FRFBatch, got {type(data).__name__}")
+    m = data.measurement
+    if m is None or m.sample_time is None or not np.isclose(m.sample_time, Ts, rtol=1e-9):
+        got = None if m is None else m.sample_time
+        raise ValueError(f"data: must be sampled at Ts = {Ts:g} s (measurement), got {got}")
+
+
+def _data_checks(data, K, problem: SampledProblem) -> FRFLoopCheck | None:
+    """The model-free checks on the measured FRFs, u = +K·y (warns when fragile)."""
+    if data is None:
+        return None
+    dists = problem.disturbances
+    return frf_loop_checks(data, as_lft_controller(K), 1, disturbances=dists)
