@@ -74,6 +74,11 @@ def test_small_gain_margin_is_one_over_the_peak_of_the_weighted_complementary_se
         assert (b.small_gain_margin(K * gain)[0] == 0.0) == unstable
     assert not np.any(control.feedback(g1 * K1, 1, sign=1).poles().real >= 0)
     assert np.any(control.feedback(g1 * K1 * 30.0, 1, sign=1).poles().real >= 0)
+    # a Controller with sign -1 (u = -K pes) is the same loop as -K with sign +1
+    Kc = cu.robust.Controller(K.A, -K.B, -K.C, K.D, sign=1)  # state sign flip: same K
+    neg = cu.robust.Controller(K.A, K.B, -K.C, -K.D, sign=-1)
+    assert b.small_gain_margin(Kc)[0] == pytest.approx(margin, rel=1e-9)
+    assert b.small_gain_margin(neg)[0] == pytest.approx(margin, rel=1e-9)
 
 
 def test_weight_is_a_tight_upper_bound(sampled_fit):

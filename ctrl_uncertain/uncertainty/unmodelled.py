@@ -137,8 +137,10 @@ class UnmodelledBound:
         Parameters
         ----------
         K : control.StateSpace or control.TransferFunction
-            Controller, 2 outputs (vcm, pzt) and 1 input (the PES), ``u = K·pes``;
-            discrete with the data's sample time for sampled data.
+            Controller, 2 outputs (vcm, pzt) and 1 input (the PES), ``u = K·pes``
+            (a :class:`~ctrl_uncertain.robust.controller.Controller` with
+            ``sign = -1`` means ``u = −K·pes`` and is taken so); discrete with the
+            data's sample time for sampled data.
         kind : {"relative", "additive"}, optional
             Which bound.
 
@@ -158,6 +160,11 @@ class UnmodelledBound:
         """
         if kind not in ("relative", "additive"):
             raise ValueError(f"kind: expected 'relative' or 'additive', got {kind!r}")
+        # a robust.Controller states its sign (u = sign·K·pes): work with u = +K·pes
+        sign = getattr(K, "sign", 1)
+        if sign not in (1, -1):
+            raise ValueError(f"K: sign must be 1 or -1, got {sign!r}")
+        K = control.ss(K) * float(sign)
         Kr = _lti_response(K, self.omega)  # (nu, ny, L)
         ny, nu = self.model.shape[1:3]
         if Kr.shape[:2] != (nu, ny):
