@@ -43,7 +43,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..data.frf import FRFBatch
-from ..modal_sum import apparent_pole, realization_response, zoh_basis
+from ..modal_sum import apparent_pole, delay_factor, realization_response, zoh_basis
 from .model import ModalModel, NuisanceTerm
 
 __all__ = ["NuisanceGroup", "fitted_data", "match_nuisance", "refit_numerators"]
@@ -157,18 +157,21 @@ def _abcd(model: ModalModel):
     return sys.A, sys.B, sys.C, sys.D
 
 
-def _term_basis(omega, terms, hold_time):
-    """Columns ``1/den`` and ``s/den`` of each term (their ZOH images on sampled data)."""
+def _term_basis(omega, terms, hold_time, fraction=0.0):
+    """Columns ``1/den`` and ``s/den`` of each term (their ZOH images on sampled data,
+    with the known delay's fraction ε inside the hold: eq. ZD of ``modal_sum``)."""
     wn = np.array([t.wn for t in terms])
     zeta = np.array([t.zeta for t in terms])
     if hold_time is None:
         s = 1j * omega[None]
         den = s**2 + 2.0 * (zeta * wn)[:, None] * s + (wn**2)[:, None]
         return 1.0 / den, s / den
-    return zoh_basis(np.exp(1j * omega * hold_time), wn, zeta, hold_time)
+    return zoh_basis(np.exp(1j * omega * hold_time), wn, zeta, hold_time, fraction)
 
 
-def refit_numerators(model: ModalModel, omega, frf, hold_time=None) -> ModalModel:
+def refit_numerators(
+    model: ModalModel, omega, frf, hold_time=None, fraction: float = 0.0
+) -> ModalModel:
     """Numerators of the nuisance terms and their constant, by LS at the fixed poles.
 
     With the listed modes and every term's pole fixed, the model is linear in the
@@ -186,6 +189,9 @@ def refit_numerators(model: ModalModel, omega, frf, hold_time=None) -> ModalMode
         That plant's data, its known and fitted delay removed.
     hold_time : float, optional
         Hold time of sampled data (the terms enter through their exact ZOH image).
+    fraction : float, optional
+        Fraction ε (s) of the known delay within a hold period: the images are those
+        of eq. ZD, and the constant enters as ``D z^{ε/h − 1}``. Default 0.
 
     Returns
     -------
@@ -195,7 +201,7 @@ def refit_numerators(model: ModalModel, omega, frf, hold_time=None) -> ModalMode
     listed = replace(model, nuisance=(), nuisance_feedthrough=None,
                      feedthrough=np.zeros_like(model.feedthrough))  # fmt: skip
     sys = listed.to_statespace()
-    rest = frf - realization_response(sys.A, sys.B, sys.C, sys.D, omega, hold_time)
+    rest = frf - realization_response(sys.A, sys.B, sys.C, sys.D, omega, hold_time, fraction)
     terms = list(model.nuisance)
     feed = np.array(
         model.feedthrough if model.nuisance_feedthrough is None else model.nuisance_feedthrough,
@@ -203,12 +209,19 @@ def refit_numerators(model: ModalModel, omega, frf, hold_time=None) -> ModalMode
     )
     for c in sorted({t.channel for t in terms}):
         idx = [k for k, t in enumerate(terms) if t.channel == c]
-        h_b, h_a = _term_basis(omega, [terms[k] for k in idx], hold_time)
+        h_b, h_a = _term_basis(omega, [terms[k] for k in idx], hold_time, fraction)
         w = 1.0 / np.maximum(np.abs(frf[c]), np.finfo(float).tiny)
-        cols = np.concatenate([h_a, h_b, np.ones((1, omega.size))]) * w  # a's, b's, D
+        one = np.ones(omega.size) if hold_time is None else delay_factor(
+            np.exp(1j * omega * hold_time), hold_time, fraction
+        )  # fmt: skip
+        cols = np.concatenate([h_a, h_b, one[None]]) * w  # a's, b's, D (D z^{ε/h−1})
         rows = np.concatenate([cols.real, cols.imag], axis=1).T
         rhs = np.concatenate([(rest[c] * w).real, (rest[c] * w).imag])
-        sol, *_ = np.linalg.lstsq(rows, rhs, rcond=None)
+        # unit-norm columns: the s/den and 1/den columns differ by ~ω (1e5), and an
+        # unscaled SVD cut-off would drop the small ones (the own numerators are a
+        # feasible point, so the re-fit must not fit worse than the plant's own model)
+        scale = np.maximum(np.linalg.norm(rows, axis=0), np.finfo(float).tiny)
+        sol = np.linalg.lstsq(rows / scale, rhs, rcond=None)[0] / scale
         n = len(idx)
         for j, k in enumerate(idx):
             terms[k] = replace(terms[k], numerator=(float(sol[j]), float(sol[n + j])))
@@ -217,7 +230,11 @@ def refit_numerators(model: ModalModel, omega, frf, hold_time=None) -> ModalMode
 
 
 def match_nuisance(
-    models, hold_time: float | None = None, spread: bool = True, data=None
+    models,
+    hold_time: float | None = None,
+    spread: bool = True,
+    data=None,
+    fraction: float = 0.0,
 ) -> tuple[list[ModalModel], list[NuisanceGroup]]:
     """Give every plant the same nuisance terms, matched across the batch (module docstring).
 
@@ -239,6 +256,9 @@ def match_nuisance(
         plant's numerators and constant are re-fitted at the common poles
         (:func:`refit_numerators`), so that each model reproduces its own data; the
         groups under the noise are dropped.
+    fraction : float, optional
+        Fraction ε (s) of the known delay within a hold period, for the re-fit
+        (:func:`refit_numerators`). Default 0.
 
     Returns
     -------
@@ -298,7 +318,7 @@ def match_nuisance(
         terms = tuple(g.members[p] if (spread and p in g.members) else g.median for g in kept)
         m = replace(m, nuisance=terms)
         if data is not None and terms:
-            m = refit_numerators(m, data[0], data[1][p], hold_time)
+            m = refit_numerators(m, data[0], data[1][p], hold_time, fraction)
         out_models.append(m)
     if data is not None and not spread and kept:  # certain: the median re-fitted numerators
         common = tuple(

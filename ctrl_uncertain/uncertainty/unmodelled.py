@@ -2,8 +2,8 @@
 
 The design models of a batch (one per plant, e.g. ``ModalFit.statespaces(data=batch)``)
 leave a residual against the measured FRFs, ``r_p(ω) = F_p(ω) − G_p(ω)`` (on sampled
-data ``G_p`` is the exact ZOH image at the hold time times the computation delay,
-``G_p,zoh(e^{jωh}) e^{−jωτ}``, eqs. M1–M2 of :mod:`ctrl_uncertain.data.measurement`).
+data ``G_p`` is exactly sampled at the hold time with the computation delay of the
+held input, eqs. M1–M2 of :mod:`ctrl_uncertain.data.measurement`).
 It holds the measurement noise and whatever the model form misses. Over the batch:
 
 * **additive bound** ``W_a(ω) = max_p |r_p(ω)|`` per channel (position unit per input
@@ -42,6 +42,7 @@ from .._validation import check_statespace
 from ..data.frf import FRFBatch
 from ..data.noise import estimate_noise
 from ..modal_sum import realization_response
+from ..zoh_delay import split_delay
 from .discretize import c2d_delay
 from .uss import UncertainStateSpace
 
@@ -242,6 +243,11 @@ class UnmodelledBound:
         return k * ((s / wc) / (s / wc + 1.0)) ** n if n else control.tf([k], [1.0], 0)
 
 
+def _fraction(hold_time: float | None, delay: float) -> float:
+    """Fraction ε of ``delay`` within a hold period (0 for continuous data)."""
+    return 0.0 if hold_time is None else split_delay(hold_time, float(delay))[1]
+
+
 def unmodelled_bound(batch: FRFBatch, models, delay=None) -> UnmodelledBound:
     """Residual of every plant's design model against its data, and the batch bound.
 
@@ -253,8 +259,10 @@ def unmodelled_bound(batch: FRFBatch, models, delay=None) -> UnmodelledBound:
         Continuous design models, one per plant in batch order (same inputs and
         outputs as the batch), e.g. ``ModalFit.statespaces(data=batch)``.
     delay : float or sequence of float, optional
-        Pure delay in s of the data against the models (per plant or common); default
-        the measurement's computation delay (0 for continuous data).
+        Delay in s of the data against the models (per plant or common): on sampled
+        data the delay of the held input (its fraction of a hold period acts inside
+        the hold, eq. M1); default the measurement's computation delay (0 for
+        continuous data).
 
     Returns
     -------
@@ -289,8 +297,10 @@ def unmodelled_bound(batch: FRFBatch, models, delay=None) -> UnmodelledBound:
     if not np.all(np.isfinite(tau)):
         raise ValueError(f"delay: expected finite delays in s, got {delay!r}")
     w = batch.omega
+    # as measured: the delay is that of the held input, its fraction ε of a hold period
+    # inside the ZOH image (eq. ZD of modal_sum; exact, eq. M1 of data.measurement)
     model = np.stack(
-        [realization_response(g.A, g.B, g.C, g.D, w, h) * np.exp(-1j * w * t)
+        [realization_response(g.A, g.B, g.C, g.D, w, h, _fraction(h, t)) * np.exp(-1j * w * t)
          for g, t in zip(models, tau, strict=True)]
     )  # fmt: skip
     residual = batch.frf - model
