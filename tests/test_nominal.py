@@ -81,6 +81,7 @@ def test_every_resonance_above_the_noise_gets_a_pole_pair(seed, sampled):
     from ctrl_uncertain.modal.fit import _nominal_fits
     from ctrl_uncertain.modal.spec import check_modes
     from ctrl_uncertain.modal_sum import apparent_pole
+    from ctrl_uncertain.zoh_delay import split_delay
 
     batch, truth, table = cu.datasets.hard_dual_stage_hdd(
         n_plants=1, noise=0.005, seed=seed, sampled=sampled
@@ -91,7 +92,9 @@ def test_every_resonance_above_the_noise_gets_a_pole_pair(seed, sampled):
     noise = {(0, c): float(estimate_noise(frf[0, c], batch.omega)) for c in range(2)}
     for c in range(2):
         assert noise[(0, c)] == pytest.approx(0.005, rel=0.25)
-    nominal = _nominal_fits(batch.omega, frf, check_modes(modes, batch), noise, h)
+    # the delay of the held input: its fraction of a hold period stays inside the images
+    fraction = split_delay(h, batch.measurement.delay)[1] if h else 0.0
+    nominal = _nominal_fits(batch.omega, frf, check_modes(modes, batch), noise, h, fraction)
     for c, fit in nominal.items():
         assert fit.whiteness.white
         poles = fit.poles[fit.poles.imag > 0]
