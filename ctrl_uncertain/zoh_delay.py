@@ -33,7 +33,7 @@ import math
 import numpy as np
 import scipy.linalg as sla
 
-__all__ = ["split_delay"]
+__all__ = ["delay_fraction", "split_delay"]
 
 _CHUNK = 64  # points per stacked matrix exponential
 
@@ -67,6 +67,24 @@ def split_delay(sample_time: float, delay: float) -> tuple[int, float]:
     elif sample_time - eps < tol:
         m, eps = m + 1, 0.0
     return m, eps
+
+
+def delay_fraction(hold_time: float | None, delay: float) -> float:
+    """The fraction ε of ``delay`` within a hold period, 0 for continuous data (eq. DZ).
+
+    Parameters
+    ----------
+    hold_time : float or None
+        Hold time h in s; None for continuous-time data.
+    delay : float
+        Delay τ ≥ 0 of the held input in s.
+
+    Returns
+    -------
+    float
+        ``ε`` of :func:`split_delay` (0 when ``hold_time`` is None).
+    """
+    return 0.0 if hold_time is None else split_delay(hold_time, float(delay))[1]
 
 
 def _augmented(S: np.ndarray, n: int) -> np.ndarray:

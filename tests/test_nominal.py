@@ -81,7 +81,7 @@ def test_every_resonance_above_the_noise_gets_a_pole_pair(seed, sampled):
     from ctrl_uncertain.modal.fit import _nominal_fits
     from ctrl_uncertain.modal.spec import check_modes
     from ctrl_uncertain.modal_sum import apparent_pole
-    from ctrl_uncertain.zoh_delay import split_delay
+    from ctrl_uncertain.zoh_delay import delay_fraction
 
     batch, truth, table = cu.datasets.hard_dual_stage_hdd(
         n_plants=1, noise=0.005, seed=seed, sampled=sampled
@@ -93,7 +93,7 @@ def test_every_resonance_above_the_noise_gets_a_pole_pair(seed, sampled):
     for c in range(2):
         assert noise[(0, c)] == pytest.approx(0.005, rel=0.25)
     # the delay of the held input: its fraction of a hold period stays inside the images
-    fraction = split_delay(h, batch.measurement.delay)[1] if h else 0.0
+    fraction = delay_fraction(h, batch.measurement.delay) if h else 0.0
     nominal = _nominal_fits(batch.omega, frf, check_modes(modes, batch), noise, h, fraction)
     for c, fit in nominal.items():
         assert fit.whiteness.white

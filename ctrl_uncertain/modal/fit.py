@@ -34,7 +34,7 @@ from ..data.noise import estimate_noise
 from ..data.parallel import map_plants
 from ..data.store import FRFStore
 from ..modal_sum import delay_factor
-from ..zoh_delay import split_delay
+from ..zoh_delay import delay_fraction
 from ._sampled import _hold_response, _zoh_modal_response
 from .circle import CircleFit
 from .fit_result import ModalFit
@@ -219,7 +219,7 @@ def fit_plant(
     omega, frf = batch.omega, batch.frf[p]
     # sampled: the known delay is that of the held input; its fraction of a hold period
     # enters every image (eq. M1 of ctrl_uncertain.data.measurement, eq. ZD of modal_sum)
-    frac = 0.0 if h is None else split_delay(h, known_delay)[1]
+    frac = delay_fraction(h, known_delay)
     # data-only noise level per channel (ctrl_uncertain.data.noise): no model can bias it
     used = sorted({c for _, chans in checked for c in chans})
     # (at least √eps: below that, exact data differ from any fit by rounding only)

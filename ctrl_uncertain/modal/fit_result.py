@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..zoh_delay import split_delay
+from ..zoh_delay import delay_fraction
 from .common import fitted_data, match_nuisance
 from .model import ModalModel
 from .spec import ModeSpec
@@ -81,9 +81,7 @@ class ModalFit:
     @property
     def delay_fraction(self) -> float:
         """Fraction ε (s) of the known delay within a hold period (0 for continuous data)."""
-        if self.hold_time is None:
-            return 0.0
-        return split_delay(self.hold_time, self.known_delay)[1]
+        return delay_fraction(self.hold_time, self.known_delay)
 
     def parameters(self) -> tuple[list[str], np.ndarray]:
         """Parameter names and the (plants × parameters) table.

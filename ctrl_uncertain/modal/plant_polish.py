@@ -35,7 +35,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..modal_sum import apparent_pole, continuous_pole, zoh_basis
-from ..zoh_delay import split_delay
+from ..zoh_delay import delay_fraction
 from ._varpro import VarPro
 from .nominal import above_band_pole, misfit_poles
 from .poles import group_start, nuisance_groups
@@ -408,7 +408,7 @@ def polish_modes(
         channels=channels, delay=delay, sample_time=sample_time, hold_divisions=hold_divisions,
         noise=noise, known_delay=known_delay,
     )  # fmt: skip
-    fraction = 0.0 if hold_time is None else split_delay(hold_time, known_delay)[1]
+    fraction = delay_fraction(hold_time, known_delay)
     circle_start = _listed_groups(modes, checked, claims, hold_time, use_claims=False)
     claim_start = _listed_groups(modes, checked, claims, hold_time, use_claims=True)
     n_listed = len(circle_start)

@@ -55,7 +55,7 @@ import numpy as np
 
 from .._validation import check_positive_int
 from ..modal_sum import zoh_basis, zoh_mode_coefficients
-from ..zoh_delay import split_delay
+from ..zoh_delay import delay_fraction
 from ._varpro import VarPro, levenberg_marquardt
 
 __all__ = ["ModeGroup", "PolishResult", "polish_plant", "zoh_mode_coefficients", "zoh_basis"]
@@ -230,7 +230,7 @@ def polish_plant(
     known_delay = float(known_delay)
     if not (np.isfinite(known_delay) and known_delay >= 0):
         raise ValueError(f"known_delay: must be finite and non-negative, got {known_delay!r}")
-    fraction = 0.0 if hold_time is None else split_delay(hold_time, known_delay)[1]
+    fraction = delay_fraction(hold_time, known_delay)
     for k, g in enumerate(groups):
         if not g.channels:
             raise ValueError(f"groups[{k}]: a group needs at least one channel")

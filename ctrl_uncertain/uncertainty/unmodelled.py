@@ -42,7 +42,7 @@ from .._validation import check_statespace
 from ..data.frf import FRFBatch
 from ..data.noise import estimate_noise
 from ..modal_sum import realization_response
-from ..zoh_delay import split_delay
+from ..zoh_delay import delay_fraction
 from .discretize import c2d_delay
 from .uss import UncertainStateSpace
 
@@ -243,11 +243,6 @@ class UnmodelledBound:
         return k * ((s / wc) / (s / wc + 1.0)) ** n if n else control.tf([k], [1.0], 0)
 
 
-def _fraction(hold_time: float | None, delay: float) -> float:
-    """Fraction ε of ``delay`` within a hold period (0 for continuous data)."""
-    return 0.0 if hold_time is None else split_delay(hold_time, float(delay))[1]
-
-
 def unmodelled_bound(batch: FRFBatch, models, delay=None) -> UnmodelledBound:
     """Residual of every plant's design model against its data, and the batch bound.
 
@@ -300,7 +295,7 @@ def unmodelled_bound(batch: FRFBatch, models, delay=None) -> UnmodelledBound:
     # as measured: the delay is that of the held input, its fraction ε of a hold period
     # inside the ZOH image (eq. ZD of modal_sum; exact, eq. M1 of data.measurement)
     model = np.stack(
-        [realization_response(g.A, g.B, g.C, g.D, w, h, _fraction(h, t)) * np.exp(-1j * w * t)
+        [realization_response(g.A, g.B, g.C, g.D, w, h, delay_fraction(h, t)) * np.exp(-1j * w * t)
          for g, t in zip(models, tau, strict=True)]
     )  # fmt: skip
     residual = batch.frf - model
