@@ -298,14 +298,24 @@ def _pair_room(nominal: dict) -> dict:
     """
     room = {}
     for c, fit in nominal.items():
-        n = int(np.count_nonzero(np.asarray(fit.poles).imag > 0))
+        n = _nominal_pairs(fit)
         room[c] = max(2, n + (n + 1) // 2)
     return room
 
 
+def _nominal_pairs(fit) -> int:
+    """Resonant pole pairs of a nominal fit (poles with Im > 0)."""
+    return int(np.count_nonzero(np.asarray(fit.poles).imag > 0))
+
+
+def _pairs_on(groups: list, c) -> int:
+    """Pole pairs of the model on channel ``c`` (listed modes and nuisance pairs)."""
+    return sum(c in g.channels for g in groups if g.kind != "rigid")
+
+
 def _within_room(extra: list, groups: list, room: dict) -> list:
     """The candidate pairs that keep every channel within its room (first ones first)."""
-    count = {c: sum(c in g.channels for g in groups if g.kind != "rigid") for c in room}
+    count = {c: _pairs_on(groups, c) for c in room}
     kept = []
     for g in extra:
         if all(count.get(c, 0) < room.get(c, 0) for c in g.channels):
@@ -318,8 +328,7 @@ def _within_room(extra: list, groups: list, room: dict) -> list:
 def _warn_model_form(plant, wanted, extra, groups, nominal) -> None:
     full = sorted({c for g in wanted if g not in extra for c in g.channels})
     counts = ", ".join(
-        f"{c}: {sum(c in g.channels for g in groups if g.kind != 'rigid')} pairs vs "
-        f"{int(np.count_nonzero(np.asarray(nominal[c].poles).imag > 0))} in the nominal fit"
+        f"{c}: {_pairs_on(groups, c)} pairs vs {_nominal_pairs(nominal[c])} in the nominal fit"
         for c in full
     )
     warnings.warn(
