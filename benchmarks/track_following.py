@@ -46,6 +46,7 @@ from ctrl_uncertain.robust import (
     nominal_h2syn,
     robust_h2syn,
     sampled_problem,
+    servo_design,
 )
 from ctrl_uncertain.uncertainty import c2d_delay, unmodelled_bound, with_effort_weight
 
@@ -53,6 +54,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from evaluate_controllers import disturbances, evaluate_sampled  # noqa: E402
 
 TARGETS = {"gm": 4.0, "pm": 30.0, "smax": 6.0, "ratio": 0.9, "time": 60.0}
+SERVO = "servo_design"
+#: generalised plants above this order get a reduced-order controller
+MAX_FULL_ORDER = 60
+CONTROLLER_ORDER = 24
 
 
 def _exact_batch(batch, truth):
@@ -71,7 +76,9 @@ def _effort_weight(bound, Ts):
     return control.c2d(control.ss(W), Ts, method="tustin")
 
 
-def run_dataset(label, batch, truth, modes, kw, robust: bool = True) -> list[dict]:
+def run_dataset(
+    label, batch, truth, modes, kw, robust: bool = True, w_unm: bool = False
+) -> list[dict]:
     """Identify, design and evaluate on one dataset; print its table; return the rows."""
     Ts, tau = batch.measurement.sample_time, batch.measurement.delay
     t0 = time.perf_counter()
@@ -103,18 +110,25 @@ def run_dataset(label, batch, truth, modes, kw, robust: bool = True) -> list[dic
     if robust:
         t = time.perf_counter()
         rd = robust_h2syn(sp.P, sp.nmeas, sp.ncon, feedthrough=True, scenarios=sp.matrices, **kw)
-        designs["robust H2"] = rd.K
-        times["robust H2"] = time.perf_counter() - t
+        designs["robust H2, no margins"] = rd.K
+        times["robust H2, no margins"] = time.perf_counter() - t
         t = time.perf_counter()
-        W = _effort_weight(bound, Ts)
-        Pw, scen = with_effort_weight(sp.P, W, sp.ncon, sp.nmeas, sp.matrices)
-        rw = robust_h2syn(Pw, sp.nmeas, sp.ncon, feedthrough=True, scenarios=scen, **kw)
-        designs["robust H2 + W_unm"] = rw.K
-        times["robust H2 + W_unm"] = time.perf_counter() - t
+        # the package's route: servo rate, intersample 3σ, the data's margins (eq. M2)
+        order = None if sp.P.nominal.nstates <= MAX_FULL_ORDER else CONTROLLER_ORDER
+        rs = servo_design(uss, batch, order=order, **kw)
+        designs[SERVO] = rs.K
+        times[SERVO] = time.perf_counter() - t
+        if w_unm:
+            t = time.perf_counter()
+            W = _effort_weight(bound, Ts)
+            Pw, scen = with_effort_weight(sp.P, W, sp.ncon, sp.nmeas, sp.matrices)
+            rw = robust_h2syn(Pw, sp.nmeas, sp.ncon, feedthrough=True, scenarios=scen, **kw)
+            designs["robust H2 + W_unm"] = rw.K
+            times["robust H2 + W_unm"] = time.perf_counter() - t
     else:
         print(
-            f"   robust H2 not run ({sp.P.nominal.nstates}-state generalised plant: the "
-            "full-order BFGS of robust_h2syn takes many minutes; --hard-robust runs it)"
+            f"   robust H2 not run ({sp.P.nominal.nstates}-state generalised plant; "
+            "--hard-robust runs it)"
         )
     t = time.perf_counter()
     cl = classical_design(batch, fit, disturbances=dists)
@@ -155,13 +169,14 @@ def _f(x, fmt="8.2f"):
 
 
 def _verdict(rows_by_set) -> None:
-    print("\ntargets (robust H2 and robust H2 + W_unm, every dataset):")
-    for design in ("robust H2", "robust H2 + W_unm"):
+    print(f"\ntargets ({SERVO}, and robust H2 + W_unm when run, every dataset):")
+    for design in (SERVO, "robust H2 + W_unm"):
         checks = []
         for label, rows in rows_by_set.items():
             r = next((x for x in rows if x["design"] == design), None)
             if r is None:
-                checks.append(f"{label}: not run")
+                if design == SERVO:
+                    checks.append(f"{label}: not run")
                 continue
             met = {
                 "stable on every true plant": r["true_unstable"] == 0,
@@ -173,7 +188,8 @@ def _verdict(rows_by_set) -> None:
             }
             missed = [k for k, v in met.items() if not v]
             checks.append(f"{label}: {'all met' if not missed else 'missed ' + ', '.join(missed)}")
-        print(f"  {design}: " + "; ".join(checks))
+        if checks:
+            print(f"  {design}: " + "; ".join(checks))
 
 
 def main(argv=None) -> None:
@@ -184,6 +200,7 @@ def main(argv=None) -> None:
     ap.add_argument("--hard-seeds", type=int, nargs="*", default=[0])
     ap.add_argument("--hard-robust", action="store_true", help="robust designs on the hard family")
     ap.add_argument("--no-bundled", action="store_true", help="only the hard family")
+    ap.add_argument("--w-unm", action="store_true", help="also the W_unm effort-weight design")
     args = ap.parse_args(argv)
     iters = 10 if args.quick else 30
     kw = {"max_iter": iters, "n_samples": 100, "analysis_samples": 200, "progress": False}
@@ -195,14 +212,16 @@ def main(argv=None) -> None:
             batch, truth = cu.datasets.dual_stage_hdd(n_plants=args.plants, seed=0, sampled=True)
             modes = cu.load_modes(cu.datasets.DUAL_STAGE_MODES_FILE)
             label = "bundled batch (dual_stage_hdd)"
-            rows["bundled"] = run_dataset(label, batch, truth, modes, kw)
+            rows["bundled"] = run_dataset(label, batch, truth, modes, kw, True, args.w_unm)
         for seed in args.hard_seeds:
             batch, truth, table = cu.datasets.hard_dual_stage_hdd(
                 n_plants=args.hard_plants, seed=seed, sampled=True
             )
             modes = [cu.ModeSpec(**m) for m in table]
             label = f"hard family, seed {seed}"
-            rows[f"hard {seed}"] = run_dataset(label, batch, truth, modes, kw, args.hard_robust)
+            rows[f"hard {seed}"] = run_dataset(
+                label, batch, truth, modes, kw, args.hard_robust, args.w_unm
+            )
         _verdict(rows)
     print(f"\ntotal {time.perf_counter() - t0:.1f} s")
 

@@ -17,6 +17,7 @@
   measured PSDs and their spectral factors, RRO harmonics) for the problem and evaluators;
 * :mod:`.nyquist`, :mod:`.frf_checks` — model-free closed-loop checks on measured FRFs
   (Nyquist count on a finite band, all margins, max ``|S|``, predicted PES);
+  :mod:`.frf_margins` — the same margins as a constraint of the robust design;
 * :mod:`.servo` — the design at the servo rate by default (Tustin only on request,
   checked on the sampled model);
 * :mod:`.classical` — a classical dual-stage baseline designed from the FRFs;
@@ -42,6 +43,7 @@ from .closedloop import closed_loop_points, points_h2
 from .controller import Controller
 from .disturbances import Disturbance, PeriodicDisturbance, rigid_body_gain
 from .frf_checks import FRFLoopCheck, MarginThresholds, controller_response, frf_loop_checks
+from .frf_margins import FRFMargins
 from .intersample import SampledPES, sampled_pes
 from .nyquist import LoopMargins, NyquistCount, loop_margins, low_grid, nyquist_count
 from .problem import TrackFollowingWeights, default_disturbances, track_following_problem
@@ -57,6 +59,7 @@ __all__ = [
     "Controller",
     "Disturbance",
     "FRFLoopCheck",
+    "FRFMargins",
     "LoopMargins",
     "MarginThresholds",
     "Notch",

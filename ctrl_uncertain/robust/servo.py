@@ -27,8 +27,11 @@ import warnings
 import control
 import numpy as np
 
+from ..data.frf import FRFBatch
 from .analysis import RobustH2Analysis
 from .controller import Controller
+from .frf_checks import MarginThresholds
+from .frf_margins import FRFMargins
 from .problem import track_following_problem
 from .results import RobustH2Result
 from .sampled import SampledH2Analysis, SampledProblem, sampled_h2_analysis, sampled_problem
@@ -55,6 +58,32 @@ def _sampling(sampling) -> tuple[float | None, float]:
     raise ValueError(
         "sampling: expected a sample time in s, a Measurement, an FRFBatch or None, got "
         f"{type(sampling).__name__}"
+    )
+
+
+def _margins(margins, sampling, route: str) -> FRFMargins | None:
+    """The data margins of a design (the ``margins`` argument of :func:`servo_design`)."""
+    batch = sampling if isinstance(sampling, FRFBatch) else None
+    if margins is None:  # on whenever the batch can constrain the route's design
+        sampled = batch is not None and batch.measurement is not None and batch.measurement.sampled
+        margins = batch is not None and route == ("sampled" if sampled else "continuous")
+    if margins is False:
+        return None
+    if route == "tustin":
+        raise ValueError(
+            "margins: the Tustin route designs in continuous time; sampled FRFs constrain "
+            "the sampled route only (route='sampled')"
+        )
+    if isinstance(margins, FRFMargins):
+        return margins
+    if margins is True or isinstance(margins, MarginThresholds):
+        if batch is None:
+            raise ValueError("margins: needs the measured FRFs, pass the batch as sampling=")
+        t = MarginThresholds() if margins is True else margins
+        return FRFMargins(batch, t)
+    raise ValueError(
+        "margins: expected a MarginThresholds, an FRFMargins or a bool, got "
+        f"{type(margins).__name__}"
     )
 
 
@@ -163,6 +192,7 @@ def servo_design(
     stroke_limit: float | None = None,
     feedthrough: bool = True,
     intersample: int = 8,
+    margins=None,
     **options,
 ) -> RobustH2Result:
     """Robust dual-stage track-following controller, at the servo rate when sampled.
@@ -195,6 +225,13 @@ def servo_design(
         (:func:`~ctrl_uncertain.robust.sampled_problem`; default 8: the position
         error over time, not only at the samples, where a design can ring unseen);
         0 for the samples only.
+    margins : MarginThresholds, FRFMargins or bool, optional
+        Keep these margins on every measured FRF during the design
+        (:class:`~ctrl_uncertain.robust.FRFMargins`, eqs. M1, M2).  Default: when
+        ``sampling`` is an FRF batch, its data with the thresholds of
+        :func:`~ctrl_uncertain.robust.frf_loop_checks` (GM 4 dB, PM 30°, max ``|S|``
+        6 dB); ``False`` designs without.  A ``MarginThresholds`` needs ``sampling`` to
+        be the batch.  Routes ``"sampled"`` and ``"continuous"`` (continuous data) only.
     **options
         Passed to :func:`~ctrl_uncertain.robust.robust_h2syn` (``max_iter``,
         ``n_samples``, ``seed``, ``progress``, ...).
@@ -234,15 +271,22 @@ def servo_design(
     if Ts is None and route != "continuous":
         raise ValueError(f"route: {route!r} needs a sample time (sampling=)")
     delay = (d0 or 0.0) if delay is None else delay
+    margins = _margins(margins, sampling, route)
     problem_kw = {"disturbances": disturbances, "stroke_limit": stroke_limit}
     sampled_kw = {**problem_kw, "intersample": intersample}
     if route == "sampled":
         sp = sampled_problem(plant, Ts, delay, weights, **sampled_kw)
         return robust_h2syn(
-            sp.P, sp.nmeas, sp.ncon, feedthrough=feedthrough, scenarios=sp.matrices, **options
+            sp.P,
+            sp.nmeas,
+            sp.ncon,
+            feedthrough=feedthrough,
+            scenarios=sp.matrices,
+            margins=margins,
+            **options,
         )
     Pc, nm, nc = track_following_problem(plant, weights, **problem_kw)
-    res = robust_h2syn(Pc, nm, nc, **options)
+    res = robust_h2syn(Pc, nm, nc, margins=margins, **options)
     if route == "continuous":
         return res
     sp = sampled_problem(plant, Ts, delay, weights, **sampled_kw)

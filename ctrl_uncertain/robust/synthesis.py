@@ -78,6 +78,8 @@ from .analysis import _corners, robust_h2_analysis
 from .closedloop import _is_discrete
 from .controller import Controller, label_controller
 from .discrete import _check_feedthrough, _DiscreteScenarios, nominal_dh2syn
+from .frf_checks import frf_loop_checks
+from .frf_margins import FRFMargins, _LoopPenalty
 from .results import RobustH2Result
 
 __all__ = ["RobustH2Result", "nominal_h2syn", "robust_h2syn"]
@@ -258,6 +260,23 @@ def _warn_stalled(history: dict, alpha: float, n_bad: int) -> None:
     )
 
 
+def _check_margins(margins: FRFMargins, K, history: dict) -> None:
+    """The final controller's data checks into ``history``; warn when they miss."""
+    chk = frf_loop_checks(margins.batch, K, thresholds=margins.thresholds, warn=False)
+    keys = ("all_stable", "n_unstable", "gain_margin_db", "phase_margin_deg", "max_sensitivity_db")
+    history["frf_worst"] = {key: chk.worst[key] for key in keys}
+    if np.any(chk.fragile):
+        w, t = chk.worst, margins.thresholds
+        warnings.warn(
+            f"robust_h2syn: the design misses the data margins on "
+            f"{int(np.sum(chk.fragile))} of {chk.fragile.size} FRFs (unstable on "
+            f"{w['n_unstable']}, GM {w['gain_margin_db']:.2f} dB, PM "
+            f"{w['phase_margin_deg']:.1f}°, max|S| {w['max_sensitivity_db']:.2f} dB; limits "
+            f"{t.gain_db} dB, {t.phase_deg}°, {t.sensitivity_db} dB): raise margins.weight",
+            stacklevel=3,
+        )
+
+
 def robust_h2syn(
     P,
     nmeas: int,
@@ -274,6 +293,7 @@ def robust_h2syn(
     bound: bool = False,
     feedthrough: bool = False,
     scenarios=None,
+    margins: FRFMargins | None = None,
     progress: bool = True,
 ) -> RobustH2Result:
     """Worst-case H2 design over the box, started from the nominal ``h2syn`` controller.
@@ -328,6 +348,12 @@ def robust_h2syn(
         :meth:`~ctrl_uncertain.robust.SampledProblem.matrices`.  The final analyses
         use them too (``robust_h2_analysis(..., scenarios=)``: the loop closed point by
         point, no guaranteed bound, which is of the affine model only).
+    margins : FRFMargins, optional
+        Keep the gain and phase margins and max ``|S|`` on every measured FRF
+        (:mod:`~ctrl_uncertain.robust.frf_margins`, eqs. M1, M2: an exterior penalty
+        added to the cost at every stage); the final controller's data checks are in
+        ``history["frf_worst"]`` and a warning says when they miss the thresholds.  Needs
+        one measurement and two controls (VCM, PZT).
     progress : bool, optional
         Show a progress bar over the continuation stages (box size, worst cost and
         BFGS iterations as it goes) and the final analyses.
@@ -395,6 +421,8 @@ def robust_h2syn(
     max_stages = check_positive_int(max_stages, "max_stages")
     if not (np.isfinite(beta) and beta > 0):
         raise ValueError(f"beta: must be a positive number, got {beta}")
+    if margins is not None and not isinstance(margins, FRFMargins):
+        raise ValueError(f"margins: expected an FRFMargins, got {type(margins).__name__}")
     n, ny, nu = P.shape
     nz, nw = ny - nmeas, nu - ncon
     k = P.n_params
@@ -408,6 +436,9 @@ def robust_h2syn(
         raise ValueError(f"order: must be at most the plant order {K0.nstates}, got {order}")
     Kinit = K0 if order == K0.nstates else _reduced_start(P, K0, order, feedthrough)
     sc = _PlantScaling.of_plant(P, nmeas, ncon)
+    penalty = None
+    if margins is not None:
+        penalty = _LoopPenalty.of(margins, sc, P.nominal.input_labels, ncon, nmeas, P.dt)
     # the controller of the scaled plant (time, states, controls, measurements)
     Ak, Bk, Ck, Dk = sc.controller_to(Kinit)
     Dk = Dk if feedthrough else None
@@ -506,7 +537,11 @@ def robust_h2syn(
         Jref = float(np.max(J0))
         nk = Ak.shape[0]
 
-        def fun(th, scen=scen, Jref=Jref, nk=nk):
+        # the data margins (eq. M2) once the controller holds the full box: from there
+        # on the measured loops keep their Nyquist count (module frf_margins)
+        pen = penalty if alpha >= 1.0 else None
+
+        def fun(th, scen=scen, Jref=Jref, nk=nk, pen=pen):
             a, b, c, d = unpack(th, nk)
             # continuous: inf as soon as a scenario's Schur form shows abscissa >= -margin
             J, grads = cost(scen, a, b, c, d, True, margin=margin)
@@ -515,7 +550,11 @@ def robust_h2syn(
             f, w = _softmax(J, Jref, beta)
             gA, gB, gC = (np.tensordot(w, gi, 1) for gi in grads[:3])
             gD = np.tensordot(w, grads[3], 1) if feedthrough else None
-            return f, pack(gA, gB, gC, gD) / Jref
+            g = pack(gA, gB, gC, gD) / Jref
+            if pen is not None:  # the data margins, eq. M2
+                phi, pg = pen(a, b, c, d)
+                f, g = f + phi, g + pack(*pg[:3], pg[3] if feedthrough else None)
+            return f, g
 
         def stable(th, scen=scen, nk=nk):
             if not discrete:  # checked by fun on the Schur forms it computes anyway
@@ -549,13 +588,15 @@ def robust_h2syn(
             else:
                 bad = chk[:0]
             n_bad = bad.shape[0]
-            if n_bad == 0:
+            if n_bad == 0 and (pen is None or pen.met(Ak, Bk, Ck, Dk)):
                 break
             extra = np.vstack([extra[-3 * n_worst :], bad[: max(n_worst, 1)]])
     if alpha > 0 and (alpha < 1.0 or n_bad):
         _warn_stalled(history, alpha, n_bad)
     labels = (P.nominal.input_labels, P.nominal.output_labels, nmeas, ncon)
     K = label_controller(sc.controller_back(Ak, Bk, Ck, Dk, P.dt), *labels, "K_robust")
+    if margins is not None:
+        _check_margins(margins, K, history)
     t_opt = time.perf_counter() - t_start
     bar.n = bar.total - 1
     bar.set_postfix_str("final analyses" + (" and bounds" if bound else ""))

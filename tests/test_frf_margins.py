@@ -1,0 +1,139 @@
+"""Loop margins on the measured FRFs as a design constraint (robust/frf_margins.py)."""
+
+from __future__ import annotations
+
+import warnings
+
+import control
+import numpy as np
+import pytest
+
+import ctrl_uncertain as cu
+import ctrl_uncertain.robust.frf_margins as fm
+from ctrl_uncertain.robust import (
+    FRFMargins,
+    MarginThresholds,
+    frf_loop_checks,
+    robust_h2syn,
+    sampled_problem,
+    servo_design,
+)
+from ctrl_uncertain.robust._scaling import _PlantScaling
+from ctrl_uncertain.robust.frf_margins import _LoopPenalty
+
+
+@pytest.fixture(scope="module")
+def sampled_batch():
+    return cu.datasets.dual_stage_hdd(n_plants=4, seed=0, sampled=True)
+
+
+def test_disks_pass_through_the_margin_points():
+    # eq. M1: −g and −1/g on the gain disk's rim, e^{j(π ± PM)} on the S disk's rim
+    t = MarginThresholds(gain_db=4.0, phase_deg=30.0, sensitivity_db=6.0)
+    batch, _ = cu.datasets.dual_stage_hdd(n_plants=1, seed=0)
+    m = FRFMargins(batch, t)
+    g = 10 ** (4.0 / 20)
+    c, r = m.centres, m.radii
+    np.testing.assert_allclose(np.abs(np.array([-g, -1 / g]) - c[1]), r[1], rtol=1e-12)
+    pm = np.exp(1j * np.radians([150.0, 210.0]))
+    np.testing.assert_allclose(np.abs(pm - c[0]), r[0], rtol=1e-12)
+    # a larger |S| limit than the phase margin's: the S disk is the 1/S_max one
+    m2 = FRFMargins(batch, MarginThresholds(4.0, 10.0, 3.0))
+    assert m2.radii[0] == pytest.approx(10 ** (-3.0 / 20))
+
+
+@pytest.mark.parametrize("eig_cond", [1e8, 0.0])  # eigenvectors, and the batched solve
+def test_penalty_gradient_matches_finite_differences(monkeypatch, eig_cond):
+    monkeypatch.setattr(fm, "_EIG_COND", eig_cond)
+    batch, _ = cu.datasets.dual_stage_hdd(n_plants=1, seed=0)
+    rng = np.random.default_rng(1)
+    F = 0.7 * (rng.standard_normal((3, 2, 200)) + 1j * rng.standard_normal((3, 2, 200)))
+    pen = _LoopPenalty(F, np.exp(1j * np.linspace(0.01, 3.1, 200)), FRFMargins(batch))
+    n = 6
+    mats = [
+        0.3 * rng.standard_normal((n, n)),
+        rng.standard_normal((n, 1)),
+        rng.standard_normal((2, n)),
+        0.3 * rng.standard_normal((2, 1)),
+    ]
+    phi, grads = pen(*mats)
+    assert phi > 0  # some lines inside the disks: the test sees the gradient
+    h = 1e-6
+    for M, gM in zip(mats, grads, strict=True):
+        E = rng.standard_normal(M.shape)
+        M += h * E
+        up = pen(*mats)[0]
+        M -= 2 * h * E
+        down = pen(*mats)[0]
+        M += h * E
+        assert (up - down) / (2 * h) == pytest.approx(np.sum(gM * E), rel=1e-6)
+
+
+def test_met_implies_the_data_checks_pass():
+    # a lead-lag of varying gain on continuous data: whenever the loop stays outside
+    # the disks of eq. M1, frf_loop_checks finds every margin within the thresholds
+    batch, _ = cu.datasets.dual_stage_hdd(n_plants=3, seed=0)
+    s = control.tf("s")
+    wc = 2 * np.pi * 600.0
+    lead = (s + wc / 3) / (s + 3 * wc) / (1 + s / (2 * np.pi * 3e3))
+    m = FRFMargins(batch)
+    sc = _PlantScaling(1.0, np.ones(0))
+    seen = set()
+    for gain in np.geomspace(0.3, 30.0, 15):
+        kv = gain * 3 * wc**2 / 2e9 * lead
+        K = control.ss(control.tf([[kv.num[0][0]], [[0.0]]], [[kv.den[0][0]], [[1.0]]]))
+        Kp = -K  # u = +K y for the penalty (eq. M1), K of the doctest is u = −K y
+        pen = _LoopPenalty.of(m, sc, ["w", "vcm", "pzt"], 2, 1, 0)
+        met = pen.met(*(np.asarray(x, float) for x in (Kp.A, Kp.B, Kp.C, Kp.D)))
+        chk = frf_loop_checks(batch, Kp, warn=False)
+        seen.add(met)
+        if met:
+            assert not np.any(chk.fragile & chk.stable)
+    assert seen == {True, False}
+
+
+def test_design_keeps_the_data_margins(sampled_batch):
+    # the true plants as the model: the unconstrained robust design has max|S| > 6 dB on
+    # the data; with the margins every threshold holds on every FRF
+    batch, truth = sampled_batch
+    uss = cu.UncertainStateSpace.from_models([p.statespace() for p in truth.plants], n_params=1)
+    m = batch.measurement
+    sp = sampled_problem(uss, m.sample_time, m.delay)
+    kw = dict(max_iter=20, n_samples=10, analysis_samples=20, progress=False)
+    args = (sp.P, sp.nmeas, sp.ncon)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        free = robust_h2syn(*args, feedthrough=True, scenarios=sp.matrices, **kw)
+        kept = robust_h2syn(
+            *args, feedthrough=True, scenarios=sp.matrices, margins=FRFMargins(batch), **kw
+        )
+    before = frf_loop_checks(batch, free.K, warn=False).worst
+    after = frf_loop_checks(batch, kept.K, warn=False).worst
+    assert before["max_sensitivity_db"] > 6.0
+    assert after["all_stable"]
+    assert after["max_sensitivity_db"] <= 6.0
+    assert after["gain_margin_db"] >= 4.0 and after["phase_margin_deg"] >= 30.0
+    assert kept.history["frf_worst"]["max_sensitivity_db"] == after["max_sensitivity_db"]
+    assert kept.analysis.robustly_stable
+
+
+def test_bad_margins_are_refused(sampled_batch):
+    batch, _ = sampled_batch
+    with pytest.raises(ValueError, match="thresholds"):
+        FRFMargins(batch, MarginThresholds(gain_db=-1.0))
+    with pytest.raises(ValueError, match="weight"):
+        FRFMargins(batch, weight=0.0)
+    with pytest.raises(ValueError, match="batch"):
+        FRFMargins("data")
+    g = control.ss([[0.0, 1.0], [-4e6, -400.0]], [[0.0, 0.0], [1e6, 2e6]], [[1.0, 0.0]], 0)
+    u = cu.UncertainStateSpace.from_ranges(g, {("A", 1, 0): (-4.4e6, -3.6e6)})
+    D = [[0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]]
+    P = control.ss(1.0, [[1.0, 0.0, 1.0]], [[1.0], [0.0], [1.0]], D)
+    with pytest.raises(ValueError, match="margins: expected an FRFMargins"):
+        robust_h2syn(P, 1, 1, margins=MarginThresholds())
+    with pytest.raises(ValueError, match="margins: need one measurement"):  # 1 control
+        robust_h2syn(P, 1, 1, margins=FRFMargins(batch), progress=False)
+    with pytest.raises(ValueError, match="margins"):  # thresholds without the FRFs
+        servo_design(u, 1e-4, margins=MarginThresholds(), progress=False)
+    with pytest.raises(ValueError, match="margins"):  # sampled data, Tustin route
+        servo_design(u, batch, route="tustin", margins=True, progress=False)
