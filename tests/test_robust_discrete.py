@@ -6,6 +6,7 @@ import warnings
 import control
 import numpy as np
 import pytest
+import scipy.linalg as sla
 
 from ctrl_uncertain.reduction.h2 import h2_norm
 from ctrl_uncertain.robust import (
@@ -22,7 +23,7 @@ from ctrl_uncertain.robust import (
     series,
     track_following_problem,
 )
-from ctrl_uncertain.robust.discrete import _dare_controller, _DiscreteScenarios
+from ctrl_uncertain.robust.discrete import _dare_controller, _DiscreteScenarios, _stein_pair
 from ctrl_uncertain.uncertainty import UncertainStateSpace, c2d_delay, c2d_uncertain
 
 
@@ -641,3 +642,24 @@ def test_vcm_disturbances_without_dc_power_warn_the_problem_is_singular_at_dc():
         sp = sampled_problem(u, 1e-4, 5e-5, disturbances=default_disturbances())
     K = nominal_h2syn(sp.P, 1, 2, feedthrough=True)
     assert 1 - np.max(np.abs(np.linalg.eigvals(sp.P.nominal.lft(K).A))) > 1e-3
+
+
+@pytest.mark.parametrize("lam", [None, 0.9995, -0.9995, -1.0 + 1e-8])
+def test_stein_pair_matches_scipy(lam):
+    # one Schur form + the Cayley transform (discrete._stein_pair) against SciPy's
+    # solver, with a closed-loop pole near z = 1, near z = −1, and at −1 + 1e-8
+    # (the fallback)
+    rng = np.random.default_rng(3)
+    n = 40
+    A = rng.standard_normal((n, n))
+    A *= 0.95 / np.max(np.abs(np.linalg.eigvals(A)))
+    if lam is not None:
+        A[0, :], A[:, 0] = 0.0, 0.0
+        A[0, 0] = lam
+    B, C = rng.standard_normal((n, 3)), rng.standard_normal((4, n))
+    P, Q = _stein_pair(A, B @ B.T, C.T @ C)
+    P0 = sla.solve_discrete_lyapunov(A, B @ B.T)
+    Q0 = sla.solve_discrete_lyapunov(A.T, C.T @ C)
+    np.testing.assert_allclose(P, P0, atol=1e-11 * np.abs(P0).max())
+    np.testing.assert_allclose(Q, Q0, atol=1e-11 * np.abs(Q0).max())
+    assert _stein_pair(A, B @ B.T, None)[1] is None

@@ -60,9 +60,46 @@ import scipy.linalg as sla
 
 from ..linalg import balance_states
 from ..uncertainty.uss import UncertainStateSpace
+from ._scenarios import _lyap_schur, _schur
 from .closedloop import _dt_value, _is_discrete, closed_loop_points, points_h2
 
 __all__: list[str] = []
+
+
+#: smallest |λ + 1| of a closed loop for the Cayley route of :func:`_stein_pair`
+_CAYLEY_MIN = 1e-6
+
+
+def _stein_pair(A: np.ndarray, BBt: np.ndarray, CtC: np.ndarray | None):
+    """``P`` with ``A P Aᵀ − P + BBᵀ = 0`` and ``Q`` with ``Aᵀ Q A − Q + CᵀC = 0``.
+
+    One real Schur form ``A = U T Uᵀ`` serves both.  With the Cayley transform
+    ``T_c = (T + I)⁻¹(T − I)`` (quasi-triangular with the blocks of ``T``: a rational
+    function of each block) the Stein equation ``T X Tᵀ − X = −M`` is the Lyapunov
+    equation ``T_c X + X T_cᵀ = −2 (T + I)⁻¹ M (T + I)⁻ᵀ`` (from ``A = (I − T_c)⁻¹(I + T_c)``
+    and ``I − T_c = 2 (T + I)⁻¹``), solved by ``trsyl``; the adjoint one with ``T_cᵀ``.
+    A closed loop with an eigenvalue within ``_CAYLEY_MIN`` of −1 takes SciPy's solver.
+    ``CtC=None``: ``P`` only.
+    """
+    n = A.shape[0]
+    T, U = _schur(A)
+    Tp = T + np.eye(n)
+    # |λ + 1| ≥ |Re λ + 1| = |T_ii + 1| (a 2x2 block's diagonal is its pair's real part)
+    if np.min(np.abs(np.diag(Tp))) < _CAYLEY_MIN:
+        P = sla.solve_discrete_lyapunov(A, BBt)
+        return P, (None if CtC is None else sla.solve_discrete_lyapunov(A.T, CtC))
+    Ti = np.linalg.inv(Tp)
+    Tc = np.triu(Ti @ (T - np.eye(n)), -1)
+    # keep T's block pattern exactly (rounding below it would read as 2x2 blocks)
+    one = np.flatnonzero(np.diag(T, -1) == 0)
+    Tc[one + 1, one] = 0.0
+    W = Ti @ U.T  # (T + I)⁻¹ Uᵀ
+    P = U @ _lyap_schur(Tc, -2.0 * (W @ BBt @ W.T), transposed=False) @ U.T
+    if CtC is None:
+        return P, None
+    V = U @ Ti  # U (T + I)⁻¹: T_cᵀ Q̃ + Q̃ T_c = −2 Vᵀ CᵀC V, Q = U Q̃ Uᵀ
+    Q = U @ _lyap_schur(Tc, -2.0 * (V.T @ CtC @ V), transposed=True) @ U.T
+    return P, Q
 
 
 def _blocks(S: np.ndarray, n: int, nz: int, nw: int):
@@ -203,12 +240,11 @@ class _DiscreteScenarios:
         gA, gB, gC, gD = [], [], [], []
         for s in range(self.size):
             A, B, C, D = self.closed(s, Ak, Bk, Ck, Dk)
-            Pg = sla.solve_discrete_lyapunov(A, B @ B.T)
+            Pg, Qg = _stein_pair(A, B @ B.T, C.T @ C if grad else None)
             Pg = 0.5 * (Pg + Pg.T)
             J[s] = float(np.einsum("ij,jk,ik->", C, Pg, C)) + float(np.sum(D * D))
             if not grad:
                 continue
-            Qg = sla.solve_discrete_lyapunov(A.T, C.T @ C)
             Qg = 0.5 * (Qg + Qg.T)
             G = 2.0 * Qg @ A @ Pg
             H = 2.0 * Qg @ B
