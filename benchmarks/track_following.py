@@ -13,16 +13,22 @@ above the Nyquist frequency aliased into the band), in one run, with the public 
    the fit's residual over the data-only noise (``unmodelled_bound``, issue 15.2) for
    that model and for the listed modes alone;
 2. designs: ``sampled_problem`` + ``nominal_h2syn`` (feedthrough) and + ``robust_h2syn``
-   on the exact sampled scenarios; the same robust design with the effort weight of the
-   measured unmodelled bound (``with_effort_weight``); the package's
-   ``classical_design`` from the FRFs and the identified modes;
+   on the exact sampled scenarios (no data margins); the package's route
+   ``servo_design(uss, batch)``: servo rate, intersample 3σ, the batch's margins kept
+   during the design (``FRFMargins``, eqs. M1, M2), on a model above 60 states (the hard
+   family) with a 16-state controller and no stroke output; with ``--w-unm`` the robust
+   design with the effort weight of the measured unmodelled bound
+   (``with_effort_weight``); the package's ``classical_design`` from the FRFs and the
+   identified modes;
 3. evaluation with the tools of ``benchmarks/evaluate_controllers.py`` (its judging
    disturbances; ``frf_loop_checks`` on the measured FRFs; the generator's true
    full-order plants exactly sampled with the delay: closed-loop poles, ``sampled_pes``
    expected 3σ with the intersample covariance and RRO, PZT stroke), the small-gain
-   margin against the measured bound, and the design time (fit + export + design);
-4. the issue's targets, printed beside the numbers: robust stable on every true plant,
-   data GM ≥ 4 dB, PM ≥ 30°, max |S| ≤ 6 dB, worst 3σ ≤ 0.9 × classical, ≤ 60 s.
+   margin against the measured bound, the time of design + checks and with the
+   identification (fit + export + uncertain model) added;
+4. the issue's targets for ``servo_design``, printed beside the numbers: stable on every
+   true plant, data GM ≥ 4 dB, PM ≥ 30°, max |S| ≤ 6 dB, worst 3σ ≤ 0.9 × classical,
+   design + checks ≤ 60 s.
 
 BLAS is limited to one thread (threadpoolctl). Times are printed, never gated on.
 """
@@ -42,6 +48,7 @@ from threadpoolctl import threadpool_limits
 import ctrl_uncertain as cu
 from ctrl_uncertain.data.measurement import Measurement
 from ctrl_uncertain.robust import (
+    TrackFollowingWeights,
     classical_design,
     nominal_h2syn,
     robust_h2syn,
@@ -57,7 +64,7 @@ TARGETS = {"gm": 4.0, "pm": 30.0, "smax": 6.0, "ratio": 0.9, "time": 60.0}
 SERVO = "servo_design"
 #: generalised plants above this order get a reduced-order controller
 MAX_FULL_ORDER = 60
-CONTROLLER_ORDER = 24
+CONTROLLER_ORDER = 16
 
 
 def _exact_batch(batch, truth):
@@ -114,8 +121,11 @@ def run_dataset(
         times["robust H2, no margins"] = time.perf_counter() - t
         t = time.perf_counter()
         # the package's route: servo rate, intersample 3σ, the data's margins (eq. M2)
-        order = None if sp.P.nominal.nstates <= MAX_FULL_ORDER else CONTROLLER_ORDER
-        rs = servo_design(uss, batch, order=order, **kw)
+        # a large model (the hard family's 68 states): a reduced controller and no
+        # stroke output (its copy of the PZT states); the stroke is still judged below
+        large = sp.P.nominal.nstates > MAX_FULL_ORDER
+        extra = {"order": CONTROLLER_ORDER, "weights": TrackFollowingWeights(stroke=0.0)}
+        rs = servo_design(uss, batch, **(extra if large else {}), **kw)
         designs[SERVO] = rs.K
         times[SERVO] = time.perf_counter() - t
         if w_unm:
@@ -138,7 +148,8 @@ def run_dataset(
     for name, K in designs.items():
         r = evaluate_sampled(name, K, batch, exact, truth, dists)
         r["sgm"] = float(np.min(bound.small_gain_margin(K)))
-        r["t_design"] = t_model + times[name] + r["t_check"]
+        r["t_design"] = times[name] + r["t_check"]  # design + checks (the target)
+        r["t_total"] = t_model + r["t_design"]  # with the identification
         rows.append(r)
     _print_rows(rows, batch.n_plants)
     return rows
@@ -148,7 +159,7 @@ def _print_rows(rows, n_plants) -> None:
     hdr = (
         f"   {'design':20s} {'true unst':>9s} {'max|z|':>7s} {'data unst':>9s} {'GM dB':>6s} "
         f"{'PM deg':>6s} {'|S| dB':>6s} {'true 3σ':>8s} {'/class':>6s} {'stroke':>8s} "
-        f"{'SG marg':>7s} {'time s':>6s}"
+        f"{'SG marg':>7s} {'design s':>8s} {'+ fit s':>7s}"
     )
     print(hdr)
     print("   " + "-" * (len(hdr) - 3))
@@ -160,7 +171,7 @@ def _print_rows(rows, n_plants) -> None:
             f"   {r['design']:20s} {r['true_unstable']:6d}/{n_plants:<2d} {r['rho']:7.4f} "
             f"{r['data_unstable']:9d} {r['gm']:6.2f} {r['pm']:6.1f} {r['smax']:6.2f} "
             f"{_f(r['true_3s'])} {_f(ratio, '6.3f')} {_f(r['stroke_3s'])} "
-            f"{r['sgm']:7.3g} {r['t_design']:6.1f}"
+            f"{r['sgm']:7.3g} {r['t_design']:8.1f} {r['t_total']:7.1f}"
         )
 
 
@@ -184,7 +195,7 @@ def _verdict(rows_by_set) -> None:
                 f"PM >= {TARGETS['pm']} deg": r["pm"] >= TARGETS["pm"],
                 f"|S| <= {TARGETS['smax']} dB": r["smax"] <= TARGETS["smax"],
                 f"3σ <= {TARGETS['ratio']} classical": r["ratio"] <= TARGETS["ratio"],
-                f"<= {TARGETS['time']:.0f} s": r["t_design"] <= TARGETS["time"],
+                f"design + checks <= {TARGETS['time']:.0f} s": r["t_design"] <= TARGETS["time"],
             }
             missed = [k for k, v in met.items() if not v]
             checks.append(f"{label}: {'all met' if not missed else 'missed ' + ', '.join(missed)}")

@@ -23,7 +23,13 @@ from ctrl_uncertain.robust import (
     series,
     track_following_problem,
 )
-from ctrl_uncertain.robust.discrete import _dare_controller, _DiscreteScenarios, _stein_pair
+from ctrl_uncertain.robust._scenarios import _schur
+from ctrl_uncertain.robust.discrete import (
+    _dare_controller,
+    _DiscreteScenarios,
+    _spectral_radius,
+    _stein_pair,
+)
 from ctrl_uncertain.uncertainty import UncertainStateSpace, c2d_delay, c2d_uncertain
 
 
@@ -663,3 +669,5 @@ def test_stein_pair_matches_scipy(lam):
     np.testing.assert_allclose(P, P0, atol=1e-11 * np.abs(P0).max())
     np.testing.assert_allclose(Q, Q0, atol=1e-11 * np.abs(Q0).max())
     assert _stein_pair(A, B @ B.T, None)[1] is None
+    rho = np.max(np.abs(np.linalg.eigvals(A)))
+    assert _spectral_radius(_schur(A)[0]) == pytest.approx(rho, rel=1e-12)

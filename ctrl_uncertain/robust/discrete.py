@@ -70,7 +70,17 @@ __all__: list[str] = []
 _CAYLEY_MIN = 1e-6
 
 
-def _stein_pair(A: np.ndarray, BBt: np.ndarray, CtC: np.ndarray | None):
+def _spectral_radius(T: np.ndarray) -> float:
+    """``ρ`` from a real Schur form: ``|T_ii|``, and ``√det`` of each 2x2 block."""
+    d = np.diag(T)
+    mod2 = d * d
+    pair = np.flatnonzero(np.diag(T, -1) != 0)  # block rows (i, i + 1)
+    det = d[pair] * d[pair + 1] - T[pair, pair + 1] * T[pair + 1, pair]
+    mod2[pair], mod2[pair + 1] = det, det
+    return float(np.sqrt(np.max(mod2))) if d.size else 0.0
+
+
+def _stein_pair(A: np.ndarray, BBt: np.ndarray, CtC: np.ndarray | None, schur=None):
     """``P`` with ``A P Aᵀ − P + BBᵀ = 0`` and ``Q`` with ``Aᵀ Q A − Q + CᵀC = 0``.
 
     One real Schur form ``A = U T Uᵀ`` serves both.  With the Cayley transform
@@ -79,10 +89,10 @@ def _stein_pair(A: np.ndarray, BBt: np.ndarray, CtC: np.ndarray | None):
     equation ``T_c X + X T_cᵀ = −2 (T + I)⁻¹ M (T + I)⁻ᵀ`` (from ``A = (I − T_c)⁻¹(I + T_c)``
     and ``I − T_c = 2 (T + I)⁻¹``), solved by ``trsyl``; the adjoint one with ``T_cᵀ``.
     A closed loop with an eigenvalue within ``_CAYLEY_MIN`` of −1 takes SciPy's solver.
-    ``CtC=None``: ``P`` only.
+    ``CtC=None``: ``P`` only; ``schur``: ``(T, U)`` of ``A`` if already computed.
     """
     n = A.shape[0]
-    T, U = _schur(A)
+    T, U = _schur(A) if schur is None else schur
     Tp = T + np.eye(n)
     # |λ + 1| ≥ |Re λ + 1| = |T_ii + 1| (a 2x2 block's diagonal is its pair's real part)
     if np.min(np.abs(np.diag(Tp))) < _CAYLEY_MIN:
@@ -234,13 +244,18 @@ class _DiscreteScenarios:
         rho = np.max(np.abs(np.linalg.eigvals(As)), axis=1)
         return np.log(np.maximum(rho, 1e-300))
 
-    def cost(self, Ak, Bk, Ck, grad: bool, Dk=None):
+    def cost(self, Ak, Bk, Ck, grad: bool, Dk=None, margin: float | None = None):
+        """Costs (and gradients) per scenario; with ``margin``, ``J = inf`` (no
+        gradient) as soon as a scenario has ``ln ρ ≥ −margin`` (its Schur form)."""
         n = self.n
         J = np.empty(self.size)
         gA, gB, gC, gD = [], [], [], []
         for s in range(self.size):
             A, B, C, D = self.closed(s, Ak, Bk, Ck, Dk)
-            Pg, Qg = _stein_pair(A, B @ B.T, C.T @ C if grad else None)
+            schur = _schur(A)
+            if margin is not None and _spectral_radius(schur[0]) >= np.exp(-margin):
+                return np.full(self.size, np.inf), None
+            Pg, Qg = _stein_pair(A, B @ B.T, C.T @ C if grad else None, schur)
             Pg = 0.5 * (Pg + Pg.T)
             J[s] = float(np.einsum("ij,jk,ik->", C, Pg, C)) + float(np.sum(D * D))
             if not grad:

@@ -243,7 +243,9 @@ def servo_design(
         ``control.feedback``).  Route ``"sampled"``: analysed on the exactly sampled
         scenarios.  Route ``"tustin"``: the Tustin controllers, analysed on the exactly
         sampled model (:func:`~ctrl_uncertain.robust.sampled_h2_analysis`; ``inf``
-        where unstable), history and time of the continuous design.
+        where unstable), history and time of the continuous design.  With margins,
+        ``history["frf_worst"]`` holds the final controller's data checks (worst GM, PM,
+        max ``|S|``, Nyquist-unstable count over the FRFs).
 
     Raises
     ------

@@ -479,7 +479,7 @@ def robust_h2syn(
 
     def cost(scen, a, b, c, d, grad, margin=None):
         if discrete:
-            return scen.cost(a, b, c, grad=grad, Dk=d)
+            return scen.cost(a, b, c, grad=grad, Dk=d, margin=margin)
         return scen.cost(a, b, c, grad, margin=margin)
 
     # abscissa margin (scaled units, i.e. 1e-6 ω₀ rad/s; discrete: ln ρ < −1e-6), but
@@ -543,7 +543,7 @@ def robust_h2syn(
 
         def fun(th, scen=scen, Jref=Jref, nk=nk, pen=pen):
             a, b, c, d = unpack(th, nk)
-            # continuous: inf as soon as a scenario's Schur form shows abscissa >= -margin
+            # inf as soon as a scenario's Schur form shows abscissa (ln ρ) >= -margin
             J, grads = cost(scen, a, b, c, d, True, margin=margin)
             if not np.all(np.isfinite(J)):
                 return np.inf, None
@@ -556,10 +556,8 @@ def robust_h2syn(
                 f, g = f + phi, g + pack(*pg[:3], pg[3] if feedthrough else None)
             return f, g
 
-        def stable(th, scen=scen, nk=nk):
-            if not discrete:  # checked by fun on the Schur forms it computes anyway
-                return True
-            return bool(np.all(abscissa(scen, *unpack(th, nk)) < -margin))
+        def stable(th):  # checked by fun on the Schur forms it computes anyway
+            return True
 
         def tick(it, f, stage=stage, alpha=alpha):
             # at most two refreshes a second: the log of a run stays short
