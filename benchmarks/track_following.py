@@ -115,17 +115,21 @@ def run_dataset(
     designs["nominal H2"] = nominal_h2syn(sp.P, sp.nmeas, sp.ncon, feedthrough=True)
     times["nominal H2"] = time.perf_counter() - t
     if robust:
+        # a large model (the hard family's 68 states): a reduced controller and no
+        # stroke output (its copy of the PZT states); the stroke is still judged below
+        large = sp.P.nominal.nstates > MAX_FULL_ORDER
+        weights = TrackFollowingWeights(stroke=0.0) if large else None
+        order = CONTROLLER_ORDER if large else None
         t = time.perf_counter()
-        rd = robust_h2syn(sp.P, sp.nmeas, sp.ncon, feedthrough=True, scenarios=sp.matrices, **kw)
+        spr = sampled_problem(uss, Ts, tau, weights) if large else sp
+        rd = robust_h2syn(
+            spr.P, spr.nmeas, spr.ncon, order, feedthrough=True, scenarios=spr.matrices, **kw
+        )
         designs["robust H2, no margins"] = rd.K
         times["robust H2, no margins"] = time.perf_counter() - t
         t = time.perf_counter()
         # the package's route: servo rate, intersample 3σ, the data's margins (eq. M2)
-        # a large model (the hard family's 68 states): a reduced controller and no
-        # stroke output (its copy of the PZT states); the stroke is still judged below
-        large = sp.P.nominal.nstates > MAX_FULL_ORDER
-        extra = {"order": CONTROLLER_ORDER, "weights": TrackFollowingWeights(stroke=0.0)}
-        rs = servo_design(uss, batch, **(extra if large else {}), **kw)
+        rs = servo_design(uss, batch, weights=weights, order=order, **kw)
         designs[SERVO] = rs.K
         times[SERVO] = time.perf_counter() - t
         if w_unm:
@@ -137,8 +141,8 @@ def run_dataset(
             times["robust H2 + W_unm"] = time.perf_counter() - t
     else:
         print(
-            f"   robust H2 not run ({sp.P.nominal.nstates}-state generalised plant; "
-            "--hard-robust runs it)"
+            f"   robust designs not run (--skip-hard-robust; {sp.P.nominal.nstates}-state "
+            "generalised plant)"
         )
     t = time.perf_counter()
     cl = classical_design(batch, fit, disturbances=dists)
@@ -209,7 +213,9 @@ def main(argv=None) -> None:
     ap.add_argument("--plants", type=int, default=15, help="plants of the bundled batch")
     ap.add_argument("--hard-plants", type=int, default=9)
     ap.add_argument("--hard-seeds", type=int, nargs="*", default=[0])
-    ap.add_argument("--hard-robust", action="store_true", help="robust designs on the hard family")
+    ap.add_argument(
+        "--skip-hard-robust", action="store_true", help="no robust designs on the hard family"
+    )
     ap.add_argument("--no-bundled", action="store_true", help="only the hard family")
     ap.add_argument("--w-unm", action="store_true", help="also the W_unm effort-weight design")
     args = ap.parse_args(argv)
@@ -231,7 +237,7 @@ def main(argv=None) -> None:
             modes = [cu.ModeSpec(**m) for m in table]
             label = f"hard family, seed {seed}"
             rows[f"hard {seed}"] = run_dataset(
-                label, batch, truth, modes, kw, args.hard_robust, args.w_unm
+                label, batch, truth, modes, kw, not args.skip_hard_robust, args.w_unm
             )
         _verdict(rows)
     print(f"\ntotal {time.perf_counter() - t0:.1f} s")

@@ -80,7 +80,7 @@ def _spectral_radius(T: np.ndarray) -> float:
     return float(np.sqrt(np.max(mod2))) if d.size else 0.0
 
 
-def _stein_pair(A: np.ndarray, BBt: np.ndarray, CtC: np.ndarray | None, schur=None):
+def _stein_pair(A: np.ndarray, BBt: np.ndarray | None, CtC: np.ndarray | None, schur=None):
     """``P`` with ``A P Aᵀ − P + BBᵀ = 0`` and ``Q`` with ``Aᵀ Q A − Q + CᵀC = 0``.
 
     One real Schur form ``A = U T Uᵀ`` serves both.  With the Cayley transform
@@ -89,22 +89,25 @@ def _stein_pair(A: np.ndarray, BBt: np.ndarray, CtC: np.ndarray | None, schur=No
     equation ``T_c X + X T_cᵀ = −2 (T + I)⁻¹ M (T + I)⁻ᵀ`` (from ``A = (I − T_c)⁻¹(I + T_c)``
     and ``I − T_c = 2 (T + I)⁻¹``), solved by ``trsyl``; the adjoint one with ``T_cᵀ``.
     A closed loop with an eigenvalue within ``_CAYLEY_MIN`` of −1 takes SciPy's solver.
-    ``CtC=None``: ``P`` only; ``schur``: ``(T, U)`` of ``A`` if already computed.
+    ``BBt=None`` / ``CtC=None``: no ``P`` / no ``Q``; ``schur``: ``(T, U)`` of ``A`` if
+    already computed.
     """
     n = A.shape[0]
     T, U = _schur(A) if schur is None else schur
     Tp = T + np.eye(n)
     # |λ + 1| ≥ |Re λ + 1| = |T_ii + 1| (a 2x2 block's diagonal is its pair's real part)
     if np.min(np.abs(np.diag(Tp))) < _CAYLEY_MIN:
-        P = sla.solve_discrete_lyapunov(A, BBt)
+        P = None if BBt is None else sla.solve_discrete_lyapunov(A, BBt)
         return P, (None if CtC is None else sla.solve_discrete_lyapunov(A.T, CtC))
     Ti = np.linalg.inv(Tp)
     Tc = np.triu(Ti @ (T - np.eye(n)), -1)
     # keep T's block pattern exactly (rounding below it would read as 2x2 blocks)
     one = np.flatnonzero(np.diag(T, -1) == 0)
     Tc[one + 1, one] = 0.0
-    W = Ti @ U.T  # (T + I)⁻¹ Uᵀ
-    P = U @ _lyap_schur(Tc, -2.0 * (W @ BBt @ W.T), transposed=False) @ U.T
+    P = None
+    if BBt is not None:
+        W = Ti @ U.T  # (T + I)⁻¹ Uᵀ
+        P = U @ _lyap_schur(Tc, -2.0 * (W @ BBt @ W.T), transposed=False) @ U.T
     if CtC is None:
         return P, None
     V = U @ Ti  # U (T + I)⁻¹: T_cᵀ Q̃ + Q̃ T_c = −2 Vᵀ CᵀC V, Q = U Q̃ Uᵀ
@@ -244,38 +247,63 @@ class _DiscreteScenarios:
         rho = np.max(np.abs(np.linalg.eigvals(As)), axis=1)
         return np.log(np.maximum(rho, 1e-300))
 
-    def cost(self, Ak, Bk, Ck, grad: bool, Dk=None, margin: float | None = None):
+    def cost(
+        self,
+        Ak,
+        Bk,
+        Ck,
+        grad: bool,
+        Dk=None,
+        margin: float | None = None,
+        grad_below: float | None = None,
+    ):
         """Costs (and gradients) per scenario; with ``margin``, ``J = inf`` (no
-        gradient) as soon as a scenario has ``ln ρ ≥ −margin`` (its Schur form)."""
-        n = self.n
+        gradient) as soon as a scenario has ``ln ρ ≥ −margin`` (its Schur form).
+
+        ``grad_below``: scenarios with ``J < max J − grad_below`` get a zero gradient
+        (their weight in the smooth maximum is below ``e^{−β grad_below / J_ref}``; the
+        caller chooses it so): their adjoint equations are not solved.
+        """
         J = np.empty(self.size)
-        gA, gB, gC, gD = [], [], [], []
+        loops = []
         for s in range(self.size):
             A, B, C, D = self.closed(s, Ak, Bk, Ck, Dk)
             schur = _schur(A)
             if margin is not None and _spectral_radius(schur[0]) >= np.exp(-margin):
                 return np.full(self.size, np.inf), None
-            Pg, Qg = _stein_pair(A, B @ B.T, C.T @ C if grad else None, schur)
+            Pg = _stein_pair(A, B @ B.T, None, schur)[0]
             Pg = 0.5 * (Pg + Pg.T)
             J[s] = float(np.einsum("ij,jk,ik->", C, Pg, C)) + float(np.sum(D * D))
-            if not grad:
-                continue
-            Qg = 0.5 * (Qg + Qg.T)
-            G = 2.0 * Qg @ A @ Pg
-            H = 2.0 * Qg @ B
-            E = 2.0 * C @ Pg
-            G11, G12, G21, G22 = G[:n, :n], G[:n, n:], G[n:, :n], G[n:, n:]
-            B2, C2, D12, D21 = self.B2[s], self.C2[s], self.D12[s], self.D21[s]
-            gA.append(G22)
-            D22 = self.D22[s]
-            gB.append(G21 @ C2.T + G22 @ Ck.T @ D22.T + H[n:] @ D21.T)
-            gC.append(B2.T @ G12 + D22.T @ Bk.T @ G22 + D12.T @ E[:, n:])
-            gD.append(
-                B2.T @ G11 @ C2.T
-                + B2.T @ H[:n] @ D21.T
-                + D12.T @ E[:, :n] @ C2.T
-                + 2.0 * D12.T @ D @ D21.T
-            )
+            loops.append((A, B, C, D, schur, Pg))
         if not grad:
             return J, None
-        return J, (np.stack(gA), np.stack(gB), np.stack(gC), np.stack(gD))
+        floor = -np.inf if grad_below is None else np.max(J) - grad_below
+        nk, ny, nu = Ak.shape[0], Bk.shape[1], Ck.shape[0]
+        gA, gB = np.zeros((self.size, nk, nk)), np.zeros((self.size, nk, ny))
+        gC, gD = np.zeros((self.size, nu, nk)), np.zeros((self.size, nu, ny))
+        for s in np.flatnonzero(J >= floor):
+            A, B, C, D, schur, Pg = loops[s]
+            grads = self._gradient(s, A, B, C, D, schur, Pg, Bk, Ck)
+            gA[s], gB[s], gC[s], gD[s] = grads
+        return J, (gA, gB, gC, gD)
+
+    def _gradient(self, s, A, B, C, D, schur, Pg, Bk, Ck):
+        """``∂J/∂(A_K, B_K, C_K, D_K)`` of scenario ``s`` (module docstring)."""
+        n = self.n
+        # the adjoint Aᵀ Q A − Q + CᵀC = 0 on the same Schur form
+        Qg = _stein_pair(A, None, C.T @ C, schur)[1]
+        Qg = 0.5 * (Qg + Qg.T)
+        G = 2.0 * Qg @ A @ Pg
+        H = 2.0 * Qg @ B
+        E = 2.0 * C @ Pg
+        G11, G12, G21, G22 = G[:n, :n], G[:n, n:], G[n:, :n], G[n:, n:]
+        B2, C2, D12, D21, D22 = self.B2[s], self.C2[s], self.D12[s], self.D21[s], self.D22[s]
+        return (
+            G22,
+            G21 @ C2.T + G22 @ Ck.T @ D22.T + H[n:] @ D21.T,
+            B2.T @ G12 + D22.T @ Bk.T @ G22 + D12.T @ E[:, n:],
+            B2.T @ G11 @ C2.T
+            + B2.T @ H[:n] @ D21.T
+            + D12.T @ E[:, :n] @ C2.T
+            + 2.0 * D12.T @ D @ D21.T,
+        )

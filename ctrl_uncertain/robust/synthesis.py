@@ -477,9 +477,9 @@ def robust_h2syn(
     def abscissa(scen, a, b, c, d):
         return scen.abscissa(a, b, c, d) if discrete else scen.abscissa(a, b, c)
 
-    def cost(scen, a, b, c, d, grad, margin=None):
+    def cost(scen, a, b, c, d, grad, margin=None, grad_below=None):
         if discrete:
-            return scen.cost(a, b, c, grad=grad, Dk=d, margin=margin)
+            return scen.cost(a, b, c, grad=grad, Dk=d, margin=margin, grad_below=grad_below)
         return scen.cost(a, b, c, grad, margin=margin)
 
     # abscissa margin (scaled units, i.e. 1e-6 ω₀ rad/s; discrete: ln ρ < −1e-6), but
@@ -544,7 +544,8 @@ def robust_h2syn(
         def fun(th, scen=scen, Jref=Jref, nk=nk, pen=pen):
             a, b, c, d = unpack(th, nk)
             # inf as soon as a scenario's Schur form shows abscissa (ln ρ) >= -margin
-            J, grads = cost(scen, a, b, c, d, True, margin=margin)
+            # softmax weights below e^-40 add nothing: no adjoint for those scenarios
+            J, grads = cost(scen, a, b, c, d, True, margin, 40.0 * Jref / beta)
             if not np.all(np.isfinite(J)):
                 return np.inf, None
             f, w = _softmax(J, Jref, beta)
