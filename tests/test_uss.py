@@ -405,3 +405,21 @@ def test_to_mat_round_trip(uss3, tmp_path):
 def test_bad_seed(uss3):
     with pytest.raises(ValueError, match="seed"):
         uss3.sample_delta(3, seed="abc")
+
+
+def test_from_models_warns_when_the_box_holds_unstable_plants():
+    # four stable lightly damped plants whose box (k = 2, eq. 36/44-46) has a corner
+    # with −2ζωn > 0: the characterisation says so; a batch whose box is stable is quiet
+    import warnings
+
+    def plant(w, z):
+        return control.ss([[0, 1], [-w, -z]], [[0], [1.0]], [[1.0, 0]], [[0.0]])
+
+    pts = ((3.0, 0.02), (5.0, 0.4), (4.0, 0.01), (4.5, 0.05))
+    with pytest.warns(UserWarning, match="open-loop unstable although every model is stable"):
+        u = UncertainStateSpace.from_models([plant(*p) for p in pts], n_params=2)
+    corners = np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]])
+    assert np.max(np.linalg.eigvals(u.matrices(corners)[:, :2, :2]).real) > 0  # the truth
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        UncertainStateSpace.from_models([plant(w, 0.1) for w in (3.0, 4.0, 5.0)])

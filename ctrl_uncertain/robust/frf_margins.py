@@ -17,9 +17,10 @@ must stay outside two disks of the Nyquist plane (eq. M1):
   ``−20 log₁₀(1 + r_S)``, 3.5 dB for 6 dB).
 
 Outside both, the loop meets all three thresholds at the data lines, and a path of
-controllers that keeps the loop outside them cannot change its Nyquist count: the
-measured loop's stability is kept from the start of the design (eq. N2).  The
-constraint enters the cost as the smooth exterior penalty (eq. M2)
+controllers that keeps the loop outside them cannot change its Nyquist count (eq. N2;
+a closed-loop pole crosses the unit circle only where ``1 + L = 0``): the design turns
+the penalty on at its first controller stable on every measured loop, and keeps that
+stability from there on.  The constraint enters the cost as the smooth exterior penalty (eq. M2)
 
     Φ = μ / N Σ_{p,l} Σ_d max(0, 1 − |L_pl − c_d|² / ρ_d²)²,   ρ_d = (1 + s) r_d,
 

@@ -351,7 +351,9 @@ def robust_h2syn(
     margins : FRFMargins, optional
         Keep the gain and phase margins and max ``|S|`` on every measured FRF
         (:mod:`~ctrl_uncertain.robust.frf_margins`, eqs. M1, M2: an exterior penalty
-        added to the cost at every stage); the final controller's data checks are in
+        added to the cost from the first stage whose controller is stable on every
+        measured loop, so that they keep their Nyquist count; the box is accepted only
+        with the margins met); the final controller's data checks are in
         ``history["frf_worst"]`` and a warning says when they miss the thresholds.  Needs
         one measurement and two controls (VCM, PZT).
     progress : bool, optional
@@ -514,6 +516,8 @@ def robust_h2syn(
     history: dict = {"stage_alpha": [], "stage_worst": [], "cost": [], "n_scenarios": []}
     extra = np.zeros((0, k))
     alpha, n_bad = 0.0, 0
+    labels = (P.nominal.input_labels, P.nominal.output_labels, nmeas, ncon)
+    pen_on = False  # the data margins' penalty is on (eq. M2)
     bar = tqdm(total=max_stages + 1, desc="robust_h2syn", unit="stage", disable=not progress)
     last_refresh = [time.perf_counter()]
     for stage in range(max_stages):
@@ -537,9 +541,12 @@ def robust_h2syn(
         Jref = float(np.max(J0))
         nk = Ak.shape[0]
 
-        # the data margins (eq. M2) once the controller holds the full box: from there
-        # on the measured loops keep their Nyquist count (module frf_margins)
-        pen = penalty if alpha >= 1.0 else None
+        # the data margins (eq. M2) from the first stage whose controller is stable on
+        # every measured loop: from there on they keep their Nyquist count
+        if penalty is not None and not pen_on:
+            K_now = label_controller(sc.controller_back(Ak, Bk, Ck, Dk, P.dt), *labels, "K")
+            pen_on = bool(np.all(frf_loop_checks(margins.batch, K_now, warn=False).stable))
+        pen = penalty if pen_on else None
 
         def fun(th, scen=scen, Jref=Jref, nk=nk, pen=pen):
             a, b, c, d = unpack(th, nk)
@@ -587,12 +594,12 @@ def robust_h2syn(
             else:
                 bad = chk[:0]
             n_bad = bad.shape[0]
+            # with margins: met, or out of reach (no stage was stable on the data)
             if n_bad == 0 and (pen is None or pen.met(Ak, Bk, Ck, Dk)):
                 break
             extra = np.vstack([extra[-3 * n_worst :], bad[: max(n_worst, 1)]])
     if alpha > 0 and (alpha < 1.0 or n_bad):
         _warn_stalled(history, alpha, n_bad)
-    labels = (P.nominal.input_labels, P.nominal.output_labels, nmeas, ncon)
     K = label_controller(sc.controller_back(Ak, Bk, Ck, Dk, P.dt), *labels, "K_robust")
     if margins is not None:
         _check_margins(margins, K, history)

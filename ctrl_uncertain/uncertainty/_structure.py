@@ -3,11 +3,13 @@
 Packing and unpacking a ``control.StateSpace``, naming an entry, stacking a batch of
 plants with a check that they share one structure (sizes, time base, structural zero
 pattern: the precondition of ``UncertainStateSpace.from_models``), ``ureal``-like ranges
-to an affine basis, and the least-squares δ of a realisation.
+to an affine basis, the least-squares δ of a realisation, and the check that a
+characterised box holds no open-loop unstable plant when no model is unstable.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping
 
 import control
@@ -217,3 +219,49 @@ def _substitution(uss, values, by_name, physical: bool, allow_outside: bool) -> 
             "uncertainty box; pass allow_outside=True to evaluate anyway"
         )
     return delta
+
+
+def _unstable_share(A: np.ndarray, discrete: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Per stacked ``A``: unstable?, and the frequency (rad/s·T for discrete) of the
+    worst pole; marginal poles (the rigid body at s = 0) count as stable."""
+    ev = np.linalg.eigvals(A)
+    if discrete:
+        growth = np.abs(ev) - 1.0
+        tol = 1e-9
+    else:
+        growth = ev.real
+        tol = 1e-6 * np.maximum(np.abs(ev), 1.0)
+    worst = np.argmax(growth - tol, axis=-1)
+    rows = np.arange(ev.shape[0])
+    return np.any(growth > tol, axis=-1), np.abs(np.angle(ev) if discrete else ev)[rows, worst]
+
+
+def _warn_unstable_box(uss, models, stacklevel: int = 3) -> None:
+    """Warn when the box holds open-loop unstable plants although every model is stable.
+
+    A characterisation spans the plants' variation by a box (eq. 36, 44–46); its corners
+    combine the directions of variation, and a lightly damped mode's ``−2ζωn`` entry can
+    cross zero there: a robust design over that box must then stabilise plants no drive
+    is.  Checked on the vertices (``2^k ≤ 64``) and 256 uniform samples (seed 0).
+    """
+    n, k = uss.nominal.nstates, uss.n_params
+    discrete = bool(uss.dt) and uss.dt is not True and uss.dt != 0
+    A_models = np.stack([np.asarray(m.A, float) for m in models])
+    if n == 0 or k == 0 or np.any(_unstable_share(A_models, discrete)[0]):
+        return
+    rng = np.random.default_rng(0)
+    deltas = rng.uniform(-1.0, 1.0, size=(256, k))
+    if k <= 6:
+        corners = np.array(np.meshgrid(*[[-1.0, 1.0]] * k, indexing="ij")).reshape(k, -1).T
+        deltas = np.vstack([corners, deltas])
+    bad, freq = _unstable_share(uss.matrices(deltas)[:, :n, :n], discrete)
+    if np.any(bad):
+        unit = "rad/sample" if discrete else "Hz"
+        f = freq[bad] if discrete else freq[bad] / (2.0 * np.pi)
+        warnings.warn(
+            f"from_models: {int(bad.sum())} of {deltas.shape[0]} points of the box (vertices "
+            f"and samples) are open-loop unstable although every model is stable (poles near "
+            f"{np.median(f):.4g} {unit}): a robust design over this box cannot succeed; "
+            "export nuisance terms as 'certain', or choose n_params by the cost curve",
+            stacklevel=stacklevel,
+        )

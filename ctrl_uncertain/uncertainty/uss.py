@@ -33,6 +33,7 @@ from ._structure import (
     _stack_realizations,
     _substitution,
     _unpack,
+    _warn_unstable_box,
 )
 from ._uss_lti import ControlSystemMixin
 from ._uss_samples import SamplesMixin
@@ -207,6 +208,13 @@ class UncertainStateSpace(ControlSystemMixin, SamplesMixin):
         TypeError
             If a model is not a ``control.StateSpace``.
 
+        Warns
+        -----
+        UserWarning
+            If every model is stable but the box holds open-loop unstable plants
+            (vertices and 256 samples checked): its corners combine the directions of
+            variation, and a lightly damped mode can lose its damping there.
+
         Examples
         --------
         >>> import control
@@ -230,6 +238,7 @@ class UncertainStateSpace(ControlSystemMixin, SamplesMixin):
         out = cls(_unpack(S0, n, ref), basis, names=names)
         out.characterization = ch
         out.entries = tuple(_entry_label(int(r), int(c), n) for r, c in nz)
+        _warn_unstable_box(out, models)
         return out
 
     @classmethod
