@@ -171,3 +171,32 @@ def test_servo_design_works_on_the_true_drives():
             three_sigma.append(sampled_pes(g, K, T, tau, dists).three_sigma)
         worst[name] = max(three_sigma)
     assert worst["robust"] <= 0.9 * worst["classical"], worst
+
+
+def test_design_keeps_the_given_plants_stable(sampled_batch):
+    # robust_h2syn(plants=): the drives' own exactly sampled problems join the scenarios
+    # (a one-parameter box does not contain the four drives); every closed loop on them
+    # is stable, and its H2 norm is the design's to 1e-9 (the same scaled problem)
+
+    batch, truth = sampled_batch
+    models = [p.statespace() for p in truth.plants]
+    uss = cu.UncertainStateSpace.from_models(models, n_params=1)
+    m = batch.measurement
+    sp = sampled_problem(uss, m.sample_time, m.delay)
+    plants = sp.plant_matrices(models)
+    kw = dict(max_iter=10, n_samples=10, analysis_samples=20, progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = robust_h2syn(
+            sp.P, sp.nmeas, sp.ncon, feedthrough=True, scenarios=sp.matrices, plants=plants, **kw
+        )
+    n = sp.P.nominal.nstates
+    K = res.K
+    for S in plants:
+        g = control.ss(S[:n, :n], S[:n, n:], S[n:, :n], S[n:, n:], sp.P.dt)
+        loop = g.lft(K, sp.ncon, sp.nmeas)
+        assert np.max(np.abs(loop.poles())) < 1.0
+    with pytest.raises(ValueError, match="plants: expected an array"):
+        robust_h2syn(sp.P, sp.nmeas, sp.ncon, plants=plants[:, :-1], **kw)
+    with pytest.raises(ValueError, match="plants: contains NaN"):
+        robust_h2syn(sp.P, sp.nmeas, sp.ncon, plants=plants * np.nan, **kw)

@@ -193,6 +193,7 @@ def servo_design(
     feedthrough: bool = True,
     intersample: int = 8,
     margins=None,
+    models=None,
     **options,
 ) -> RobustH2Result:
     """Robust dual-stage track-following controller, at the servo rate when sampled.
@@ -232,6 +233,11 @@ def servo_design(
         :func:`~ctrl_uncertain.robust.frf_loop_checks` (GM 4 dB, PM 30°, max ``|S|``
         6 dB); ``False`` designs without.  A ``MarginThresholds`` needs ``sampling`` to
         be the batch.  Routes ``"sampled"`` and ``"continuous"`` (continuous data) only.
+    models : sequence of control.StateSpace, optional
+        Route ``"sampled"``: the identified drives in the realisation of ``plant`` (e.g.
+        ``fit.statespaces(data=batch)``, the models ``plant`` was characterised from);
+        their exactly sampled problems are designed on and kept stable beside the box
+        (``robust_h2syn(plants=)``): a box of few parameters need not contain them.
     **options
         Passed to :func:`~ctrl_uncertain.robust.robust_h2syn` (``max_iter``,
         ``n_samples``, ``seed``, ``progress``, ...).
@@ -276,6 +282,8 @@ def servo_design(
     margins = _margins(margins, sampling, route)
     problem_kw = {"disturbances": disturbances, "stroke_limit": stroke_limit}
     sampled_kw = {**problem_kw, "intersample": intersample}
+    if models is not None and route != "sampled":
+        raise ValueError(f"models: used by the sampled route only, not {route!r}")
     if route == "sampled":
         sp = sampled_problem(plant, Ts, delay, weights, **sampled_kw)
         return robust_h2syn(
@@ -285,6 +293,7 @@ def servo_design(
             feedthrough=feedthrough,
             scenarios=sp.matrices,
             margins=margins,
+            plants=None if models is None else sp.plant_matrices(models),
             **options,
         )
     Pc, nm, nc = track_following_problem(plant, weights, **problem_kw)

@@ -70,10 +70,10 @@ from tqdm.auto import tqdm
 
 from .._validation import check_positive_int
 from ..linalg import balance_states
-from ..reduction.truncation import balanced_truncation
 from ..uncertainty.uss import UncertainStateSpace
 from ._scaling import _PlantScaling
 from ._scenarios import _bfgs, _pack_theta, _Scenarios, _softmax, _unpack_theta
+from ._synthesis_steps import _check_margins, _check_plants, _reduced_start, _warn_stalled
 from .analysis import _corners, robust_h2_analysis
 from .closedloop import _is_discrete
 from .controller import Controller, label_controller
@@ -205,78 +205,6 @@ def _nominal_scaled(nom, nmeas: int, ncon: int, feedthrough: bool, sc: _PlantSca
     return K
 
 
-def _reduced_start(P: UncertainStateSpace, K0, order: int, feedthrough: bool):
-    """Balanced truncation of the nominal controller to ``order`` states.
-
-    :func:`~ctrl_uncertain.reduction.balanced_truncation` in the controller's own time
-    base (SLICOT ``AB09AD``, ``DICO='D'`` for a discrete controller: discrete gramians),
-    its marginal/unstable part kept.  ``control.balred`` is always continuous
-    (``DICO='C'``): on a discrete controller it counts every pole with Re z > 0 as
-    unstable and cannot reduce below their number.
-    """
-    discrete = _is_discrete(P.dt)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)  # reported below, once
-            Kr = balanced_truncation(K0, order, modal=False)
-    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-        raise ValueError(
-            f"order: balanced truncation of the nominal controller failed ({exc})"
-        ) from exc
-    if Kr.nstates < order:
-        warnings.warn(
-            f"robust_h2syn: the nominal controller has numerical order {Kr.nstates} < "
-            f"order = {order}; designing at order {Kr.nstates}",
-            stacklevel=3,
-        )
-    Dkeep = np.asarray(Kr.D) if feedthrough else np.zeros_like(np.asarray(Kr.D))
-    Kr = control.ss(Kr.A, Kr.B, Kr.C, Dkeep, K0.dt)
-    poles = P.nominal.lft(Kr).poles()
-    unstable = np.max(np.abs(poles)) >= 1 if discrete else np.max(poles.real) >= 0
-    if unstable:
-        raise ValueError(
-            f"order: the order-{order} truncation of the nominal controller does not "
-            "stabilise the nominal plant"
-        )
-    return Kr
-
-
-def _warn_stalled(history: dict, alpha: float, n_bad: int) -> None:
-    """Warn that the continuation ended before a robustly stable design of the full box."""
-    n_it = len(history["cost"])
-    its = f"{n_it} BFGS iterations" if n_it else "no BFGS step accepted"
-    if alpha < 1.0:
-        what = (
-            f"the box reached size {alpha:.3g} < 1 (stages {np.round(history['stage_alpha'], 3)})"
-        )
-    else:
-        what = f"a fresh sample of the full box still has {n_bad} unstable points"
-    warnings.warn(
-        f"robust_h2syn: the stages stalled ({its}): {what}; K is not shown robustly "
-        "stable on the full box (see result.analysis; try more max_stages or max_iter, a "
-        "smaller box, or check the plant's scaling and fixed modes near the stability "
-        "boundary)",
-        stacklevel=3,
-    )
-
-
-def _check_margins(margins: FRFMargins, K, history: dict) -> None:
-    """The final controller's data checks into ``history``; warn when they miss."""
-    chk = frf_loop_checks(margins.batch, K, thresholds=margins.thresholds, warn=False)
-    keys = ("all_stable", "n_unstable", "gain_margin_db", "phase_margin_deg", "max_sensitivity_db")
-    history["frf_worst"] = {key: chk.worst[key] for key in keys}
-    if np.any(chk.fragile):
-        w, t = chk.worst, margins.thresholds
-        warnings.warn(
-            f"robust_h2syn: the design misses the data margins on "
-            f"{int(np.sum(chk.fragile))} of {chk.fragile.size} FRFs (unstable on "
-            f"{w['n_unstable']}, GM {w['gain_margin_db']:.2f} dB, PM "
-            f"{w['phase_margin_deg']:.1f}°, max|S| {w['max_sensitivity_db']:.2f} dB; limits "
-            f"{t.gain_db} dB, {t.phase_deg}°, {t.sensitivity_db} dB): raise margins.weight",
-            stacklevel=3,
-        )
-
-
 def robust_h2syn(
     P,
     nmeas: int,
@@ -294,6 +222,7 @@ def robust_h2syn(
     feedthrough: bool = False,
     scenarios=None,
     margins: FRFMargins | None = None,
+    plants=None,
     progress: bool = True,
 ) -> RobustH2Result:
     """Worst-case H2 design over the box, started from the nominal ``h2syn`` controller.
@@ -356,6 +285,12 @@ def robust_h2syn(
         with the margins met); the final controller's data checks are in
         ``history["frf_worst"]`` and a warning says when they miss the thresholds.  Needs
         one measurement and two controls (VCM, PZT).
+    plants : array_like, optional
+        ``(N, n + ny, n + nu)``: generalised plants of the measured drives in the state
+        order of ``P`` (e.g. :meth:`~ctrl_uncertain.robust.SampledProblem.plant_matrices`
+        of the identified models), optimised and kept stable beside the box: a box of
+        ``k`` parameters need not contain the drives themselves.  The continuation
+        reaches them on the path ``S₀ + α (S_j − S₀)`` from the nominal plant.
     progress : bool, optional
         Show a progress bar over the continuation stages (box size, worst cost and
         BFGS iterations as it goes) and the final analyses.
@@ -456,12 +391,21 @@ def robust_h2syn(
 
     shape = (n + ny, n + nu)
 
-    def scen_for(deltas):
-        S = np.asarray(scenarios(deltas), dtype=float)
+    fixed = _check_plants(plants, shape)
+    S_nom = None if fixed is None else np.asarray(scenarios(np.zeros((1, k))), float)[0]
+
+    def scen_for(deltas, alpha=None):
+        # with ``alpha``: the given plants too, on their path S₀ + α (S_j − S₀)
+        if deltas.shape[0]:
+            S = np.asarray(scenarios(deltas), dtype=float)
+        else:
+            S = np.zeros((0, *shape))
         if S.shape != (deltas.shape[0], *shape):
             raise ValueError(
                 f"scenarios: returned shape {S.shape}, expected {(deltas.shape[0], *shape)}"
             )
+        if alpha is not None and fixed is not None:
+            S = np.concatenate([S, S_nom + alpha * (fixed - S_nom)])
         if discrete:
             return _DiscreteScenarios(sc.plant(S, n), n, nz, nw)
         return _Scenarios(sc.plant(S, n), n, nz, nw)
@@ -490,25 +434,29 @@ def robust_h2syn(
     a0 = float(abscissa(scen_for(np.zeros((1, k))), Ak, Bk, Ck, Dk)[0])
     margin = min(1e-6, -0.5 * a0) if a0 < 0 else 1e-6
 
-    def all_stable(deltas, Ak, Bk, Ck, Dk, first) -> tuple[bool, np.ndarray]:
-        # the scenarios ``first`` (the last ones found unstable) are checked before the
-        # rest, which is needed only when they are all stable: the same answer as
-        # checking all at once, for a fraction of the eigenvalues in a bisection
+    def all_stable(deltas, alpha, Ak, Bk, Ck, Dk, first) -> tuple[bool, np.ndarray]:
+        # the given plants and the scenarios ``first`` (the last ones found unstable)
+        # are checked before the rest, which is needed only when they are all stable:
+        # the same answer as checking all at once, for a fraction of the eigenvalues
+        if fixed is not None:
+            a = abscissa(scen_for(deltas[:0], alpha), Ak, Bk, Ck, Dk)
+            if not np.all(a < -margin):
+                return False, first
         rest = np.setdiff1d(np.arange(deltas.shape[0]), first)
         for idx in (first, rest):
             if idx.size:
-                a = abscissa(scen_for(deltas[idx]), Ak, Bk, Ck, Dk)
+                a = abscissa(scen_for(alpha * deltas[idx]), Ak, Bk, Ck, Dk)
                 if not np.all(a < -margin):
                     return False, idx[a >= -margin]
         return True, first
 
     def alpha_max(deltas, Ak, Bk, Ck, Dk) -> float:
-        ok, bad = all_stable(deltas, Ak, Bk, Ck, Dk, np.zeros(0, dtype=int))
+        ok, bad = all_stable(deltas, 1.0, Ak, Bk, Ck, Dk, np.zeros(0, dtype=int))
         if not ok:
             lo, hi = 0.0, 1.0
             for _ in range(12):
                 mid = 0.5 * (lo + hi)
-                ok, bad = all_stable(mid * deltas, Ak, Bk, Ck, Dk, bad)
+                ok, bad = all_stable(deltas, mid, Ak, Bk, Ck, Dk, bad)
                 lo, hi = (mid, hi) if ok else (lo, mid)
             return lo
         return 1.0
@@ -536,7 +484,7 @@ def robust_h2syn(
             Js, _ = cost(sc_s, Ak, Bk, Ck, Dk, False)
             worst = samp[np.argsort(Js)[::-1][:n_worst]]
             extra = np.vstack([extra, worst])[-4 * n_worst :]
-        scen = scen_for(alpha * np.vstack([base, extra]))
+        scen = scen_for(alpha * np.vstack([base, extra]), alpha)
         J0, _ = cost(scen, Ak, Bk, Ck, Dk, False)
         Jref = float(np.max(J0))
         nk = Ak.shape[0]

@@ -1,0 +1,104 @@
+"""Helpers of :func:`~ctrl_uncertain.robust.robust_h2syn`: the reduced-order start, the
+stall warning and the final data-margin check."""
+
+from __future__ import annotations
+
+import warnings
+
+import control
+import numpy as np
+
+from ..reduction.truncation import balanced_truncation
+from ..uncertainty.uss import UncertainStateSpace
+from .closedloop import _is_discrete
+from .frf_checks import frf_loop_checks
+from .frf_margins import FRFMargins
+
+__all__: list[str] = []
+
+
+def _reduced_start(P: UncertainStateSpace, K0, order: int, feedthrough: bool):
+    """Balanced truncation of the nominal controller to ``order`` states.
+
+    :func:`~ctrl_uncertain.reduction.balanced_truncation` in the controller's own time
+    base (SLICOT ``AB09AD``, ``DICO='D'`` for a discrete controller: discrete gramians),
+    its marginal/unstable part kept.  ``control.balred`` is always continuous
+    (``DICO='C'``): on a discrete controller it counts every pole with Re z > 0 as
+    unstable and cannot reduce below their number.
+    """
+    discrete = _is_discrete(P.dt)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # reported below, once
+            Kr = balanced_truncation(K0, order, modal=False)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        raise ValueError(
+            f"order: balanced truncation of the nominal controller failed ({exc})"
+        ) from exc
+    if Kr.nstates < order:
+        warnings.warn(
+            f"robust_h2syn: the nominal controller has numerical order {Kr.nstates} < "
+            f"order = {order}; designing at order {Kr.nstates}",
+            stacklevel=3,
+        )
+    Dkeep = np.asarray(Kr.D) if feedthrough else np.zeros_like(np.asarray(Kr.D))
+    Kr = control.ss(Kr.A, Kr.B, Kr.C, Dkeep, K0.dt)
+    poles = P.nominal.lft(Kr).poles()
+    unstable = np.max(np.abs(poles)) >= 1 if discrete else np.max(poles.real) >= 0
+    if unstable:
+        raise ValueError(
+            f"order: the order-{order} truncation of the nominal controller does not "
+            "stabilise the nominal plant"
+        )
+    return Kr
+
+
+def _warn_stalled(history: dict, alpha: float, n_bad: int) -> None:
+    """Warn that the continuation ended before a robustly stable design of the full box."""
+    n_it = len(history["cost"])
+    its = f"{n_it} BFGS iterations" if n_it else "no BFGS step accepted"
+    if alpha < 1.0:
+        what = (
+            f"the box reached size {alpha:.3g} < 1 (stages {np.round(history['stage_alpha'], 3)})"
+        )
+    else:
+        what = f"a fresh sample of the full box still has {n_bad} unstable points"
+    warnings.warn(
+        f"robust_h2syn: the stages stalled ({its}): {what}; K is not shown robustly "
+        "stable on the full box (see result.analysis; try more max_stages or max_iter, a "
+        "smaller box, or check the plant's scaling and fixed modes near the stability "
+        "boundary)",
+        stacklevel=3,
+    )
+
+
+def _check_margins(margins: FRFMargins, K, history: dict) -> None:
+    """The final controller's data checks into ``history``; warn when they miss."""
+    chk = frf_loop_checks(margins.batch, K, thresholds=margins.thresholds, warn=False)
+    keys = ("all_stable", "n_unstable", "gain_margin_db", "phase_margin_deg", "max_sensitivity_db")
+    history["frf_worst"] = {key: chk.worst[key] for key in keys}
+    if np.any(chk.fragile):
+        w, t = chk.worst, margins.thresholds
+        warnings.warn(
+            f"robust_h2syn: the design misses the data margins on "
+            f"{int(np.sum(chk.fragile))} of {chk.fragile.size} FRFs (unstable on "
+            f"{w['n_unstable']}, GM {w['gain_margin_db']:.2f} dB, PM "
+            f"{w['phase_margin_deg']:.1f}°, max|S| {w['max_sensitivity_db']:.2f} dB; limits "
+            f"{t.gain_db} dB, {t.phase_deg}°, {t.sensitivity_db} dB): raise margins.weight",
+            stacklevel=3,
+        )
+
+
+def _check_plants(plants, shape: tuple[int, int]) -> np.ndarray | None:
+    """The ``plants`` argument as an array ``(N, *shape)`` of finite matrices, or None."""
+    if plants is None:
+        return None
+    arr = np.asarray(plants, dtype=float)
+    if arr.ndim != 3 or arr.shape[1:] != tuple(shape) or arr.shape[0] == 0:
+        raise ValueError(
+            f"plants: expected an array of shape (N, {shape[0]}, {shape[1]}), got "
+            f"{np.shape(plants)}"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("plants: contains NaN or inf")
+    return arr
