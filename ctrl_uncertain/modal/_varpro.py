@@ -84,6 +84,8 @@ class VarPro:
             c: [k for k, g in enumerate(self.groups) if c in g.channels] for c in self.channels
         }
         self._layouts = {}
+        self._rigid_column = None
+        self._cache = None
 
     def subset(self, keep) -> VarPro:
         """The same problem with only the groups ``keep`` (indices, in order).
@@ -108,6 +110,7 @@ class VarPro:
         }
         sub.n_params = 2 * len(sub.free) + int(sub.delay)
         sub._layouts = {}
+        sub._cache = None
         return sub
 
     # ------------------------------------------------------------------ parameters
@@ -129,35 +132,64 @@ class VarPro:
         """Columns 1/den and s/den of the free groups (or their ZOH images), and their
         derivatives in log ωn and log ζ, shape (G_free, L)."""
         wf, zf = wn[self.free], zeta[self.free]
+        b, a, aux = self._values(wf, zf)
+        if not derivatives:
+            return b, a, None
+        return b, a, self._derivatives(wf, zf, b, a, aux)
+
+    def _values(self, wf, zf):
+        """The basis columns ``(b, a)`` of poles ``wf, zf`` and what their derivatives
+        reuse (:meth:`_derivatives`)."""
         if self.z is None:
             # den = (ωn² − ω²) + j 2ζωn ω on the axis, inverted in real arithmetic
             re = (wf**2)[:, None] - self.w[None] ** 2
             im = 2.0 * (zf * wf)[:, None] * self.w[None]
             mag = 1.0 / (re * re + im * im)
             inv = (re * mag) - 1j * (im * mag)
-            b, a = inv, self.s[None] * inv
-            if not derivatives:
-                return b, a, None
+            return inv, self.s[None] * inv, (inv, im)
+        z = self.z[None]
+        if self.frac:
+            # sampled with a fractional delay: the images of eq. ZD,
+            # q (n2 z² + n1 z + n0)/D and q (m2 z² + m1 z + m0)/D, q = z^{ε/h − 1}
+            coef = zoh_delay_coefficients(wf, zf, self.ts, self.frac)
+            d1, d0, n2, n1, n0, m2, m1, m0 = (c[:, None] for c in coef)
+            inv = self.feed[None] / (z * (z + d1) + d0)  # q / D
+            b = ((n2 * z + n1) * z + n0) * inv
+            a = ((m2 * z + m1) * z + m0) * inv
+            return b, a, inv
+        # sampled: exact ZOH images (eqs. Z1-Z3), h_b = (n1 z + n0)/D, h_a = m (z − 1)/D,
+        # D = z² + d1 z + d0
+        d1, d0, n1, n0, m = (c[:, None] for c in zoh_mode_coefficients(wf, zf, self.ts))
+        inv = 1.0 / (z * (z + d1) + d0)
+        return (n1 * z + n0) * inv, m * (z - 1.0) * inv, inv
+
+    def _derivatives(self, wf, zf, b, a, aux) -> dict:
+        """Derivatives of the columns ``(b, a)`` in log ωn and log ζ (:meth:`_values`).
+
+        Sampled: from those of the scalar coefficients (central differences in log
+        space, cheap) by the quotient rule.
+        """
+        if self.z is None:
             # ∂den/∂log ζ = 2ζωn s = j·im, ∂den/∂log ωn = 2ωn² + j·im; ∂(1/den) = −∂den/den²
+            inv, im = aux
             inv2 = inv * inv
             db_v = -1j * im * inv2
             db_u = db_v - 2.0 * (wf**2)[:, None] * inv2
-            return b, a, {"b": (db_u, db_v), "a": (self.s * db_u, self.s * db_v)}
-        if self.frac:
-            return self._delay_basis(wf, zf, derivatives)
-        # sampled: exact ZOH images (eqs. Z1-Z3), h_b = (n1 z + n0)/D, h_a = m (z − 1)/D,
-        # D = z² + d1 z + d0; derivatives from those of the scalar coefficients (central
-        # differences in log space, cheap) by the quotient rule
-        z = self.z[None]
-        d1, d0, n1, n0, m = (c[:, None] for c in zoh_mode_coefficients(wf, zf, self.ts))
-        inv = 1.0 / (z * (z + d1) + d0)
-        b = (n1 * z + n0) * inv
-        a = m * (z - 1.0) * inv
-        if not derivatives:
-            return b, a, None
+            return {"b": (db_u, db_v), "a": (self.s * db_u, self.s * db_v)}
+        z, inv = self.z[None], aux
         step = 1e-6
         out = {"b": [], "a": []}
         for fu, fv in ((np.exp(step), 1.0), (1.0, np.exp(step))):
+            if self.frac:
+                hi = zoh_delay_coefficients(wf * fu, zf * fv, self.ts, self.frac)
+                lo = zoh_delay_coefficients(wf / fu, zf / fv, self.ts, self.frac)
+                dd1, dd0, dn2, dn1, dn0, dm2, dm1, dm0 = (
+                    (up - down)[:, None] / (2 * step) for up, down in zip(hi, lo, strict=True)
+                )
+                q = (dd1 * z + dd0) * inv / self.feed[None]  # (∂D/∂θ) / D
+                out["b"].append(((dn2 * z + dn1) * z + dn0) * inv - b * q)
+                out["a"].append(((dm2 * z + dm1) * z + dm0) * inv - a * q)
+                continue
             hi = zoh_mode_coefficients(wf * fu, zf * fv, self.ts)
             lo = zoh_mode_coefficients(wf / fu, zf / fv, self.ts)
             dd1, dd0, dn1, dn0, dm = (
@@ -166,40 +198,20 @@ class VarPro:
             q = (dd1 * z + dd0) * inv
             out["b"].append((dn1 * z + dn0) * inv - b * q)
             out["a"].append(dm * (z - 1.0) * inv - a * q)
-        return b, a, {"b": tuple(out["b"]), "a": tuple(out["a"])}
-
-    def _delay_basis(self, wf, zf, derivatives: bool):
-        """Sampled with a fractional delay: the images of eq. ZD, ``q (n2 z² + n1 z + n0)/D``
-        and ``q (m2 z² + m1 z + m0)/D`` (``q = z^{ε/h − 1}``), derivatives as in
-        :meth:`_basis` (central differences of the scalar coefficients)."""
-        z = self.z[None]
-        coef = zoh_delay_coefficients(wf, zf, self.ts, self.frac)
-        d1, d0, n2, n1, n0, m2, m1, m0 = (c[:, None] for c in coef)
-        inv = self.feed[None] / (z * (z + d1) + d0)  # q / D
-        b = ((n2 * z + n1) * z + n0) * inv
-        a = ((m2 * z + m1) * z + m0) * inv
-        if not derivatives:
-            return b, a, None
-        step = 1e-6
-        out = {"b": [], "a": []}
-        for fu, fv in ((np.exp(step), 1.0), (1.0, np.exp(step))):
-            hi = zoh_delay_coefficients(wf * fu, zf * fv, self.ts, self.frac)
-            lo = zoh_delay_coefficients(wf / fu, zf / fv, self.ts, self.frac)
-            dd1, dd0, dn2, dn1, dn0, dm2, dm1, dm0 = (
-                (up - down)[:, None] / (2 * step) for up, down in zip(hi, lo, strict=True)
-            )
-            q = (dd1 * z + dd0) * inv / self.feed[None]  # (∂D/∂θ) / D
-            out["b"].append(((dn2 * z + dn1) * z + dn0) * inv - b * q)
-            out["a"].append(((dm2 * z + dm1) * z + dm0) * inv - a * q)
-        return b, a, {"b": tuple(out["b"]), "a": tuple(out["a"])}
+        return {"b": tuple(out["b"]), "a": tuple(out["a"])}
 
     def _rigid(self):
-        """Rigid-body column: 1/s̃², or its ZOH image T̃²(z + 1)/(2(z − 1)²) (eq. Z4)."""
-        if self.z is None:
-            return 1.0 / self.s**2
-        if self.frac:  # eq. ZD at ωn = 0 (1/s² through the delayed hold)
-            return zoh_basis(self.z, [0.0], [0.0], self.ts, self.frac)[0][0]
-        return self.ts**2 * (self.z + 1.0) / (2.0 * (self.z - 1.0) ** 2)
+        """Rigid-body column: 1/s̃², or its ZOH image T̃²(z + 1)/(2(z − 1)²) (eq. Z4);
+        computed once (it does not depend on the parameters)."""
+        if self._rigid_column is None:
+            if self.z is None:
+                col = 1.0 / self.s**2
+            elif self.frac:  # eq. ZD at ωn = 0 (1/s² through the delayed hold)
+                col = zoh_basis(self.z, [0.0], [0.0], self.ts, self.frac)[0][0]
+            else:
+                col = self.ts**2 * (self.z + 1.0) / (2.0 * (self.z - 1.0) ** 2)
+            self._rigid_column = col
+        return self._rigid_column
 
     def _layout(self, c):
         """Column layout of channel c: free-group positions of the 1/den and s/den
@@ -236,6 +248,37 @@ class VarPro:
         return cols, parts
 
     # ------------------------------------------------------------------ evaluation
+    def _linear(self, x):
+        """The linear solution at ``x``, per channel, kept for the Jacobian at the same
+        ``x`` (the optimiser evaluates a trial's cost first, its Jacobian if accepted).
+
+        Returns ``(wf, zf, b, a, aux, per_channel, cost, solutions)`` with
+        ``per_channel[c] = (rows, y_c, gram, coef, r)``.
+        """
+        key = np.asarray(x, float).tobytes()
+        if self._cache is not None and self._cache[0] == key:
+            return self._cache[1]
+        wn, zeta = self.unpack(x)
+        wf, zf = wn[self.free], zeta[self.free]
+        b, a, aux = self._values(wf, zf)
+        shift = np.exp(self.s * x[-1]) if self.delay else None
+        cost = 0.0
+        per, solutions = {}, {}
+        for c in self.channels:
+            cols, parts = self._columns(c, b, a)
+            rows = _stack(cols)
+            y_c = self.data[c] * shift if self.delay else self.data[c]
+            rhs = _stack(y_c)
+            gram = Gram(rows)
+            coef = gram.solve(rhs)
+            r = rows @ coef - rhs
+            cost += float(r @ r)
+            solutions[c] = (parts, coef)
+            per[c] = (rows, y_c, gram, coef, r)
+        state = (wf, zf, b, a, aux, per, cost, solutions)
+        self._cache = (key, state)
+        return state
+
     def evaluate(self, x, jacobian: bool = True):
         """Residual (and Gauss–Newton blocks) at ``x``.
 
@@ -248,27 +291,15 @@ class VarPro:
         solutions : dict
             Channel → (parts, linear coefficients).
         """
-        wn, zeta = self.unpack(x)
-        b, a, d = self._basis(wn, zeta, jacobian)
-        tau = x[-1] if self.delay else 0.0
-        shift = np.exp(self.s * tau) if self.delay else None
-        cost = 0.0
-        grad = np.zeros(self.n_params) if jacobian else None
-        hess = np.zeros((self.n_params, self.n_params)) if jacobian else None
-        solutions = {}
+        wf, zf, b, a, aux, per, cost, solutions = self._linear(x)
+        if not jacobian:
+            return cost, None, None, solutions
+        d = self._derivatives(wf, zf, b, a, aux)
+        grad = np.zeros(self.n_params)
+        hess = np.zeros((self.n_params, self.n_params))
         n_free = len(self.free)
         for c in self.channels:
-            cols, parts = self._columns(c, b, a)
-            rows = _stack(cols)
-            y_c = self.data[c] * shift if self.delay else self.data[c]
-            rhs = _stack(y_c)
-            gram = Gram(rows)
-            coef = gram.solve(rhs)
-            r = rows @ coef - rhs
-            cost += float(r @ r)
-            solutions[c] = (parts, coef)
-            if not jacobian:
-                continue
+            rows, y_c, gram, coef, r = per[c]
             b_pos, a_pos, a_in_b, _, _ = self._layout(c)
             nb = b_pos.size
             coef_b, coef_a = coef[:nb], coef[nb : nb + a_pos.size]
