@@ -132,23 +132,32 @@ def _prune(omega, f, poles, rigid: bool, sigma: float, rigid_hold: float = 0.0) 
     if rigid:
         fixed.append(_rigid_column(s, rigid_hold * scale)[:, None])
     penalty = np.log(2 * omega.size)
-    while poles.size > 1:
-        a = _stack(np.concatenate([_basis(s, poles), *fixed], axis=1) * w[:, None])
-        norms = np.linalg.norm(a, axis=0)
-        a = a / norms
-        gram_inv = np.linalg.pinv(a.T @ a, hermitian=True)
-        x = gram_inv @ (a.T @ rhs)
+    # a pole's columns do not depend on the others: one basis and Gram matrix for all,
+    # each round takes the sub-matrix of the poles left
+    a = _stack(np.concatenate([_basis(s, poles), *fixed], axis=1) * w[:, None])
+    a = a / np.linalg.norm(a, axis=0)
+    gram_all, a_rhs = a.T @ a, a.T @ rhs
+    width = np.where(poles.imag == 0, 1, 2)
+    start = np.concatenate([[0], np.cumsum(width)])
+    cols_of = [list(range(start[i], start[i + 1])) for i in range(poles.size)]
+    fixed_cols = list(range(start[-1], a.shape[1]))
+    keep = list(range(poles.size))
+    while len(keep) > 1:
+        idx_all = [i for q in keep for i in cols_of[q]] + fixed_cols
+        gram_inv = np.linalg.pinv(gram_all[np.ix_(idx_all, idx_all)], hermitian=True)
+        x = gram_inv @ a_rhs[idx_all]
         cost, k = [], 0
-        for p in poles:
-            idx = slice(k, k + (1 if p.imag == 0 else 2))
+        for q in keep:
+            idx = slice(k, k + width[q])
             k = idx.stop
             block = np.linalg.pinv(np.atleast_2d(gram_inv[idx, idx]), hermitian=True)
             gain = float(x[idx] @ block @ x[idx])  # χ² lost without this pole
-            cost.append(gain / ((2 if p.imag == 0 else 4) * penalty))
+            cost.append(gain / (2 * width[q] * penalty))
         worst = int(np.argmin(cost))
         if cost[worst] >= 1.0:
             break
-        poles = np.delete(poles, worst)
+        keep.pop(worst)
+    poles = poles[keep]
     return poles * scale
 
 

@@ -143,17 +143,29 @@ def _basis(s: np.ndarray, poles: np.ndarray) -> np.ndarray:
     # real arithmetic (several times faster than complex division)
     w = np.asarray(s).imag[:, None]
     x = -poles.real[None]
-    y1, y2 = w - poles.imag[None], w + poles.imag[None]
-    d1, d2 = 1.0 / (x * x + y1 * y1), 1.0 / (x * x + y2 * y2)
-    re1, im1, re2, im2 = x * d1, -y1 * d1, x * d2, -y2 * d2
-    first = np.where(complex_pole, (re1 + re2) + 1j * (im1 + im2), re1 + 1j * im1)
-    second = -(im1 - im2) + 1j * (re1 - re2)  # j (p − q)
-    # columns in pole order: real pole → one column, complex pair → two
+    y1 = w - poles.imag[None]
+    d1 = 1.0 / (x * x + y1 * y1)
+    re1, im1 = x * d1, -y1 * d1
+    # columns in pole order: real pole → one column, complex pair → two; written as
+    # real and imaginary parts (interleaved in the complex array's memory)
     width = np.where(complex_pole, 2, 1)
-    out = np.empty((s.size, int(width.sum())), complex)
     starts = np.concatenate([[0], np.cumsum(width)[:-1]])
-    out[:, starts] = first
-    out[:, starts[complex_pole] + 1] = second[:, complex_pole]
+    out = np.empty((w.shape[0], int(width.sum())), complex)
+    parts = out.view(float)
+    real = ~complex_pole
+    if real.any():
+        parts[:, 2 * starts[real]] = re1[:, real]
+        parts[:, 2 * starts[real] + 1] = im1[:, real]
+    if complex_pole.any():
+        xc, re1, im1 = x[:, complex_pole], re1[:, complex_pole], im1[:, complex_pole]
+        y2 = w + poles.imag[None, complex_pole]
+        d2 = 1.0 / (xc * xc + y2 * y2)
+        re2, im2 = xc * d2, -y2 * d2
+        col = 2 * starts[complex_pole]
+        parts[:, col] = re1 + re2  # 1/(s − a) + 1/(s − ā)
+        parts[:, col + 1] = im1 + im2
+        parts[:, col + 2] = -(im1 - im2)  # j/(s − a) − j/(s − ā)
+        parts[:, col + 3] = re1 - re2
     return out
 
 
@@ -252,13 +264,13 @@ def vector_fit(
     poles = np.where(poles.imag < 0, np.conj(poles), poles)
     n_rows = omega.size
     fixed = _rigid_column(s, rigid_hold * scale)[:, None] if rigid else np.zeros((n_rows, 0))
-    best = (np.inf, poles)
+    best = (np.inf, poles, None)  # (rss, poles, their basis)
     for _ in range(n_iter + 1):
         phi = _basis(s, poles)
         rss, c_sigma, d_sigma, rounding = _sk_step(phi, fixed, fs, w)
         settled = noise is not None and best[0] - rss < noise**2
         if rss <= best[0] + rounding:  # later iterates win ties
-            best = (rss, poles)  # VF is not monotone: keep the best iterate (σ-free fit)
+            best = (rss, poles, phi)  # VF is not monotone: keep the best iterate (σ-free fit)
         if _ == n_iter or settled:
             break
         a_mat, b_vec, _r = _real_form(poles, np.zeros(phi.shape[1]))
@@ -272,10 +284,11 @@ def vector_fit(
             phi = _basis(s, poles)
             rss, _c, _d, rounding = _sk_step(phi, fixed, fs, w)
             if rss <= best[0] + rounding:
-                best = (rss, poles)
+                best = (rss, poles, phi)
             break
-    poles = best[1]
-    phi = _basis(s, poles)
+    _, poles, phi = best
+    if phi is None:  # no finite residual on the way (non-finite data are rejected above)
+        phi = _basis(s, poles)
     n = phi.shape[1]
     lhs = np.concatenate([phi, np.ones((n_rows, 1)), fixed], axis=1) * w[:, None]
     coeffs = _lstsq_scaled(_stack(lhs), _stack(fs * w))
