@@ -77,7 +77,11 @@ def floor(batch, truth):
         kw = {}
         if meas is not None and meas.sampled:
             frf = frf * np.exp(1j * batch.omega * meas.delay)
-            kw = dict(sample_time=meas.sample_time, hold_divisions=meas.hold_divisions)
+            kw = dict(
+                sample_time=meas.sample_time,
+                hold_divisions=meas.hold_divisions,
+                known_delay=meas.delay,
+            )  # its fraction of a hold is in the basis
         chans = [(0, 0), (0, 1)]
         noise = {c: float(estimate_noise(frf[c], batch.omega)) for c in chans}
         groups = [
