@@ -344,15 +344,11 @@ class VarPro:
         ndarray, shape (n_groups,)
             Summed over the group's channels.
         """
-        wn, zeta = self.unpack(x)
-        b, a, _ = self._basis(wn, zeta, False)
-        shift = np.exp(self.s * x[-1]) if self.delay else 1.0
+        *_, per, _, solutions = self._linear(x)
         out = np.zeros(len(self.groups))
         for c in self.channels:
-            cols, parts = self._columns(c, b, a)
-            rows = _stack(cols)
-            gram = Gram(rows)
-            coef = gram.solve(_stack(self.data[c] * shift)) * gram.norms  # unit-norm units
+            gram, parts = per[c][2], solutions[c][0]
+            coef = per[c][3] * gram.norms  # unit-norm units
             inv = np.linalg.pinv(gram.gram, hermitian=True)
             labels = [k for k, _ in parts]
             for k in set(labels) - {None}:
@@ -379,14 +375,11 @@ class VarPro:
         dict
             Channel → (list of (group, part), ndarray t, ndarray correlations).
         """
-        wn, zeta = self.unpack(x)
-        b, a, _ = self._basis(wn, zeta, False)
-        shift = np.exp(self.s * x[-1]) if self.delay else 1.0
+        *_, per, _, solutions = self._linear(x)
         out = {}
         for c in self.channels:
-            cols, parts = self._columns(c, b, a)
-            gram = Gram(_stack(cols))
-            coef = gram.solve(_stack(self.data[c] * shift)) * gram.norms
+            gram, parts = per[c][2], solutions[c][0]
+            coef = per[c][3] * gram.norms
             se = np.sqrt(np.maximum(np.diag(np.linalg.pinv(gram.gram, hermitian=True)), 0.0))
             out[c] = (parts, np.abs(coef) / np.maximum(se, np.finfo(float).tiny), gram.gram)
         return out

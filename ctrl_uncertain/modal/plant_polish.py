@@ -29,6 +29,7 @@ Gaussian noise). Around it:
 
 from __future__ import annotations
 
+import functools
 import warnings
 from dataclasses import replace
 
@@ -129,8 +130,10 @@ def _on_listed(problem, x, result: PolishResult, groups, n_listed, hold_time, om
     Returns (duplicates, cancelling): lists of group indices.
     """
     fr = problem.frac / problem.scale  # the delay fraction ε of the basis, in s
-    _, _, hess, _ = problem.evaluate(x)
-    cov = np.linalg.pinv(hess, hermitian=True)
+
+    @functools.cache
+    def cov():  # Gauss–Newton covariance, only when a pair is close enough to test
+        return np.linalg.pinv(problem.evaluate(x)[2], hermitian=True)
 
     def pole(k):
         p = _apparent(np.log(result.wn[k]), np.log(result.zeta[k]), hold_time)
@@ -144,7 +147,7 @@ def _on_listed(problem, x, result: PolishResult, groups, n_listed, hold_time, om
             if groups[j].kind != "resonant" or not shared:
                 continue
             pl, sl = pole(j)
-            if abs(pn - pl) < max(sn, sl) and _indistinct(problem, x, cov, j, k, hold_time):
+            if abs(pn - pl) < max(sn, sl) and _indistinct(problem, x, cov(), j, k, hold_time):
                 duplicates.append((j, k))
                 break
     cancelling = []
