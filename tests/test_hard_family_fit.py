@@ -91,6 +91,27 @@ def test_sampled_with_aliases_and_modes_near_nyquist():
     assert all(ours[q] < circle[q] for q in ours), (ours, circle)
 
 
+def test_shared_mode_with_an_unresolved_neighbour_on_one_channel():
+    """Seed 3 sampled, plant 1: the sway mode (VCM and PZT) has an unlisted VCM-only
+    neighbour 0.2 % below it (vcm_hi_nb1, 17 % of its VCM gain). The shared pole settled
+    between the two and the PZT channel fitted the sway with a nuisance pair on top of the
+    listed term (PZT b0 77 % wrong, circle fit 2 %); the listed pole must take the
+    resonance of the channel without the neighbour and the pair move to the VCM."""
+    from ctrl_uncertain.modal.fit import fit_plant
+
+    batch, truth, modes = _family(3, sampled=True, n_plants=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model, _ = fit_plant(batch, 1, modes)
+    est, true = model.mode("sway"), truth.plants[1].mode("sway")
+    assert abs(est.wn / true.wn - 1) < 2e-5 and abs(est.zeta / true.zeta - 1) < 5e-3
+    np.testing.assert_allclose(est.residues, true.residues, rtol=0.05)
+    # the neighbour is fitted as a VCM nuisance pair near its true pole
+    nb = truth.plants[1].mode("vcm_hi_nb1")
+    near = [t for t in model.nuisance if abs(t.wn / nb.wn - 1) < 2e-3]
+    assert [t.channel for t in near] == [(0, 0)], near
+
+
 def test_bands_follow_each_plant():
     """Over a batch the modes move by ±4-6 %: each plant's mode is its own (the fit picks
     the plant's dominant pole in the table's batch-wide band)."""

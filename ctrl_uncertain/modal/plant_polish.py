@@ -22,6 +22,14 @@ Gaussian noise). Around it:
   than ``4 ln(2L)`` per pair. The listed modes' constraints (real modal constants,
   shared poles) can leave a misfit the free nominal fit did not (a broad unlisted mode
   under a listed one): this is where it gets its pair;
+* **roles**: a listed mode keeps the dominant resonance of its band; where a nuisance
+  pair dominates it on a channel, the two poles are exchanged — and for a listed mode
+  fitted on several channels, the alternative with the listed pole at the pair's
+  resonance and the pair moved to the channels it was not on (the shared pole settles
+  between two unresolved resonances of one channel, the others then fit their own with
+  a pair on top of the listed term) is polished too; the better by the information
+  criterion is kept unless χ² rises by more than a pair's price. Checked after the
+  first polish and again after the growth;
 * **never worse than the start**: if the result fits worse than the circle-fit start
   (it can only after a guard removed a pair), the start is returned with a warning
   that says why.
@@ -262,6 +270,21 @@ def _listed_pole(nuisance: ModeGroup, spec, hold_time) -> tuple[float, float]:
     return continuous_pole(nuisance.wn, nuisance.zeta, spec.alias, hold_time)
 
 
+def _exchanged(groups, j: int, k: int, spec, hold_time, channels=None) -> list[ModeGroup]:
+    """The groups with listed mode j at nuisance pair k's resonance and k at j's pole
+    (where the data see it if j is an alias), k on ``channels`` if given."""
+    out = list(groups)
+    gj, gk = out[j], out[k]
+    wj, zj = _listed_pole(gk, spec, hold_time)
+    out[j] = replace(gj, wn=wj, zeta=zj)
+    wk, zk = gj.wn, gj.zeta
+    if hold_time is not None and spec.alias:
+        # the nuisance pair takes the alias's image (where the data see it)
+        wk, zk = _polar(_apparent(np.log(gj.wn), np.log(gj.zeta), hold_time))
+    out[k] = replace(gk, wn=wk, zeta=zk, channels=gk.channels if channels is None else channels)
+    return out
+
+
 def _polar(p: complex) -> tuple[float, float]:
     wn = float(abs(p))
     return wn, float(max(-p.real / wn, 1e-4))
@@ -434,6 +457,8 @@ def polish_modes(
 
     penalty = 4.0 * np.log(2 * omega.size)  # BIC price of a pair: 2 pole, 2 numerator
     room = _pair_room(nominal)
+    specs = {spec.name: spec for spec, _ in checked}
+    spec_of = [specs[_spec_name(m)] for m in modes]
 
     def guarded(groups):
         """Polish, then drop nuisance pairs that cancel listed modes (always); for pairs
@@ -481,27 +506,34 @@ def polish_modes(
             groups, result = best
         return groups, result
 
-    groups, result = guarded(start + nuisance)
-    specs = {spec.name: spec for spec, _ in checked}
-    bands = [specs[_spec_name(m)].band if m.kind == "resonant" else None for m in modes]
-    for _ in range(n_listed):  # listed modes keep the dominant resonance of their bands
-        swaps = _swapped(result, groups, n_listed, bands, hold_time, fraction)
-        if not swaps:
-            break
-        trial_groups = _restart(groups, result)
-        for j, k in swaps:
-            gj, gk = trial_groups[j], trial_groups[k]
-            wj, zj = _listed_pole(gk, specs[_spec_name(modes[j])], hold_time)
-            trial_groups[j] = replace(gj, wn=wj, zeta=zj)
-            trial_groups[k] = replace(gk, wn=gj.wn, zeta=gj.zeta)
-            if hold_time is not None and specs[_spec_name(modes[j])].alias:
-                # the nuisance pair takes the alias's image (where the data see it)
-                wa, za = _polar(_apparent(np.log(gj.wn), np.log(gj.zeta), hold_time))
-                trial_groups[k] = replace(gk, wn=wa, zeta=za)
-        trial_groups, trial = guarded(trial_groups)
-        if trial.cost > result.cost + penalty:
-            break
-        groups, result = trial_groups, trial
+    bands = [s.band if m.kind == "resonant" else None for m, s in zip(modes, spec_of, strict=True)]
+
+    def keep_roles(groups, result):
+        """Listed modes keep the dominant resonance of their bands: where a nuisance pair
+        dominates, exchange the two poles — or, for a listed mode on several channels,
+        move the pair to the channels that do not have it (:func:`_on_shared_pole`),
+        whichever fits better — and keep that unless χ² rises by more than a pair's price.
+        """
+        for _ in range(n_listed):
+            swaps = _swapped(result, groups, n_listed, bands, hold_time, fraction)
+            if not swaps:
+                break
+            swapped = _restart(groups, result)
+            moved = _restart(groups, result)
+            for j, k in swaps:
+                swapped = _exchanged(swapped, j, k, spec_of[j], hold_time)
+                others = tuple(c for c in groups[j].channels if c not in groups[k].channels)
+                moved = _exchanged(moved, j, k, spec_of[j], hold_time, others or None)
+            options = [guarded(swapped)]
+            if moved != swapped:
+                options.append(guarded(moved))
+            trial_groups, trial = min(options, key=lambda o: _score(o[1], o[0], penalty))
+            if trial.cost > result.cost + penalty:
+                break
+            groups, result = trial_groups, trial
+        return groups, result
+
+    groups, result = keep_roles(*guarded(start + nuisance))
     problem, x = _problem(omega, frf, groups, result, channels, noise, delay, hold_time, fraction)
     drop = _insignificant(problem, x, n_listed, penalty)
     if drop:  # nuisance pairs that only fit noise (the polish moved them there)
@@ -533,6 +565,8 @@ def polish_modes(
         if grown is None:
             break
         groups, result = grown
+    if len(groups) > n_listed:  # the growth may have split a listed mode again
+        groups, result = keep_roles(groups, result)
     if result.cost > circle_cost:
         warnings.warn(
             f"plant {plant!r}: the joint polish ended at χ² {result.cost:.6g}, above its "
