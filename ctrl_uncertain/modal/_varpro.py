@@ -28,6 +28,22 @@ def _stack(z: np.ndarray) -> np.ndarray:
     return np.concatenate([z.real, z.imag], axis=0)
 
 
+def _weighted_rows(blocks, w) -> np.ndarray:
+    """``_stack(concatenate(blocks).T * w)`` for complex blocks of shape (k_i, L), built in
+    place: ``[Re; Im]`` of shape (2L, Σ k_i), column-major as that expression gives it
+    (the Gram matrix's product then takes the same path, bit for bit)."""
+    n_lines = w.size
+    rows = np.empty((2 * n_lines, sum(blk.shape[0] for blk in blocks)), order="F")
+    wc = w[:, None]
+    lo = 0
+    for blk in blocks:
+        hi = lo + blk.shape[0]
+        np.multiply(blk.real.T, wc, out=rows[:n_lines, lo:hi])
+        np.multiply(blk.imag.T, wc, out=rows[n_lines:, lo:hi])
+        lo = hi
+    return rows
+
+
 class VarPro:
     """Projected residual, Jacobian products and linear solution of the polish (eq. V1).
 
@@ -247,6 +263,13 @@ class VarPro:
         cols = np.concatenate(blocks, axis=0).T * self.weight[c][:, None]
         return cols, parts
 
+    def _rows(self, c, b, a):
+        """``[Re; Im]`` of the weighted columns of channel c, shape (2L, m): the stacked
+        :meth:`_columns`, written in place (no complex intermediate)."""
+        b_pos, a_pos, _, n_rigid, parts = self._layout(c)
+        blocks = [b[b_pos], a[a_pos]] + [self._rigid()[None]] * n_rigid + [self.feed[None]]
+        return _weighted_rows(blocks, self.weight[c]), parts
+
     # ------------------------------------------------------------------ evaluation
     def _linear(self, x):
         """The linear solution at ``x``, per channel, kept for the Jacobian at the same
@@ -265,8 +288,7 @@ class VarPro:
         cost = 0.0
         per, solutions = {}, {}
         for c in self.channels:
-            cols, parts = self._columns(c, b, a)
-            rows = _stack(cols)
+            rows, parts = self._rows(c, b, a)
             y_c = self.data[c] * shift if self.delay else self.data[c]
             rhs = _stack(y_c)
             gram = Gram(rows)
@@ -309,11 +331,10 @@ class VarPro:
             if a_pos.size:
                 du[a_in_b] += coef_a[:, None] * d["a"][0][a_pos]
                 dv[a_in_b] += coef_a[:, None] * d["a"][1][a_pos]
-            dmat = np.concatenate([du, dv], axis=0).T * self.weight[c][:, None]
             idx = list(b_pos) + list(b_pos + n_free)
             # Kaufman's Jacobian is an approximation: no refinement needed
             jac = (
-                gram.project_out(_stack(dmat), refine=False)
+                gram.project_out(_weighted_rows([du, dv], self.weight[c]), refine=False)
                 if nb
                 else np.zeros((rows.shape[0], 0))
             )
