@@ -112,6 +112,26 @@ def test_shared_mode_with_an_unresolved_neighbour_on_one_channel():
     assert [t.channel for t in near] == [(0, 0)], near
 
 
+def test_alias_too_damped_for_the_sweep_rate_check():
+    """Seed 35 sampled, plant 0: the pzt_stiff alias's image has apparent ζ = 0.17, so the
+    nominal curve's sweep rate falls across its whole band (the paper's check found no
+    resonance and the fit raised); the claimed nominal pole's term dominates the curve
+    there, so it is circle-fitted on that term (with a warning) and polished."""
+    from ctrl_uncertain.modal.fit import fit_plant
+
+    batch, truth, modes = _family(35, sampled=True, n_plants=2)
+    true = truth.plants[0].mode("pzt_stiff")
+    with pytest.warns(UserWarning, match="pzt_stiff.*term of the nominal pole"):
+        circle, _ = fit_plant(batch, 0, modes, polish=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model, _ = fit_plant(batch, 0, modes)
+    for est, tol in ((circle.mode("pzt_stiff"), 0.1), (model.mode("pzt_stiff"), 1e-3)):
+        assert est.wn > np.pi / batch.measurement.sample_time  # the continuous mode
+        assert abs(est.wn / true.wn - 1) < tol / 10 and abs(est.zeta / true.zeta - 1) < tol
+        assert abs(est.residues[0, 1] / true.residues[0, 1] - 1) < tol
+
+
 def test_bands_follow_each_plant():
     """Over a batch the modes move by ±4-6 %: each plant's mode is its own (the fit picks
     the plant's dominant pole in the table's batch-wide band)."""

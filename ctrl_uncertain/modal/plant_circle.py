@@ -14,6 +14,7 @@ mode there (eqs. Z1–Z2).
 
 from __future__ import annotations
 
+import functools
 import warnings
 
 import numpy as np
@@ -45,14 +46,31 @@ def isolated_curve(nominal, keep: int, band):
     return curve
 
 
-def _circle(name, dense, curve, plain, data_omega, where, widen: bool) -> CircleFit:
+def _own_resonance(dense, own, plain, data_omega) -> CircleFit | None:
+    """Circle fit of the claimed nominal pole's own term, if that term dominates the
+    nominal curve at its peak (larger than all the other terms together there), else
+    None."""
+    try:
+        fit = circle_fit_mode(dense, own(dense), data_omega=data_omega)
+    except ValueError:
+        return None
+    at = np.array([fit.wn])
+    term, total = own(at)[0], plain(at)[0]
+    return fit if abs(term) > abs(total - term) else None
+
+
+def _circle(name, dense, curve, plain, data_omega, where, widen: bool, own=None) -> CircleFit:
     """Circle fit of the isolated curve, once the plain nominal curve shows a resonance.
 
     The band must hold a resonance of the nominal curve itself (its sweep rate peaking
-    inside, the paper's check; else ValueError, naming the mode). The circle is then
-    fitted to the curve with the band's other resonances taken out; if its arc cannot be
-    (the subtracted neighbours distort it), the plain curve's fit is kept, with a
-    warning.
+    inside, the paper's check; else ValueError, naming the mode) — or the term of the
+    nominal pole the mode claims (``own``) must dominate the curve at its peak: a
+    resonance too damped for its sweep rate to stand out of the curve's trend (seen: an
+    alias image of apparent ζ = 0.17 on the PZT, 99 % of the curve at its peak, the sweep
+    rate falling across the band) is circle-fitted on its own term, with a warning. The
+    circle is then fitted to the curve with the band's other resonances taken out; if
+    its arc cannot be (the subtracted neighbours distort it), the plain curve's fit is
+    kept, with a warning.
     """
     fallback = None
     with warnings.catch_warnings(record=True) as caught_plain:
@@ -60,7 +78,18 @@ def _circle(name, dense, curve, plain, data_omega, where, widen: bool) -> Circle
         try:
             plain_fit = circle_fit_mode(dense, plain(dense), data_omega=data_omega)
         except ValueError as exc:
-            raise ValueError(f"mode {name!r} ({where}): {exc}") from exc
+            plain_fit = None if own is None else _own_resonance(dense, own, plain, data_omega)
+            if plain_fit is None:
+                raise ValueError(f"mode {name!r} ({where}): {exc}") from exc
+            fallback = exc
+    if fallback is not None:
+        warnings.warn(
+            f"mode {name!r} ({where}): the nominal curve's sweep rate shows no resonance in "
+            f"the band ({fallback}); circle fitted to the term of the nominal pole the mode "
+            "claims, which dominates the curve there",
+            stacklevel=5,
+        )
+        return plain_fit
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
@@ -124,6 +153,7 @@ def _resonant(spec, chans, claims, omega, frf, nominal, fuse, ny, nu, names, whe
             omega,
             where,
             widen,
+            own=functools.partial(nominal[c].terms, indices=[claims[c].index]),
         )
         for c in chans
     }
