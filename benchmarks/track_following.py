@@ -9,7 +9,9 @@ family (``cu.datasets.hard_dual_stage_hdd(sampled=True)``: unlisted neighbours, 
 above the Nyquist frequency aliased into the band), in one run, with the public API:
 
 1. ``fit_modal`` → ``ModalFit.statespaces(data=batch)`` (the nuisance terms as states,
-   matched over the batch, issue 15.1) → ``UncertainStateSpace.from_models(n_params=3)``;
+   matched over the batch, issue 15.1) → ``UncertainStateSpace.from_models(n_params=3)``
+   (re-exported with ``nuisance="certain"`` when it warns that its box holds open-loop
+   unstable plants);
    the fit's residual over the data-only noise (``unmodelled_bound``, issue 15.2) for
    that model and for the listed modes alone;
 2. designs: ``sampled_problem`` + ``nominal_h2syn`` (feedthrough) and + ``robust_h2syn``
@@ -91,7 +93,15 @@ def run_dataset(
     t0 = time.perf_counter()
     fit = cu.fit_modal(batch, modes, progress=False)
     models = fit.statespaces(data=batch)
-    uss = cu.UncertainStateSpace.from_models(models, n_params=3)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        uss = cu.UncertainStateSpace.from_models(models, n_params=3)
+    export = "spread"
+    if any("open-loop unstable" in str(w.message) for w in caught):
+        # the package's advice when the box holds unstable plants: certain nuisance terms
+        export = "certain"
+        models = fit.statespaces(nuisance=export, data=batch)
+        uss = cu.UncertainStateSpace.from_models(models, n_params=3)
     t_model = time.perf_counter() - t0
     bound = unmodelled_bound(batch, models)
     listed = unmodelled_bound(batch, fit.statespaces(nuisance=False))
@@ -99,8 +109,8 @@ def run_dataset(
     print(
         f"\n== {label}: {batch.n_plants} plants, Ts = {Ts:.4g} s (Nyquist "
         f"{0.5 / Ts:.0f} Hz), delay {tau / Ts:g} Ts; model {models[0].nstates} states "
-        f"({fit.models[0].to_statespace().nstates} listed), fit + export + uncertain "
-        f"model {t_model:.1f} s"
+        f"({fit.models[0].to_statespace().nstates} listed, nuisance terms {export}), fit + "
+        f"export + uncertain model {t_model:.1f} s"
     )
     print(
         f"   RMS misfit / data-only noise over the band: exported model "

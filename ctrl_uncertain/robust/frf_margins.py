@@ -20,8 +20,10 @@ Outside both, the loop meets all three thresholds at the data lines, and a path 
 controllers that keeps the loop outside them cannot change its Nyquist count (eq. N2;
 a closed-loop pole crosses the unit circle only where ``1 + L = 0``): the design turns
 the penalty on at its first controller stable on every measured loop, and keeps that
-stability from there on.  The constraint enters the cost as the smooth exterior
-penalty (eq. M2)::
+stability from there on; at the latest it turns it on with the full box, where a loop
+that passes −1 on the wrong side of its data (but on the stable side of its model,
+which the design keeps) can be pulled out of the disks.  The constraint enters the cost
+as the smooth exterior penalty (eq. M2)::
 
     Φ = μ / N Σ_{p,l} Σ_d max(0, 1 − |L_pl − c_d|² / ρ_d²)²,   ρ_d = (1 + s) r_d,
 

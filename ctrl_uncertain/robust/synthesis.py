@@ -281,8 +281,9 @@ def robust_h2syn(
         Keep the gain and phase margins and max ``|S|`` on every measured FRF
         (:mod:`~ctrl_uncertain.robust.frf_margins`, eqs. M1, M2: an exterior penalty
         added to the cost from the first stage whose controller is stable on every
-        measured loop, so that they keep their Nyquist count; the box is accepted only
-        with the margins met); the final controller's data checks are in
+        measured loop, so that they keep their Nyquist count, at the latest on the full
+        box; the box is accepted only with the margins met); the final controller's data
+        checks are in
         ``history["frf_worst"]`` and a warning says when they miss the thresholds.  Needs
         one measurement and two controls (VCM, PZT).
     plants : array_like, optional
@@ -490,10 +491,13 @@ def robust_h2syn(
         nk = Ak.shape[0]
 
         # the data margins (eq. M2) from the first stage whose controller is stable on
-        # every measured loop: from there on they keep their Nyquist count
+        # every measured loop (from there on they keep their Nyquist count), at the
+        # latest on the full box (the disks then pull a loop that the model and the data
+        # see on either side of −1 to the model's, stable, side)
         if penalty is not None and not pen_on:
             K_now = label_controller(sc.controller_back(Ak, Bk, Ck, Dk, P.dt), *labels, "K")
-            pen_on = bool(np.all(frf_loop_checks(margins.batch, K_now, warn=False).stable))
+            stable = np.all(frf_loop_checks(margins.batch, K_now, warn=False).stable)
+            pen_on = bool(stable) or alpha >= 1.0
         pen = penalty if pen_on else None
 
         def fun(th, scen=scen, Jref=Jref, nk=nk, pen=pen):
