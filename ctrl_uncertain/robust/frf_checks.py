@@ -146,12 +146,17 @@ def _as_ss(K, name: str) -> control.StateSpace:
     return K
 
 
-def _output_channels(K: control.StateSpace) -> tuple[int, int]:
-    labels = list(K.output_labels)
+def _vcm_pzt(labels: list) -> tuple[int, int]:
+    """Indices of the VCM and PZT commands among ``labels`` (``u_vcm``/``u_pzt`` or
+    ``vcm``/``pzt``), else ``(0, 1)``."""
     for v, p in (("u_vcm", "u_pzt"), ("vcm", "pzt")):
         if v in labels and p in labels:
             return labels.index(v), labels.index(p)
     return 0, 1
+
+
+def _output_channels(K: control.StateSpace) -> tuple[int, int]:
+    return _vcm_pzt(list(K.output_labels))
 
 
 def _input_channels(batch: FRFBatch) -> tuple[int, int]:

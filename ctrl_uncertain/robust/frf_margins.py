@@ -46,12 +46,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..data.frf import FRFBatch
-from .frf_checks import MarginThresholds, _input_channels
+from .closedloop import _is_discrete
+from .frf_checks import MarginThresholds, _input_channels, _vcm_pzt
 
 __all__ = ["FRFMargins"]
 
 #: condition number of the eigenvector matrix above which the resolvent is solved
 _EIG_COND = 1e8
+#: "not computed yet" for an eigendecomposition argument (None means: solve instead)
+_UNSET = object()
 
 
 @dataclass(frozen=True)
@@ -130,15 +133,6 @@ class FRFMargins:
         return np.array([r_s, (g - 1.0 / g) / 2.0])
 
 
-def _controller_labels(labels, ncon: int) -> tuple[int, int]:
-    """Columns of the controls (VCM, PZT) among the plant's last ``ncon`` inputs."""
-    names = list(labels)[-ncon:]
-    for v, p in (("u_vcm", "u_pzt"), ("vcm", "pzt")):
-        if v in names and p in names:
-            return names.index(v), names.index(p)
-    return 0, 1
-
-
 class _LoopPenalty:
     """Penalty Φ of eq. M2 and its gradient in the scaled controller's coordinates.
 
@@ -164,7 +158,7 @@ class _LoopPenalty:
         batch = margins.batch
         meas = batch.measurement
         sampled = meas is not None and meas.sampled
-        discrete = dt not in (None, 0) and dt is not False
+        discrete = _is_discrete(dt)
         if discrete != sampled:
             raise ValueError(
                 "margins: a discrete design needs FRFs measured at its sample time and a "
@@ -175,7 +169,7 @@ class _LoopPenalty:
                 f"margins: the FRFs' sample time {meas.sample_time} differs from the plant's {dt}"
             )
         iv, ip = _input_channels(batch)
-        kv, kp = _controller_labels(labels, ncon)
+        kv, kp = _vcm_pzt(list(labels)[-ncon:])
         su = sc.su if sc.su is not None else np.ones(ncon)
         sy = sc.sy if sc.sy is not None else np.ones(nmeas)
         F = np.zeros((batch.n_plants, ncon, batch.omega.size), complex)
@@ -202,21 +196,22 @@ class _LoopPenalty:
         rhs = np.broadcast_to(B, (self.x.size, n)) if B.ndim == 1 else B
         return np.linalg.solve(M, rhs[..., None])[..., 0]
 
-    def response(self, A, B, C, D) -> np.ndarray:
-        """``K̃(x_l)``, shape (ncon, L)."""
+    def response(self, A, B, C, D, eig=_UNSET) -> np.ndarray:
+        """``K̃(x_l)``, shape (ncon, L); ``eig``: :meth:`_resolvent` of ``A`` if known."""
         n = A.shape[0]
         D0 = np.zeros((C.shape[0], 1)) if D is None else D
         if n == 0:
             return np.broadcast_to(D0, (C.shape[0], self.x.size)).astype(complex)
-        eig = self._resolvent(A, B, C)
+        if eig is _UNSET:
+            eig = self._resolvent(A, B, C)
         if eig is None:
             return C @ self._solve(A, B[:, 0]).T + D0
         _, _, r, bh, ch = eig
         return ch @ (r * bh[None, :]).T + D0
 
-    def loop(self, A, B, C, D) -> np.ndarray:
+    def loop(self, A, B, C, D, eig=_UNSET) -> np.ndarray:
         """The measured loops ``L_pl`` (eq. M1) of the scaled controller, (P, L)."""
-        return np.einsum("pjl,jl->pl", self.F, self.response(A, B, C, D))
+        return np.einsum("pjl,jl->pl", self.F, self.response(A, B, C, D, eig))
 
     def met(self, A, B, C, D) -> bool:
         """Whether every loop stays outside the disks of eq. M1 (without the safety)."""
@@ -227,7 +222,8 @@ class _LoopPenalty:
     def __call__(self, A, B, C, D):
         """``(Φ, (∂Φ/∂A, ∂Φ/∂B, ∂Φ/∂C, ∂Φ/∂D))``, eq. M2 and the module docstring."""
         n = A.shape[0]
-        L = self.loop(A, B, C, D)
+        eig = self._resolvent(A, B, C) if n else None  # one decomposition per call
+        L = self.loop(A, B, C, D, eig)
         # h_d = max(0, 1 − |L − c_d|²/ρ_d²); Φ = μ/N Σ h²; dΦ = Re Σ η dL with
         # η = −4 μ/N Σ_d h_d conj(L − c_d)/ρ_d²
         eta = np.zeros(L.shape, complex)
@@ -244,7 +240,6 @@ class _LoopPenalty:
         gD = np.real(gamma.sum(axis=0))[:, None]
         if n == 0:
             return phi, (np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((C.shape[0], 0)), gD)
-        eig = self._resolvent(A, B, C)
         if eig is None:
             RB = self._solve(A, B[:, 0])
             # (γ_lᵀ C R_l)ᵀ = (x_l I − Aᵀ)⁻¹ Cᵀ γ_l
