@@ -9,6 +9,7 @@ characterised box holds no open-loop unstable plant when no model is unstable.
 
 from __future__ import annotations
 
+import itertools
 import warnings
 from collections.abc import Mapping
 
@@ -16,6 +17,7 @@ import control
 import numpy as np
 
 from .._validation import as_finite_array, check_statespace
+from ..linalg import is_discrete
 
 
 def _pack(sys) -> np.ndarray:
@@ -221,6 +223,11 @@ def _substitution(uss, values, by_name, physical: bool, allow_outside: bool) -> 
     return delta
 
 
+def _corner_deltas(k: int) -> np.ndarray:
+    """The ``2^k`` corners of the box, :func:`itertools.product` order of ``(−1, +1)``."""
+    return np.array(list(itertools.product((-1.0, 1.0), repeat=k))).reshape(-1, k)
+
+
 def _unstable_share(A: np.ndarray, discrete: bool) -> tuple[np.ndarray, np.ndarray]:
     """Per stacked ``A``: unstable?, and the frequency (rad/s·T for discrete) of the
     worst pole; marginal poles (the rigid body at s = 0) count as stable."""
@@ -245,15 +252,14 @@ def _warn_unstable_box(uss, models, stacklevel: int = 3) -> None:
     is.  Checked on the vertices (``2^k ≤ 64``) and 256 uniform samples (seed 0).
     """
     n, k = uss.nominal.nstates, uss.n_params
-    discrete = bool(uss.dt) and uss.dt is not True and uss.dt != 0
+    discrete = is_discrete(uss.nominal)
     A_models = np.stack([np.asarray(m.A, float) for m in models])
     if n == 0 or k == 0 or np.any(_unstable_share(A_models, discrete)[0]):
         return
     rng = np.random.default_rng(0)
     deltas = rng.uniform(-1.0, 1.0, size=(256, k))
     if k <= 6:
-        corners = np.array(np.meshgrid(*[[-1.0, 1.0]] * k, indexing="ij")).reshape(k, -1).T
-        deltas = np.vstack([corners, deltas])
+        deltas = np.vstack([_corner_deltas(k), deltas])
     bad, freq = _unstable_share(uss.matrices(deltas)[:, :n, :n], discrete)
     if np.any(bad):
         unit = "rad/sample" if discrete else "Hz"

@@ -29,7 +29,6 @@ here on the model (their first argument) and bound in :mod:`.uss` as methods.
 from __future__ import annotations
 
 import contextlib
-import itertools
 import os
 from concurrent.futures import ThreadPoolExecutor
 
@@ -40,6 +39,7 @@ from threadpoolctl import threadpool_limits
 
 from .._validation import as_finite_array, check_frequencies, check_positive_int
 from . import modal_kernel
+from ._structure import _corner_deltas
 
 __all__ = ["batch_frequency_response"]
 
@@ -484,8 +484,7 @@ def _vertices(uss) -> list[control.StateSpace]:
             f"vertices: {k} parameters give 2**{k} vertices; refused above "
             f"{_MAX_VERTEX_PARAMS} parameters (use sample() or fewer n_params)"
         )
-    corners = np.array(list(itertools.product((-1.0, 1.0), repeat=k))).reshape(-1, k)
-    return [uss._make(S) for S in uss.matrices(corners)]
+    return [uss._make(S) for S in uss.matrices(_corner_deltas(k))]
 
 
 def _frequency_response(uss, omega, n: int | None = None, delta=None, seed=0) -> np.ndarray:
