@@ -80,39 +80,62 @@ def _spectral_radius(T: np.ndarray) -> float:
     return float(np.sqrt(np.max(mod2))) if d.size else 0.0
 
 
-def _stein_pair(A: np.ndarray, BBt: np.ndarray | None, CtC: np.ndarray | None, schur=None):
-    """``P`` with ``A P Aᵀ − P + BBᵀ = 0`` and ``Q`` with ``Aᵀ Q A − Q + CᵀC = 0``.
+class _Stein:
+    """Both Stein equations of one closed loop ``A`` on one real Schur form.
 
-    One real Schur form ``A = U T Uᵀ`` serves both.  With the Cayley transform
+    ``A = U T Uᵀ`` serves ``A P Aᵀ − P + BBᵀ = 0`` (:meth:`gramian`) and
+    ``Aᵀ Q A − Q + CᵀC = 0`` (:meth:`adjoint`).  With the Cayley transform
     ``T_c = (T + I)⁻¹(T − I)`` (quasi-triangular with the blocks of ``T``: a rational
     function of each block) the Stein equation ``T X Tᵀ − X = −M`` is the Lyapunov
     equation ``T_c X + X T_cᵀ = −2 (T + I)⁻¹ M (T + I)⁻ᵀ`` (from ``A = (I − T_c)⁻¹(I + T_c)``
     and ``I − T_c = 2 (T + I)⁻¹``), solved by ``trsyl``; the adjoint one with ``T_cᵀ``.
-    A closed loop with an eigenvalue within ``_CAYLEY_MIN`` of −1 takes SciPy's solver.
-    ``BBt=None`` / ``CtC=None``: no ``P`` / no ``Q``; ``schur``: ``(T, U)`` of ``A`` if
-    already computed.
+    The transform is computed once, for both.  A closed loop with an eigenvalue within
+    ``_CAYLEY_MIN`` of −1 takes SciPy's solver.
     """
-    n = A.shape[0]
-    T, U = _schur(A) if schur is None else schur
-    Tp = T + np.eye(n)
-    # |λ + 1| ≥ |Re λ + 1| = |T_ii + 1| (a 2x2 block's diagonal is its pair's real part)
-    if np.min(np.abs(np.diag(Tp))) < _CAYLEY_MIN:
-        P = None if BBt is None else sla.solve_discrete_lyapunov(A, BBt)
-        return P, (None if CtC is None else sla.solve_discrete_lyapunov(A.T, CtC))
-    Ti = np.linalg.inv(Tp)
-    Tc = np.triu(Ti @ (T - np.eye(n)), -1)
-    # keep T's block pattern exactly (rounding below it would read as 2x2 blocks)
-    one = np.flatnonzero(np.diag(T, -1) == 0)
-    Tc[one + 1, one] = 0.0
-    P = None
-    if BBt is not None:
-        W = Ti @ U.T  # (T + I)⁻¹ Uᵀ
-        P = U @ _lyap_schur(Tc, -2.0 * (W @ BBt @ W.T), transposed=False) @ U.T
-    if CtC is None:
-        return P, None
-    V = U @ Ti  # U (T + I)⁻¹: T_cᵀ Q̃ + Q̃ T_c = −2 Vᵀ CᵀC V, Q = U Q̃ Uᵀ
-    Q = U @ _lyap_schur(Tc, -2.0 * (V.T @ CtC @ V), transposed=True) @ U.T
-    return P, Q
+
+    def __init__(self, A: np.ndarray):
+        n = A.shape[0]
+        self.A = A
+        T, self.U = _schur(A)
+        self.T = T
+        Tp = T + np.eye(n)
+        # |λ + 1| ≥ |Re λ + 1| = |T_ii + 1| (a 2x2 block's diagonal is its pair's real part)
+        self.Ti = self.Tc = None
+        if np.min(np.abs(np.diag(Tp)), initial=np.inf) >= _CAYLEY_MIN:
+            self.Ti = np.linalg.inv(Tp)
+            Tc = np.triu(self.Ti @ (T - np.eye(n)), -1)
+            # keep T's block pattern exactly (rounding below it would read as 2x2 blocks)
+            one = np.flatnonzero(np.diag(T, -1) == 0)
+            Tc[one + 1, one] = 0.0
+            self.Tc = Tc
+
+    @property
+    def radius(self) -> float:
+        """``ρ(A)`` from the Schur form (:func:`_spectral_radius`)."""
+        return _spectral_radius(self.T)
+
+    def gramian(self, BBt: np.ndarray) -> np.ndarray:
+        """``P`` with ``A P Aᵀ − P + BBᵀ = 0``."""
+        if self.Tc is None:
+            return sla.solve_discrete_lyapunov(self.A, BBt)
+        W = self.Ti @ self.U.T  # (T + I)⁻¹ Uᵀ
+        return self.U @ _lyap_schur(self.Tc, -2.0 * (W @ BBt @ W.T), transposed=False) @ self.U.T
+
+    def adjoint(self, CtC: np.ndarray) -> np.ndarray:
+        """``Q`` with ``Aᵀ Q A − Q + CᵀC = 0``."""
+        if self.Tc is None:
+            return sla.solve_discrete_lyapunov(self.A.T, CtC)
+        V = self.U @ self.Ti  # U (T + I)⁻¹: T_cᵀ Q̃ + Q̃ T_c = −2 Vᵀ CᵀC V, Q = U Q̃ Uᵀ
+        return self.U @ _lyap_schur(self.Tc, -2.0 * (V.T @ CtC @ V), transposed=True) @ self.U.T
+
+
+def _stein_pair(A: np.ndarray, BBt: np.ndarray | None, CtC: np.ndarray | None):
+    """``(P, Q)`` of :class:`_Stein` (``None`` for an equation not asked for)."""
+    st = _Stein(A)
+    return (
+        None if BBt is None else st.gramian(BBt),
+        None if CtC is None else st.adjoint(CtC),
+    )
 
 
 def _blocks(S: np.ndarray, n: int, nz: int, nw: int):
@@ -268,13 +291,13 @@ class _DiscreteScenarios:
         loops = []
         for s in range(self.size):
             A, B, C, D = self.closed(s, Ak, Bk, Ck, Dk)
-            schur = _schur(A)
-            if margin is not None and _spectral_radius(schur[0]) >= np.exp(-margin):
+            st = _Stein(A)
+            if margin is not None and st.radius >= np.exp(-margin):
                 return np.full(self.size, np.inf), None
-            Pg = _stein_pair(A, B @ B.T, None, schur)[0]
+            Pg = st.gramian(B @ B.T)
             Pg = 0.5 * (Pg + Pg.T)
             J[s] = float(np.einsum("ij,jk,ik->", C, Pg, C)) + float(np.sum(D * D))
-            loops.append((A, B, C, D, schur, Pg))
+            loops.append((A, B, C, D, st, Pg))
         if not grad:
             return J, None
         floor = -np.inf if grad_below is None else np.max(J) - grad_below
@@ -282,16 +305,16 @@ class _DiscreteScenarios:
         gA, gB = np.zeros((self.size, nk, nk)), np.zeros((self.size, nk, ny))
         gC, gD = np.zeros((self.size, nu, nk)), np.zeros((self.size, nu, ny))
         for s in np.flatnonzero(J >= floor):
-            A, B, C, D, schur, Pg = loops[s]
-            grads = self._gradient(s, A, B, C, D, schur, Pg, Bk, Ck)
+            A, B, C, D, st, Pg = loops[s]
+            grads = self._gradient(s, A, B, C, D, st, Pg, Bk, Ck)
             gA[s], gB[s], gC[s], gD[s] = grads
         return J, (gA, gB, gC, gD)
 
-    def _gradient(self, s, A, B, C, D, schur, Pg, Bk, Ck):
+    def _gradient(self, s, A, B, C, D, st, Pg, Bk, Ck):
         """``∂J/∂(A_K, B_K, C_K, D_K)`` of scenario ``s`` (module docstring)."""
         n = self.n
-        # the adjoint Aᵀ Q A − Q + CᵀC = 0 on the same Schur form
-        Qg = _stein_pair(A, None, C.T @ C, schur)[1]
+        # the adjoint Aᵀ Q A − Q + CᵀC = 0 on the same Schur form and Cayley transform
+        Qg = st.adjoint(C.T @ C)
         Qg = 0.5 * (Qg + Qg.T)
         G = 2.0 * Qg @ A @ Pg
         H = 2.0 * Qg @ B
