@@ -13,6 +13,8 @@ from ctrl_uncertain.robust import (
     robust_h2syn,
     track_following_problem,
 )
+from ctrl_uncertain.robust._scenarios import _bfgs
+from ctrl_uncertain.robust.discrete import _DiscreteScenarios
 from ctrl_uncertain.robust.synthesis import _PlantScaling, _Scenarios
 from ctrl_uncertain.uncertainty import UncertainStateSpace
 
@@ -58,6 +60,77 @@ def test_gradient_matches_finite_differences():
     fd = (Jp[0] - Jm[0]) / (2 * h)
     an = np.sum(gA[0] * dA) + np.sum(gB[0] * dB) + np.sum(gC[0] * dC)
     assert an == pytest.approx(fd, rel=1e-5)
+
+
+@pytest.mark.parametrize("discrete", [False, True])
+def test_lazy_gradients_are_the_eager_ones(discrete):
+    P, nm, nc = _toy()
+    n = P.shape[0]
+    S = P.matrices([[0.5, -0.3], [-0.2, 0.4]])
+    if discrete:  # an exactly sampled copy of the same plants
+        Pd = [control.c2d(control.ss(*_blocks4(Si, n)), 0.1) for Si in S]
+        S = np.stack([np.block([[p.A, p.B], [p.C, p.D]]) for p in Pd])
+        K = nominal_h2syn(Pd[0], nm, nc)
+        scen = _DiscreteScenarios(S, n, 2, 2)
+        args = (np.asarray(K.A), np.asarray(K.B), np.asarray(K.C))
+        eager = scen.cost(*args, grad=True, Dk=np.zeros((1, 1)))
+        J, lazy = scen.cost(*args, grad="lazy", Dk=np.zeros((1, 1)))
+    else:
+        K = nominal_h2syn(P, nm, nc)
+        scen = _Scenarios(S, n, 2, 2)
+        args = (np.asarray(K.A), np.asarray(K.B), np.asarray(K.C))
+        eager = scen.cost(*args, grad=True)
+        J, lazy = scen.cost(*args, grad="lazy")
+    assert callable(lazy)
+    np.testing.assert_array_equal(J, eager[0])
+    for g_lazy, g_eager in zip(lazy(), eager[1], strict=True):
+        np.testing.assert_array_equal(g_lazy, g_eager)
+
+
+def _blocks4(S, n):
+    return S[:n, :n], S[:n, n:], S[n:, :n], S[n:, n:]
+
+
+def _counted_parabola(infeasible_below=-np.inf):
+    # f = 10⁴ x² (inf below ``infeasible_below``), its gradient a function (lazy)
+    calls = {"f": 0, "g": 0, "inf": 0}
+
+    def fun(x):
+        calls["f"] += 1
+        if x[0] < infeasible_below:
+            calls["inf"] += 1
+            return np.inf, None
+
+        def grad():
+            calls["g"] += 1
+            return 2e4 * x
+
+        return float(1e4 * x[0] ** 2), grad
+
+    return fun, calls
+
+
+def test_bfgs_backtracks_to_the_parabola_minimiser_without_rejected_gradients():
+    # from x = 0.3 the first trial (unit step) is x = −0.7, f = 4900 > f(0.3) = 900;
+    # the parabola through f(0.3), f'(0.3)·p = −6000 and f(−0.7) has its minimum at
+    # t = 6000 / (2 (4900 − 900 + 6000)) = 0.3: x = 0 exactly, the second trial
+    fun, calls = _counted_parabola()
+    history = []
+    x = _bfgs(fun, np.array([0.3]), 1, lambda th: True, history)
+    assert x[0] == pytest.approx(0.0, abs=1e-15)
+    assert history == [pytest.approx(0.0, abs=1e-25)]
+    assert calls == {"f": 3, "g": 2, "inf": 0}  # no gradient for the rejected trial
+
+
+def test_bfgs_halves_destabilising_steps_and_converges():
+    # f = inf below −0.5: the unit trial −0.7 is rejected, halved to −0.2 (accepted)
+    fun, calls = _counted_parabola(infeasible_below=-0.5)
+    history = []
+    x = _bfgs(fun, np.array([0.3]), 50, lambda th: True, history, tol=1e-14)
+    assert x[0] == pytest.approx(0.0, abs=1e-6)
+    assert history[0] == pytest.approx(1e4 * 0.2**2)
+    assert calls["inf"] >= 1
+    assert calls["g"] == len(history) + 1  # the start and every accepted step
 
 
 @pytest.mark.filterwarnings("ignore:guaranteed_h2_bound")

@@ -98,18 +98,20 @@ class _Scenarios:
         A, _, _ = self.closed_all(Ak, Bk, Ck)
         return np.max(np.linalg.eigvals(A).real, axis=1)
 
-    def cost(self, Ak, Bk, Ck, grad: bool, margin: float | None = None):
+    def cost(self, Ak, Bk, Ck, grad: bool | str, margin: float | None = None):
         """``J_s = ‖T_s‖₂²`` per scenario and (optionally) ∂J_s/∂(A_K, B_K, C_K).
 
         With ``margin``, returns ``J = inf`` (and no gradient) as soon as a scenario's
         abscissa is not below ``−margin`` (the real Schur form's diagonal).
+        ``grad="lazy"`` returns a function computing the gradients on the Schur forms
+        already held: a line search rejects most trial steps on ``J`` alone.
         """
         n = self.n
         A, B, C = self.closed_all(Ak, Bk, Ck)
         N, m = A.shape[0], A.shape[1]
         J = np.empty(N)
         Ps = np.empty((N, m, m))
-        Qs = np.empty((N, m, m)) if grad else None
+        forms = []
         for s in range(N):
             T, U = _schur(A[s])
             if margin is not None and np.max(np.diag(T)) >= -margin:
@@ -119,28 +121,34 @@ class _Scenarios:
             Pt = 0.5 * (Pt + Pt.T)
             J[s] = float(np.einsum("ij,jk,ik->", Ct, Pt, Ct))
             Ps[s] = U @ Pt @ U.T
-            if grad:
-                Qt = _lyap_schur(T, -(Ct.T @ Ct), transposed=True)
-                Qs[s] = U @ (0.5 * (Qt + Qt.T)) @ U.T
+            forms.append((T, U, Ct))
         if not grad:
             return J, None
-        G = 2.0 * Qs @ Ps
-        H = 2.0 * Qs @ B
-        E = 2.0 * C @ Ps
-        G12, G21, G22 = G[:, :n, n:], G[:, n:, :n], G[:, n:, n:]
-        T_ = np.swapaxes
-        gA = G22
-        gB = (
-            G21 @ T_(self.C2, 1, 2)
-            + G22 @ Ck.T @ T_(self.D22, 1, 2)
-            + H[:, n:] @ T_(self.D21, 1, 2)
-        )
-        gC = (
-            T_(self.B2, 1, 2) @ G12
-            + T_(self.D22, 1, 2) @ Bk.T @ G22
-            + T_(self.D12, 1, 2) @ E[:, :, n:]
-        )
-        return J, (gA, gB, gC)
+
+        def gradients():
+            Qs = np.empty((N, m, m))
+            for s, (T, U, Ct) in enumerate(forms):
+                Qt = _lyap_schur(T, -(Ct.T @ Ct), transposed=True)
+                Qs[s] = U @ (0.5 * (Qt + Qt.T)) @ U.T
+            G = 2.0 * Qs @ Ps
+            H = 2.0 * Qs @ B
+            E = 2.0 * C @ Ps
+            G12, G21, G22 = G[:, :n, n:], G[:, n:, :n], G[:, n:, n:]
+            T_ = np.swapaxes
+            gA = G22
+            gB = (
+                G21 @ T_(self.C2, 1, 2)
+                + G22 @ Ck.T @ T_(self.D22, 1, 2)
+                + H[:, n:] @ T_(self.D21, 1, 2)
+            )
+            gC = (
+                T_(self.B2, 1, 2) @ G12
+                + T_(self.D22, 1, 2) @ Bk.T @ G22
+                + T_(self.D12, 1, 2) @ E[:, :, n:]
+            )
+            return gA, gB, gC
+
+        return J, (gradients if grad == "lazy" else gradients())
 
 
 def _pack_theta(Ak, Bk, Ck) -> np.ndarray:
@@ -164,26 +172,37 @@ def _bfgs(fun, th0, max_iter, stable, history, tol=1e-6, callback=None):
     """BFGS with Armijo backtracking; steps that destabilise a scenario are rejected.
 
     ``fun`` returns ``(inf, None)`` for a destabilising step (or ``stable`` says so);
-    ``callback(iteration, f)`` is called after every accepted step (progress).
+    its gradient may be a function, called only for an accepted step (a rejected trial
+    step needs only ``f``); ``callback(iteration, f)`` is called after every accepted
+    step (progress).
     """
     f, g = fun(th0)
+    g = g() if callable(g) else g
     th, H = th0.copy(), np.eye(th0.size) / max(np.linalg.norm(g), 1e-12)
     for it in range(max_iter):
         p = -H @ g
         if g @ p >= 0:
             H = np.eye(th.size) / max(np.linalg.norm(g), 1e-12)
             p = -H @ g
-        t, accepted = 1.0, False
+        t, accepted, slope = 1.0, False, g @ p
         for _ls in range(30):
             cand = th + t * p
+            fc = np.inf
             if stable(cand):
                 fc, gc = fun(cand)
-                if np.isfinite(fc) and fc <= f + 1e-4 * t * (g @ p):
+                if np.isfinite(fc) and fc <= f + 1e-4 * t * slope:
                     accepted = True
                     break
-            t *= 0.5
+            if np.isfinite(fc):
+                # safeguarded quadratic backtracking (Nocedal & Wright, §3.5): the
+                # minimiser of the parabola through f, the slope and f(t), in [t/10, t/2]
+                t_min = -slope * t * t / (2.0 * (fc - f - t * slope))
+                t = min(max(t_min, 0.1 * t), 0.5 * t)
+            else:  # a destabilising step: no value to interpolate
+                t *= 0.5
         if not accepted:
             break
+        gc = gc() if callable(gc) else gc
         s, y = cand - th, gc - g
         th, f_old, f, g = cand, f, fc, gc
         history.append(f)

@@ -275,7 +275,7 @@ class _DiscreteScenarios:
         Ak,
         Bk,
         Ck,
-        grad: bool,
+        grad: bool | str,
         Dk=None,
         margin: float | None = None,
         grad_below: float | None = None,
@@ -286,6 +286,9 @@ class _DiscreteScenarios:
         ``grad_below``: scenarios with ``J < max J − grad_below`` get a zero gradient
         (their weight in the smooth maximum is below ``e^{−β grad_below / J_ref}``; the
         caller chooses it so): their adjoint equations are not solved.
+
+        ``grad="lazy"`` returns a function computing the gradients on the Schur forms
+        already held: a line search rejects most trial steps on ``J`` alone.
         """
         J = np.empty(self.size)
         loops = []
@@ -301,14 +304,18 @@ class _DiscreteScenarios:
         if not grad:
             return J, None
         floor = -np.inf if grad_below is None else np.max(J) - grad_below
-        nk, ny, nu = Ak.shape[0], Bk.shape[1], Ck.shape[0]
-        gA, gB = np.zeros((self.size, nk, nk)), np.zeros((self.size, nk, ny))
-        gC, gD = np.zeros((self.size, nu, nk)), np.zeros((self.size, nu, ny))
-        for s in np.flatnonzero(J >= floor):
-            A, B, C, D, st, Pg = loops[s]
-            grads = self._gradient(s, A, B, C, D, st, Pg, Bk, Ck)
-            gA[s], gB[s], gC[s], gD[s] = grads
-        return J, (gA, gB, gC, gD)
+
+        def gradients():
+            nk, ny, nu = Ak.shape[0], Bk.shape[1], Ck.shape[0]
+            gA, gB = np.zeros((self.size, nk, nk)), np.zeros((self.size, nk, ny))
+            gC, gD = np.zeros((self.size, nu, nk)), np.zeros((self.size, nu, ny))
+            for s in np.flatnonzero(J >= floor):
+                A, B, C, D, st, Pg = loops[s]
+                grads = self._gradient(s, A, B, C, D, st, Pg, Bk, Ck)
+                gA[s], gB[s], gC[s], gD[s] = grads
+            return gA, gB, gC, gD
+
+        return J, (gradients if grad == "lazy" else gradients())
 
     def _gradient(self, s, A, B, C, D, st, Pg, Bk, Ck):
         """``∂J/∂(A_K, B_K, C_K, D_K)`` of scenario ``s`` (module docstring)."""

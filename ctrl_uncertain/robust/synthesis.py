@@ -40,7 +40,8 @@ backtracking line search that rejects any step destabilising a scenario.
 The nominal H2 controller of a lightly damped plant often destabilises part
 of the box; the optimisation therefore runs a continuation on the box size: at
 each stage the largest ``α ≤ 1`` for which the current controller stabilises
-every scenario of the ``α``-box (with a margin) is found by bisection and the
+every scenario of the ``α``-box (with a margin) is found by bisection (to 2 % of
+``α``: the box then steps to 95 % of it) and the
 worst-case cost is minimised on that box; minimising the H2 norm pushes the
 closed-loop poles away from the axis, so ``α`` grows stage by stage until the
 full box (``α = 1``) is reached; the design is accepted once a fresh sample
@@ -454,8 +455,11 @@ def robust_h2syn(
     def alpha_max(deltas, Ak, Bk, Ck, Dk) -> float:
         ok, bad = all_stable(deltas, 1.0, Ak, Bk, Ck, Dk, np.zeros(0, dtype=int))
         if not ok:
+            # to 2 % of the limit (the step backs off 5 % from it), at most 12 halvings
             lo, hi = 0.0, 1.0
             for _ in range(12):
+                if hi - lo <= 0.02 * hi:
+                    break
                 mid = 0.5 * (lo + hi)
                 ok, bad = all_stable(deltas, mid, Ak, Bk, Ck, Dk, bad)
                 lo, hi = (mid, hi) if ok else (lo, mid)
@@ -504,17 +508,22 @@ def robust_h2syn(
             a, b, c, d = unpack(th, nk)
             # inf as soon as a scenario's Schur form shows abscissa (ln ρ) >= -margin
             # softmax weights below e^-40 add nothing: no adjoint for those scenarios
-            J, grads = cost(scen, a, b, c, d, True, margin, 40.0 * Jref / beta)
+            J, grads = cost(scen, a, b, c, d, "lazy", margin, 40.0 * Jref / beta)
             if not np.all(np.isfinite(J)):
                 return np.inf, None
             f, w = _softmax(J, Jref, beta)
-            gA, gB, gC = (np.tensordot(w, gi, 1) for gi in grads[:3])
-            gD = np.tensordot(w, grads[3], 1) if feedthrough else None
-            g = pack(gA, gB, gC, gD) / Jref
-            if pen is not None:  # the data margins, eq. M2
-                phi, pg = pen(a, b, c, d)
-                f, g = f + phi, g + pack(*pg[:3], pg[3] if feedthrough else None)
-            return f, g
+            phi, pg = pen(a, b, c, d) if pen is not None else (0.0, None)  # eq. M2
+
+            def gradient():  # only for an accepted step (_bfgs)
+                gs = grads()
+                gA, gB, gC = (np.tensordot(w, gi, 1) for gi in gs[:3])
+                gD = np.tensordot(w, gs[3], 1) if feedthrough else None
+                g = pack(gA, gB, gC, gD) / Jref
+                if pg is not None:
+                    g = g + pack(*pg[:3], pg[3] if feedthrough else None)
+                return g
+
+            return f + phi, gradient
 
         def stable(th):  # checked by fun on the Schur forms it computes anyway
             return True
