@@ -102,3 +102,16 @@ def _check_plants(plants, shape: tuple[int, int]) -> np.ndarray | None:
     if not np.all(np.isfinite(arr)):
         raise ValueError("plants: contains NaN or inf")
     return arr
+
+
+def _too_slow(stage_alpha: list, alpha: float, max_stages: int) -> bool:
+    """Would the box, growing as from the last stage to this one, miss the full box?
+
+    ``alpha`` is this stage's box size; repeating the growth factor
+    ``alpha / stage_alpha[-1]`` at each of the stages after this one must reach 1.
+    """
+    if not stage_alpha:
+        return False
+    growth = alpha / stage_alpha[-1]
+    left = max_stages - len(stage_alpha) - 1
+    return growth <= 1.0 or alpha * growth**left < 1.0

@@ -49,7 +49,13 @@ worst-case cost is minimised on that box; minimising the H2 norm pushes the
 closed-loop poles away from the axis, so ``α`` grows stage by stage until the
 full box (``α = 1``) is reached; the design is accepted once a fresh sample
 of ``max(n_samples, analysis_samples)`` points of the full box is stable too
-(destabilised points join the scenario set otherwise).
+(destabilised points join the scenario set otherwise).  When the box grows too slowly
+to reach ``α = 1`` within ``max_stages`` (the last stage's growth factor, repeated),
+the stage first tries to stabilise the full box by minimising the squared excess of
+every closed-loop eigenvalue over half the nominal start's stability degree
+(:mod:`ctrl_uncertain.robust._stabilise`, HIFOO's first phase) and, if that succeeds,
+minimises the cost on the full box.  On the hard family's 82-state models the
+continuation alone stalled near ``α ≈ 0.7`` after 12 stages.
 
 Discrete time
 -------------
@@ -77,7 +83,14 @@ from ..linalg import balance_states
 from ..uncertainty.uss import UncertainStateSpace
 from ._scaling import _PlantScaling
 from ._scenarios import _bfgs, _pack_theta, _Scenarios, _softmax, _unpack_theta
-from ._synthesis_steps import _check_margins, _check_plants, _reduced_start, _warn_stalled
+from ._stabilise import stabilise_box
+from ._synthesis_steps import (
+    _check_margins,
+    _check_plants,
+    _reduced_start,
+    _too_slow,
+    _warn_stalled,
+)
 from .analysis import _corners, robust_h2_analysis
 from .closedloop import _is_discrete
 from .controller import Controller, label_controller
@@ -474,12 +487,28 @@ def robust_h2syn(
     alpha, n_bad = 0.0, 0
     labels = (P.nominal.input_labels, P.nominal.output_labels, nmeas, ncon)
     pen_on = False  # the data margins' penalty is on (eq. M2)
+    jump_failed = False  # a try to stabilise the full box failed
     bar = tqdm(total=max_stages + 1, desc="robust_h2syn", unit="stage", disable=not progress)
     last_refresh = [time.perf_counter()]
     for stage in range(max_stages):
         samp = rng.uniform(-1.0, 1.0, size=(n_samples, k)) if n_samples and k else extra[:0]
         deltas = np.vstack([base, extra, samp])
         a_stab = alpha_max(deltas, Ak, Bk, Ck, Dk)
+        slow = _too_slow(history["stage_alpha"], 0.95 * a_stab, max_stages)
+        if a_stab < 1.0 and slow and not jump_failed:
+            # the continuation would not reach the full box in the stages left: try to
+            # stabilise the full box first (HIFOO's two phases), to half the nominal
+            # start's stability degree; not again once it failed (it costs a stage)
+            full = lambda d: scen_for(d, 1.0)  # noqa: E731 - the given plants too
+            degree = max(margin, -0.5 * a0)
+            th_s = stabilise_box(
+                full, np.vstack([base, extra]), deltas, pack(Ak, Bk, Ck, Dk), pack, unpack,
+                Ak.shape[0], degree, margin, abscissa, discrete, max_iter,
+            )  # fmt: skip
+            jump_failed = th_s is None
+            if th_s is not None:
+                Ak, Bk, Ck, Dk = unpack(th_s, Ak.shape[0])
+                a_stab = 1.0
         # step the box up; stay slightly inside the stability limit
         alpha = 1.0 if a_stab >= 1.0 else 0.95 * a_stab
         if alpha <= 0:

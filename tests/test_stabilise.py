@@ -1,0 +1,124 @@
+"""Stabilising a whole box before its H2 design (robust/_stabilise.py)."""
+
+import warnings
+
+import control
+import numpy as np
+import pytest
+
+from ctrl_uncertain.robust import robust_h2syn
+from ctrl_uncertain.robust._scenarios import _pack_theta, _Scenarios, _unpack_theta
+from ctrl_uncertain.robust._stabilise import stabilise_box, stability_excess
+from ctrl_uncertain.robust._synthesis_steps import _too_slow
+from ctrl_uncertain.robust.discrete import _DiscreteScenarios
+from ctrl_uncertain.uncertainty import UncertainStateSpace
+
+
+@pytest.mark.parametrize("discrete", [True, False])
+def test_stability_excess_gradient_matches_finite_differences(discrete):
+    rng = np.random.default_rng(0)
+    n, nz, nw, ny, nu, nk = 6, 2, 2, 1, 2, 3
+    S = 0.4 * rng.standard_normal((2, n + nz + ny, n + nw + nu))
+    if discrete:
+        S[:, n + nz :, n + nw :] = 0.0  # D22 = 0 for a controller with feedthrough
+        sc = _DiscreteScenarios(S, n, nz, nw)
+    else:
+        sc = _Scenarios(S, n, nz, nw)
+    K = [0.5 * rng.standard_normal((nk, nk)), rng.standard_normal((nk, ny))]
+    K += [rng.standard_normal((nu, nk)), 0.3 * rng.standard_normal((nu, ny))]
+    if not discrete:
+        K[3] = None
+    phi, grads = stability_excess(sc, *K, 0.5, discrete)
+    assert phi > 0  # random loops: eigenvalues beyond the degree
+    dirs = [rng.standard_normal(np.shape(m)) for m in K[:3]]
+    dirs.append(rng.standard_normal((nu, ny)) if discrete else None)
+    h = 1e-6
+
+    def at(t):
+        m = [x + t * e for x, e in zip(K[:3], dirs[:3], strict=True)]
+        return stability_excess(sc, *m, None if K[3] is None else K[3] + t * dirs[3], 0.5,
+                                discrete)[0]  # fmt: skip
+
+    fd = (at(h) - at(-h)) / (2 * h)
+    an = sum(np.sum(g * e) for g, e in zip(grads[:3], dirs[:3], strict=True))
+    if discrete:
+        an += np.sum(grads[3] * dirs[3])
+    assert an == pytest.approx(fd, rel=1e-6)
+
+
+def test_stability_excess_is_zero_inside_the_degree():
+    # x⁺ = 0.5 x + u, y = x, with the static-gain-free controller A_K = 0.2: |λ| = 0.5, 0.2
+    S = np.zeros((1, 3, 3))
+    S[0, 0, 0], S[0, 0, 2], S[0, 2, 0] = 0.5, 1.0, 1.0
+    sc = _DiscreteScenarios(S, 1, 1, 1)
+    K = (np.array([[0.2]]), np.zeros((1, 1)), np.zeros((1, 1)), None)
+    assert stability_excess(sc, *K, -np.log(0.6), True)[0] == 0.0
+    # degree ln(1/0.4): only λ = 0.5 exceeds it, by ln 0.5 − ln 0.4
+    phi, _ = stability_excess(sc, *K, -np.log(0.4), True)
+    assert phi == pytest.approx(np.log(0.5 / 0.4) ** 2)
+
+
+def test_stabilise_box_stabilises_every_point_of_an_unstable_box():
+    # x⁺ = a x + u + w, y = x + v, a ∈ [0.5, 1.5]; the start (A_K, B_K, C_K) = (0, ½, −½)
+    # has λ² − aλ + ¼ = 0: |λ| = 1.31 at a = 1.5; a first-order controller stabilising
+    # every a exists (u = −a₀ x̂ would do for a known a₀)
+    def scenarios(deltas):
+        d = np.asarray(deltas, float).reshape(-1, 1)
+        S = np.zeros((d.shape[0], 3, 4))
+        S[:, 0, 0] = 1.0 + 0.5 * d[:, 0]
+        S[:, 0, 1], S[:, 0, 3] = 1.0, 1.0  # B1 (w), B2 (u)
+        S[:, 1, 0], S[:, 2, 0], S[:, 2, 2] = 1.0, 1.0, 1.0  # C1, C2, D21 (v)
+        return _DiscreteScenarios(S, 1, 1, 2)
+
+    def abscissa(sc, a, b, c, d):
+        return sc.abscissa(a, b, c, d)
+
+    def unpack(th, nk):
+        return (*_unpack_theta(th, nk, 1, 1), None)
+
+    def pack(a, b, c, d):
+        return _pack_theta(a, b, c)
+
+    core = np.array([[-1.0], [1.0]])
+    deltas = np.linspace(-1.0, 1.0, 41)[:, None]
+    th0 = np.array([0.0, 0.5, -0.5])
+    assert np.max(abscissa(scenarios(deltas), *unpack(th0, 1))) >= 0
+    th = stabilise_box(scenarios, core, deltas, th0, pack, unpack, 1, 0.05, 1e-6, abscissa,
+                       True, 50)  # fmt: skip
+    assert th is not None
+    assert np.max(abscissa(scenarios(deltas), *unpack(th, 1))) < -1e-6
+
+
+def _uncertain_toy():
+    A = np.array([[1.2, 0.3], [-0.4, 0.7]])
+    B = np.array([[0.5, 0.0, 0.0], [1.0, 0.0, 1.0]])
+    C = np.array([[1.0, 0.5], [0.0, 0.0], [1.0, 0.0]])
+    D = np.array([[0, 0, 0], [0, 0, 0.5], [0, 0.3, 0]])
+    S1, S2 = np.zeros((5, 5)), np.zeros((5, 5))
+    S1[0, 0], S2[1, 4] = 0.4, 0.2  # uncertain pole and control gain
+    return UncertainStateSpace(control.ss(A, B, C, D, 0.1), [S1, S2])
+
+
+def test_too_slow_projects_the_last_growth():
+    assert not _too_slow([], 0.1, 12)
+    assert _too_slow([0.5], 0.45, 12)  # shrinking
+    assert not _too_slow([0.2], 0.4, 12)  # doubling: 0.4 · 2^10 ≥ 1
+    assert not _too_slow([0.4], 0.44, 12)  # 0.44 · 1.1^10 = 1.14 ≥ 1 ...
+    assert _too_slow([0.4], 0.44, 10)  # ... 0.44 · 1.1^8 = 0.94 < 1
+    assert _too_slow([0.6], 0.8, 2)  # no stage left after this one
+
+
+def test_slow_continuation_jumps_to_the_full_box_with_the_same_design():
+    # with two stages the continuation (0.62 → 0.82 → ... → 1 in five stages) cannot
+    # reach the full box; the second stage stabilises it first, then designs on it
+    u = _uncertain_toy()
+    opts = {"order": 1, "feedthrough": True, "max_iter": 15, "n_samples": 10,
+            "analysis_samples": 20, "bound": False}  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)  # no "stages stalled"
+        short = robust_h2syn(u, 1, 1, max_stages=2, **opts)
+    assert short.history["stage_alpha"][0] < 0.7 and short.history["stage_alpha"][-1] == 1.0
+    assert short.analysis.robustly_stable
+    long = robust_h2syn(u, 1, 1, **opts)
+    assert len(long.history["stage_alpha"]) > 2
+    assert short.worst_h2 == pytest.approx(long.worst_h2, rel=0.02)
