@@ -2,7 +2,7 @@
 
 Run::
 
-    python benchmarks/track_following.py [--quick] [--plants 15] [--hard-seeds 0 1]
+    python benchmarks/track_following.py [--quick] [--plants 15] [--hard-seeds 0 1 2 3 4]
 
 For the bundled batch (``cu.datasets.dual_stage_hdd(sampled=True)``) and the hard
 family (``cu.datasets.hard_dual_stage_hdd(sampled=True)``: unlisted neighbours, modes

@@ -326,10 +326,10 @@ def robust_h2syn(
     Notes
     -----
     Times on the dual-stage HDD problem (15 identified drives, 3 parameters, a
-    19-state generalised plant, 38-state closed loops; 2 cores shared with other work):
-    with the defaults 20 s in all (5 stages, about 470 BFGS iterations over ~40
-    scenarios, then the two final analyses of 1,000 samples and 8 vertices, ~1 s each),
-    38 s when the machine was busier (``benchmarks/readme_robust.py``).  Time grows about
+    19-state generalised plant, 38-state closed loops; one BLAS thread): with the
+    defaults 6.8 s in all (5 stages, 390 BFGS iterations over up to 41 scenarios, then
+    the two final analyses of 1,000 samples and 8 vertices, ~1 s each;
+    ``benchmarks/readme_robust.py``).  Time grows about
     linearly with ``max_iter``, ``n_samples`` and the number of vertices (``2^k``);
     ``bound=True`` adds the bound's time (see :func:`guaranteed_h2_bound`).
 
