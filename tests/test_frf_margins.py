@@ -173,6 +173,41 @@ def test_servo_design_works_on_the_true_drives():
     assert worst["robust"] <= 0.9 * worst["classical"], worst
 
 
+@pytest.mark.slow
+def test_servo_design_on_a_large_hard_family_model_is_stable_on_the_true_drives():
+    # hard family seed 2: an 82-state model (the aliased nuisance terms as states), whose
+    # box-size continuation alone stalled near 0.73 with a drive unstable; with the
+    # full-box stabilisation (robust/_stabilise.py) the design reaches the full box,
+    # keeps the data margins, and every true sampled plant is stable
+    from ctrl_uncertain.robust import TrackFollowingWeights
+    from ctrl_uncertain.uncertainty import c2d_delay
+
+    batch, truth, table = cu.datasets.hard_dual_stage_hdd(n_plants=9, seed=2, sampled=True)
+    fit = cu.fit_modal(batch, [cu.ModeSpec(**m) for m in table], progress=False)
+    uss = cu.UncertainStateSpace.from_models(fit.statespaces(data=batch), n_params=3)
+    assert uss.nominal.nstates > 80
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = servo_design(
+            uss,
+            batch,
+            weights=TrackFollowingWeights(stroke=0.0),
+            order=16,
+            max_iter=30,
+            n_samples=100,
+            analysis_samples=200,
+            progress=False,
+        )
+    assert res.history["stage_alpha"][-1] == 1.0
+    chk = frf_loop_checks(batch, res.K, warn=False).worst
+    assert chk["all_stable"] and chk["gain_margin_db"] >= 4.0
+    assert chk["phase_margin_deg"] >= 30.0 and chk["max_sensitivity_db"] <= 6.0
+    T, tau = batch.measurement.sample_time, batch.measurement.delay
+    for p in truth.plants:
+        loop = control.feedback(c2d_delay(p.statespace(), T, tau), res.K, sign=1)
+        assert np.max(np.abs(loop.poles())) < 1.0
+
+
 def test_design_keeps_the_given_plants_stable(sampled_batch):
     # robust_h2syn(plants=): the drives' own exactly sampled problems join the scenarios
     # (a one-parameter box does not contain the four drives); every closed loop on them
