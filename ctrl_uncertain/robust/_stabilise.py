@@ -34,10 +34,11 @@ from ._scenarios import _bfgs
 __all__: list[str] = []
 
 
-def _closed_a(scen, s: int, Ak, Bk, Ck, Dk):
+def _closed_a(scen, Ak, Bk, Ck, Dk) -> np.ndarray:
+    """The closed-loop ``A`` of every scenario, stacked."""
     if hasattr(scen, "closed_all"):  # continuous scenarios: no D_K
-        return scen.closed(s, Ak, Bk, Ck)[0]
-    return scen.closed(s, Ak, Bk, Ck, Dk)[0]
+        return scen.closed_all(Ak, Bk, Ck)[0]
+    return np.stack([scen.closed(s, Ak, Bk, Ck, Dk)[0] for s in range(scen.size)])
 
 
 def _chain(scen, s: int, G, Bk, Ck):
@@ -61,8 +62,7 @@ def stability_excess(scen, Ak, Bk, Ck, Dk, degree: float, discrete: bool):
     phi = 0.0
     grads = [np.zeros_like(Ak), np.zeros_like(Bk), np.zeros_like(Ck)]
     grads.append(np.zeros((Ck.shape[0], Bk.shape[1])))
-    for s in range(scen.size):
-        A = _closed_a(scen, s, Ak, Bk, Ck, Dk)
+    for s, A in enumerate(_closed_a(scen, Ak, Bk, Ck, Dk)):
         lam, W, V = sla.eig(A, left=True, right=True)
         x = np.log(np.maximum(np.abs(lam), 1e-300)) if discrete else lam.real
         over = np.flatnonzero(x + degree > 0)
