@@ -101,6 +101,7 @@ def stabilise_box(
     per scenario; success means below ``−margin`` on every one.
     """
     active = core
+    every = scen_for(deltas)  # the check's scenarios, built (exactly sampled) once
     for _ in range(rounds):
         scen = scen_for(active)
 
@@ -111,7 +112,7 @@ def stabilise_box(
 
         theta = _bfgs(fun, theta, max_iter, lambda th: True, [], tol=0.0)
         # scen_for may append certain plants after the δ (robust_h2syn's ``plants``)
-        a = abscissa(scen_for(deltas), *unpack(theta, nk))
+        a = abscissa(every, *unpack(theta, nk))
         if np.all(a < -margin):
             return theta
         bad = deltas[a[: deltas.shape[0]] >= -margin]

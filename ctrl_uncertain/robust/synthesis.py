@@ -494,8 +494,11 @@ def robust_h2syn(
         samp = rng.uniform(-1.0, 1.0, size=(n_samples, k)) if n_samples and k else extra[:0]
         deltas = np.vstack([base, extra, samp])
         a_stab = alpha_max(deltas, Ak, Bk, Ck, Dk)
-        slow = _too_slow(history["stage_alpha"], 0.95 * a_stab, max_stages)
-        if a_stab < 1.0 and slow and not jump_failed:
+        if (
+            a_stab < 1.0
+            and not jump_failed
+            and _too_slow(history["stage_alpha"], 0.95 * a_stab, max_stages)
+        ):
             # the continuation would not reach the full box in the stages left: try to
             # stabilise the full box first (HIFOO's two phases), to half the nominal
             # start's stability degree; not again once it failed (it costs a stage)
