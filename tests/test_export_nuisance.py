@@ -186,3 +186,31 @@ def test_certain_terms_with_data_are_one_term_for_every_plant(sampled_bundled):
     uss = cu.UncertainStateSpace.from_models([m.to_statespace(nuisance=True) for m in models])
     n_listed = fit.models[0].to_statespace().nstates
     assert np.all(uss.basis[:, n_listed : uss.nominal.nstates, :] == 0)
+
+
+def test_members_on_another_image_move_to_the_majority_image():
+    # one z-domain pole seen as its 5 kHz image by three plants and as its 45.4 kHz
+    # image (eq. A1, n = 1) by the fourth: one group, all on image 0, and the moved
+    # term keeps its ZOH response exactly (zero delay fraction: same span of (a, b))
+    from ctrl_uncertain.modal.common import _term_basis
+    from ctrl_uncertain.modal_sum import apparent_pole, continuous_pole
+
+    h, w = 1.0 / 50.4e3, 2 * np.pi
+    terms = [NuisanceTerm((0, 0), w * f, 0.01, (2e3, 1e9)) for f in (5000, 5060, 4950)]
+    wa, za = (float(x) for x in apparent_pole(w * 5020, 0.01, h))
+    wn1, z1 = continuous_pole(wa, za, 1, h)
+    far = NuisanceTerm((0, 0), wn1, z1, (-3e3, 4e9))
+    models = [_model(name, [t]) for name, t in zip("abcd", [*terms, far], strict=True)]
+    out, groups = match_nuisance(models, hold_time=h)
+    assert sum(g.kept for g in groups) == 1 and len(groups[0].members) == 4
+    moved = out[3].nuisance[0]
+    assert abs(moved.wn / w - 5020) < 1.0 and np.isclose(moved.zeta * moved.wn, z1 * wn1)
+    omega = np.linspace(10.0, 0.99 * np.pi / h, 400)
+    (b0,), (a0,) = _term_basis(omega, [far], h)
+    (b1,), (a1,) = _term_basis(omega, [moved], h)
+    before = far.numerator[0] * a0 + far.numerator[1] * b0
+    after = moved.numerator[0] * a1 + moved.numerator[1] * b1
+    assert np.max(np.abs(after - before)) < 1e-9 * np.max(np.abs(before))
+    # without the alignment the box over the four plants spans 5 to 45 kHz
+    spread = np.ptp([m.nuisance[0].wn for m in out]) / w
+    assert spread < 120.0  # the plants' own 4950 … 5060 Hz

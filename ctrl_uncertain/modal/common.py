@@ -23,6 +23,9 @@ Matching (per channel, criterion without a tuned constant):
   one-to-one and need no threshold; tracking along the shift follows the batch's own
   spread (modes move by more than their spacing across the batch, but little from
   one plant to the next);
+* on sampled data the members of a group are brought to one image of their z-domain
+  pole (the one most members' fits landed on, eq. A1): images of one pole are far
+  apart as entries of ``A``, and a box over them holds unstable plants;
 * a group present in a **majority** of the plants is kept (one 2×2 block of every
   plant): where present with the plant's own values, where absent with the batch
   median (ωn, ζ, numerator) of the group; a group present in at most half the plants
@@ -43,7 +46,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..data.frf import FRFBatch
-from ..modal_sum import apparent_pole, delay_factor, realization_response, zoh_basis
+from ..modal_sum import (
+    apparent_pole,
+    continuous_pole,
+    delay_factor,
+    realization_response,
+    zoh_basis,
+)
 from .model import ModalModel, NuisanceTerm
 
 __all__ = ["NuisanceGroup", "fitted_data", "match_nuisance", "refit_numerators"]
@@ -120,6 +129,51 @@ def _group_channel(per_plant: list[list[NuisanceTerm]], order, hold_time) -> lis
             if i not in joined:
                 groups.append({"members": {p: t}, "last": pts[i]})
     return groups
+
+
+def _image(term: NuisanceTerm, hold_time: float) -> int | None:
+    """Image index n of a term's z-domain pole, ``ωd ∈ [nπ/h, (n + 1)π/h)`` (eq. A1)."""
+    if term.zeta >= 1.0:
+        return None
+    return int(np.floor(term.wn * np.sqrt(1.0 - term.zeta**2) * hold_time / np.pi))
+
+
+def _align_images(members: dict, hold_time: float, fraction: float) -> dict:
+    """Every member of a group on the image most members chose (eq. A1).
+
+    On sampled data a term's z-domain pole has one image per band ``[nπ/h, (n+1)π/h)``
+    (eq. A1), and the fit lands on one of them from its start: a group may hold the
+    40 kHz image of one plant and the 10 kHz image of the others. They are one pole,
+    but as continuous entries of ``A`` they are far apart, and the batch's box over
+    them spans both and holds unstable plants. The members on another image are moved
+    to the majority's (ties: the lowest) with numerators of the same ZOH image; for a
+    zero delay fraction the images of ``(a s + b)/den`` over (a, b) are one plane, so
+    the least-squares match below is exact, otherwise it is the nearest sampled
+    response (the data re-fit, :func:`refit_numerators`, then refits them).
+    """
+    images = {p: _image(t, hold_time) for p, t in members.items()}
+    counts = np.bincount([n for n in images.values() if n is not None] or [0])
+    target = int(np.argmax(counts))
+    omega = np.linspace(0.02, 0.98, 64) * np.pi / hold_time
+    z = np.exp(1j * omega * hold_time)
+    out = {}
+    for p, t in members.items():
+        if images[p] is None or images[p] == target:
+            out[p] = t
+            continue
+        wn_a, zeta_a = (float(x) for x in apparent_pole(t.wn, t.zeta, hold_time))
+        wn, zeta = continuous_pole(wn_a, zeta_a, target, hold_time)
+        # (a', b') with the same ZOH image: real LS on [ZOH[s/den'], ZOH[1/den']]
+        h_b, h_a = zoh_basis(z, [t.wn], [t.zeta], hold_time, fraction)
+        g_b, g_a = zoh_basis(z, [wn], [zeta], hold_time, fraction)
+        rhs = t.numerator[0] * h_a[0] + t.numerator[1] * h_b[0]
+        cols = np.stack([g_a[0], g_b[0]], axis=1)
+        rows = np.concatenate([cols.real, cols.imag])
+        scale = np.linalg.norm(rows, axis=0)
+        sol = np.linalg.lstsq(rows / scale, np.concatenate([rhs.real, rhs.imag]), rcond=None)
+        num = sol[0] / scale
+        out[p] = replace(t, wn=wn, zeta=zeta, numerator=(float(num[0]), float(num[1])))
+    return out
 
 
 def _plant_order(models) -> np.ndarray:
@@ -289,6 +343,8 @@ def match_nuisance(
         per_plant = [[t for t in m.nuisance if t.channel == c] for m in models]
         for g in _group_channel(per_plant, order, hold_time):
             members = g["members"]
+            if hold_time is not None:
+                members = _align_images(members, hold_time, fraction)
             size = max(_size_to_noise(models[p], t, hold_time) for p, t in members.items())
             # the data decide (with data: kept where some plant shows it above the noise)
             kept = len(members) > majority or (data is not None and size > 1.0)
