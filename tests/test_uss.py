@@ -416,10 +416,26 @@ def test_from_models_warns_when_the_box_holds_unstable_plants():
         return control.ss([[0, 1], [-w, -z]], [[0], [1.0]], [[1.0, 0]], [[0.0]])
 
     pts = ((3.0, 0.02), (5.0, 0.4), (4.0, 0.01), (4.5, 0.05))
+    models = [plant(*p) for p in pts]
     with pytest.warns(UserWarning, match="open-loop unstable although every model is stable"):
-        u = UncertainStateSpace.from_models([plant(*p) for p in pts], n_params=2)
+        u = UncertainStateSpace.from_models(models, n_params=2, stable_box=False)
     corners = np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]])
     assert np.max(np.linalg.eigvals(u.matrices(corners)[:, :2, :2]).real) > 0  # the truth
+    # default: the crossing damping entry is contracted to end at the plants' extreme
+    with pytest.warns(UserWarning, match=r"A\[1, 1\] .* crossed zero") as rec:
+        s = UncertainStateSpace.from_models(models, n_params=2)
+    assert not any("open-loop unstable" in str(w.message) for w in rec)
+    box = s.matrices(corners)[:, :2, :2]
+    assert np.max(np.linalg.eigvals(box).real) < 0
+    # its range over the box (vertices: linear in δ) ends at the plants' −min z; its
+    # other end and every other entry are the paper's box
+    assert np.isclose(box[:, 1, 1].max(), -0.01) and np.isclose(
+        box[:, 1, 1].min(), u.matrices(corners)[:, 1, 1].min()
+    )
+    assert np.array_equal(s.basis[:, 1, 0], u.basis[:, 1, 0])
+    assert np.array_equal(s.nominal.B, u.nominal.B)
+    with pytest.raises(ValueError, match="stable_box"):
+        UncertainStateSpace.from_models(models, n_params=2, stable_box="yes")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         UncertainStateSpace.from_models([plant(w, 0.1) for w in (3.0, 4.0, 5.0)])

@@ -271,3 +271,54 @@ def _warn_unstable_box(uss, models, stacklevel: int = 3) -> None:
             "export nuisance terms as 'certain', or choose n_params by the cost curve",
             stacklevel=stacklevel,
         )
+
+
+def _isolated_blocks(mask: np.ndarray) -> list[tuple[int, int]]:
+    """``(start, size)`` of the 1×1 and 2×2 diagonal blocks of ``A``'s structural pattern
+    that couple to no other state (their eigenvalues are eigenvalues of ``A``)."""
+    n, out, i = mask.shape[0], [], 0
+    while i < n:
+        for size in (1, 2):
+            j = i + size
+            if j <= n and not (mask[i:j, :i].any() or mask[i:j, j:].any()
+                               or mask[:i, i:j].any() or mask[j:, i:j].any()):  # fmt: skip
+                out.append((i, size))
+                i = j
+                break
+        else:
+            i += 1
+    return out
+
+
+def _keep_blocks_stable(S0, basis, S, n: int) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """Contract the box's entries that cross the stability boundary of their mode.
+
+    A continuous modal block ``[[0, 1], [−ωn², −2ζωn]]`` that couples to no other state
+    is stable iff both entries of its second row are negative, and a 1×1 block iff its
+    entry is: linear conditions, so over the box ``|δ|∞ ≤ 1`` each entry's largest value
+    is ``S₀ₑ + Σᵢ |Sᵢₑ|``. The reduced box (eq. 46) can reach past zero there although
+    every plant is stable (it spans the directions of variation jointly, not each
+    entry), and a robust design over it cannot exist. Such an entry's affine map is
+    contracted so that its range ends at the plants' own extreme (eq. 36's bound on that
+    side) and keeps its other end: ``q ← c + s (q − S₀ₑ)`` over the same δ. Every other
+    entry, and the entry's correlation with them, is unchanged.
+    """
+    A0, Ab, A = S0[:n, :n], basis[:, :n, :n], S[:, :n, :n]
+    mask = np.any(A != 0.0, axis=0)
+    entries = []
+    for i, size in _isolated_blocks(mask):
+        if size == 1:
+            entries.append((i, i))
+        elif np.all(A[:, i, i] == 0.0) and np.all(A[:, i, i + 1] == 1.0):  # companion
+            entries += [(i + 1, i), (i + 1, i + 1)]
+    S0, basis, labels = S0.copy(), basis.copy(), []
+    for r, c in entries:
+        radius = np.abs(Ab[:, r, c]).sum()
+        lo, hi, top = A0[r, c] - radius, A0[r, c] + radius, A[:, r, c].max()
+        if radius == 0.0 or hi < 0.0 or top >= 0.0 or top <= lo:
+            continue  # stable over the box, fixed, or no plant-side bound to keep
+        scale = (top - lo) / (hi - lo)
+        S0[r, c] = 0.5 * (top + lo)
+        basis[:, r, c] *= scale
+        labels.append(f"{_entry_label(r, c, n)} ({lo:.4g} … {hi:.4g} → {top:.4g})")
+    return S0, basis, labels

@@ -16,6 +16,7 @@ bound here as methods or used by the constructors.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping, Sequence
 from types import MappingProxyType
 
@@ -23,11 +24,13 @@ import control
 import numpy as np
 
 from .._validation import as_finite_array, check_statespace
+from ..linalg import is_discrete
 from ._registry import register
 from ._structure import (
     _check_ranges,
     _check_same_labels,
     _entry_label,
+    _keep_blocks_stable,
     _pack,
     _ranges_to_affine,
     _stack_realizations,
@@ -174,7 +177,11 @@ class UncertainStateSpace(ControlSystemMixin, SamplesMixin):
     # ---------------------------------------------------------------- constructors
     @classmethod
     def from_models(
-        cls, models, n_params: int | None = None, names: Sequence[str] | None = None
+        cls,
+        models,
+        n_params: int | None = None,
+        names: Sequence[str] | None = None,
+        stable_box: bool = True,
     ) -> UncertainStateSpace:
         """Characterise a batch of plants in a common realisation (paper §V.C).
 
@@ -194,6 +201,16 @@ class UncertainStateSpace(ControlSystemMixin, SamplesMixin):
             variation, so every given plant is contained.
         names : sequence of str, optional
             Names of the δ_i.
+        stable_box : bool, optional
+            Continuous models only: where the box's range of the second-row entry of a
+            decoupled modal block ``[[0, 1], [−ωn², −2ζωn]]`` (or of a 1×1 block)
+            reaches past zero although every plant's is negative, contract that
+            entry's range to end at the plants' extreme (eq. 36's bound on that side),
+            so that the box holds no plant that loses its stiffness or damping there
+            and a robust design over it can exist. The reduced box (eq. 46) spans
+            the directions of variation jointly, and a lightly damped mode's small
+            ``−2ζωn`` can cross zero at its corners. Warns naming each contracted
+            entry; ``characterization`` keeps the uncontracted map. Default ``True``.
 
         Returns
         -------
@@ -211,7 +228,8 @@ class UncertainStateSpace(ControlSystemMixin, SamplesMixin):
         Warns
         -----
         UserWarning
-            If every model is stable but the box holds open-loop unstable plants
+            When ``stable_box`` contracts an entry (named, with its ranges), and
+            if every model is stable but the box holds open-loop unstable plants
             (vertices and 256 samples checked): its corners combine the directions of
             variation, and a lightly damped mode can lose its damping there.
 
@@ -235,6 +253,19 @@ class UncertainStateSpace(ControlSystemMixin, SamplesMixin):
         basis = np.zeros((ch.n_params, *S0.shape))
         for i in range(ch.n_params):
             basis[i][~zero0] = ch.G[:, i]
+        if not isinstance(stable_box, (bool, np.bool_)):
+            raise ValueError(f"stable_box: expected True or False, got {stable_box!r}")
+        if stable_box and not is_discrete(ref):
+            S0, basis, contracted = _keep_blocks_stable(S0, basis, S, n)
+            if contracted:
+                warnings.warn(
+                    "from_models: the box's range of "
+                    + "; ".join(contracted)
+                    + " crossed zero, where the mode loses its stiffness or damping, "
+                    "although no plant's does: contracted to end at the plants' extreme "
+                    "(stable_box=False keeps the paper's box)",
+                    stacklevel=2,
+                )
         out = cls(_unpack(S0, n, ref), basis, names=names)
         out.characterization = ch
         out.entries = tuple(_entry_label(int(r), int(c), n) for r, c in nz)
