@@ -7,8 +7,13 @@ import numpy as np
 import pytest
 
 from ctrl_uncertain.robust import robust_h2syn
-from ctrl_uncertain.robust._scenarios import _pack_theta, _Scenarios, _unpack_theta
-from ctrl_uncertain.robust._stabilise import stabilise_box, stability_excess
+from ctrl_uncertain.robust._scenarios import _bfgs, _pack_theta, _Scenarios, _schur, _unpack_theta
+from ctrl_uncertain.robust._stabilise import (
+    _dominant_gradient,
+    abscissa_barrier,
+    stabilise_box,
+    stability_excess,
+)
 from ctrl_uncertain.robust._synthesis_steps import _too_slow
 from ctrl_uncertain.robust.discrete import _DiscreteScenarios
 from ctrl_uncertain.uncertainty import UncertainStateSpace
@@ -122,3 +127,80 @@ def test_slow_continuation_jumps_to_the_full_box_with_the_same_design():
     long = robust_h2syn(u, 1, 1, **opts)
     assert len(long.history["stage_alpha"]) > 2
     assert short.worst_h2 == pytest.approx(long.worst_h2, rel=0.02)
+
+
+@pytest.mark.parametrize("discrete", [True, False])
+@pytest.mark.parametrize("seed", range(4))
+def test_dominant_eigenvalue_gradient_from_the_schur_form(discrete, seed):
+    # ∂x/∂A of the dominant eigenvalue (trexc + trsyl on the Schur form, O(n²)) against
+    # central differences of the eigenvalues themselves; real and complex dominant ones
+    rng = np.random.default_rng(seed)
+    A = 0.3 * rng.standard_normal((12, 12))
+
+    def measure(M):
+        ev = np.linalg.eigvals(M)
+        return np.max(np.log(np.abs(ev)) if discrete else ev.real)
+
+    T, U = _schur(A)
+    x, G = _dominant_gradient(A, T, U, discrete)
+    assert x == pytest.approx(measure(A), abs=1e-12)
+    E = rng.standard_normal(A.shape)
+    h = 1e-7
+    fd = (measure(A + h * E) - measure(A - h * E)) / (2 * h)
+    assert np.sum(G * E) == pytest.approx(fd, rel=1e-5)
+
+
+def test_abscissa_barrier_is_zero_off_the_edge_and_steepens_towards_it():
+    # x⁺ = a x + u, y = x, controller A_K = 0.2 (no coupling): ln|λ| = ln a, ln 0.2
+    def scen(a):
+        S = np.zeros((1, 3, 3))
+        S[0, 0, 0], S[0, 0, 2], S[0, 2, 0] = a, 1.0, 1.0
+        return _DiscreteScenarios(S, 1, 1, 1)
+
+    K = (np.array([[0.2]]), np.zeros((1, 1)), np.zeros((1, 1)), None)
+    margin, degree = 1e-6, 1e-5
+
+    def psi(a):
+        forms: list = []
+        sc = scen(a)
+        sc.cost(*K[:3], False, margin=margin, forms=forms)
+        return abscissa_barrier(forms, sc, K[1], K[2], degree, margin, True)
+
+    assert psi(np.exp(-2e-5))[0] == 0.0  # below the band
+    values = [psi(np.exp(-x))[0] for x in (8e-6, 4e-6, 2e-6, 1.1e-6)]
+    assert np.all(np.diff(values) > 0)
+    u = (1.1e-6 - margin) / (degree - margin)
+    assert values[-1] == pytest.approx(np.log(u) ** 2, rel=1e-6)
+    # the pole is the plant's own, decoupled from A_K: only a static gain D_K moves it
+    # (x⁺ = (a + D_K) x), pushing it inwards
+    grads = psi(np.exp(-2e-6))[1]()
+    assert all(np.all(g == 0) for g in grads[:3]) and grads[3][0, 0] > 0
+
+
+def test_line_search_goes_on_from_twice_the_last_accepted_step():
+    # f = (x − 5)² on x < 0.3 (inf beyond): the minimiser runs into the edge and the
+    # accepted steps shrink; after a failed full step the search resumes from twice the
+    # last accepted step (here far below the halving sequence 1/2, 1/4, ...)
+    trials, history = [], []
+
+    def fun(th):
+        x = float(th[0])
+        f = np.inf if x >= 0.3 else (x - 5.0) ** 2
+        trials.append((x, f))
+        return f, (None if x >= 0.3 else np.array([2.0 * (x - 5.0)]))
+
+    _bfgs(fun, np.array([0.0]), 4, lambda th: True, history)
+    points = [0.0] + [next(x for x, f in trials if f == h) for h in history]
+    steps, starts = [], []
+    for k in range(1, len(points)):
+        # trials of iteration k: after the point it starts from, up to its accepted one
+        i0 = next(i for i, (x, _) in enumerate(trials) if x == points[k - 1])
+        i1 = next(i for i, (x, _) in enumerate(trials) if x == points[k])
+        p = trials[i0 + 1][0] - points[k - 1]  # the full step (t = 1) comes first
+        steps.append((points[k] - points[k - 1]) / p)
+        starts.append((trials[i0 + 2][0] - points[k - 1]) / p if i1 > i0 + 1 else None)
+    assert len(steps) >= 3 and steps[-1] < 0.05
+    for k in range(1, len(steps)):
+        if starts[k] is not None:
+            assert starts[k] == pytest.approx(min(0.5, 2.0 * steps[k - 1]), rel=1e-9)
+    assert max(x for x, f in trials if np.isfinite(f)) < 0.3

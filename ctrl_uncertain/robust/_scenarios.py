@@ -61,6 +61,17 @@ def _lyap_schur(T: np.ndarray, Q: np.ndarray, transposed: bool) -> np.ndarray:
     return X / scale
 
 
+def _first_unstable_first(scen) -> list[int]:
+    """Scenario order of a cost with a margin: the one that last failed it first.
+
+    A line search's destabilising trial steps usually destabilise the same scenario as
+    the last one did, and the cost stops at the first it finds; costs and gradients do
+    not depend on the order.
+    """
+    first = getattr(scen, "last_unstable", 0)
+    return [first, *(s for s in range(scen.size) if s != first)] if scen.size else []
+
+
 class _Scenarios:
     """Scaled plant blocks for a set of δ, and cost/gradient of a controller."""
 
@@ -98,36 +109,40 @@ class _Scenarios:
         A, _, _ = self.closed_all(Ak, Bk, Ck)
         return np.max(np.linalg.eigvals(A).real, axis=1)
 
-    def cost(self, Ak, Bk, Ck, grad: bool | str, margin: float | None = None):
+    def cost(self, Ak, Bk, Ck, grad: bool | str, margin: float | None = None, forms=None):
         """``J_s = ‖T_s‖₂²`` per scenario and (optionally) ∂J_s/∂(A_K, B_K, C_K).
 
         With ``margin``, returns ``J = inf`` (and no gradient) as soon as a scenario's
         abscissa is not below ``−margin`` (the real Schur form's diagonal).
         ``grad="lazy"`` returns a function computing the gradients on the Schur forms
         already held: a line search rejects most trial steps on ``J`` alone.
+        ``forms``: a list that receives ``(A_cl, T, U)`` of every scenario.
         """
         n = self.n
         A, B, C = self.closed_all(Ak, Bk, Ck)
         N, m = A.shape[0], A.shape[1]
         J = np.empty(N)
         Ps = np.empty((N, m, m))
-        forms = []
-        for s in range(N):
+        held: list = [None] * N
+        for s in _first_unstable_first(self):
             T, U = _schur(A[s])
             if margin is not None and np.max(np.diag(T)) >= -margin:
+                self.last_unstable = s
                 return np.full(N, np.inf), None
             Bt, Ct = U.T @ B[s], C[s] @ U
             Pt = _lyap_schur(T, -(Bt @ Bt.T), transposed=False)
             Pt = 0.5 * (Pt + Pt.T)
             J[s] = float(np.einsum("ij,jk,ik->", Ct, Pt, Ct))
             Ps[s] = U @ Pt @ U.T
-            forms.append((T, U, Ct))
+            held[s] = (T, U, Ct)
+        if forms is not None:
+            forms.extend((A[s], T, U) for s, (T, U, _) in enumerate(held))
         if not grad:
             return J, None
 
         def gradients():
             Qs = np.empty((N, m, m))
-            for s, (T, U, Ct) in enumerate(forms):
+            for s, (T, U, Ct) in enumerate(held):
                 Qt = _lyap_schur(T, -(Ct.T @ Ct), transposed=True)
                 Qs[s] = U @ (0.5 * (Qt + Qt.T)) @ U.T
             G = 2.0 * Qs @ Ps
@@ -179,6 +194,7 @@ def _bfgs(fun, th0, max_iter, stable, history, tol=1e-6, callback=None):
     f, g = fun(th0)
     g = g() if callable(g) else g
     th, H = th0.copy(), np.eye(th0.size) / max(np.linalg.norm(g), 1e-12)
+    t_last = 1.0
     for it in range(max_iter):
         p = -H @ g
         if g @ p >= 0:
@@ -198,10 +214,15 @@ def _bfgs(fun, th0, max_iter, stable, history, tol=1e-6, callback=None):
                 # minimiser of the parabola through f, the slope and f(t), in [t/10, t/2]
                 t_min = -slope * t * t / (2.0 * (fc - f - t * slope))
                 t = min(max(t_min, 0.1 * t), 0.5 * t)
-            else:  # a destabilising step: no value to interpolate
-                t *= 0.5
+            else:
+                # a destabilising step: no value to interpolate. Near a scenario's
+                # stability edge the full step fails by many halvings in a row, so
+                # after a failed full step the search goes on from twice the last
+                # accepted step (if shorter): the full step is still tried first
+                t = min(0.5 * t, 2.0 * t_last) if _ls == 0 else 0.5 * t
         if not accepted:
             break
+        t_last = t
         gc = gc() if callable(gc) else gc
         s, y = cand - th, gc - g
         th, f_old, f, g = cand, f, fc, gc

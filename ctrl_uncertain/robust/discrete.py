@@ -60,7 +60,7 @@ import scipy.linalg as sla
 
 from ..linalg import balance_states
 from ..uncertainty.uss import UncertainStateSpace
-from ._scenarios import _lyap_schur, _schur
+from ._scenarios import _first_unstable_first, _lyap_schur, _schur
 from .closedloop import _dt_value, _is_discrete, closed_loop_points, points_h2
 
 __all__: list[str] = []
@@ -279,6 +279,7 @@ class _DiscreteScenarios:
         Dk=None,
         margin: float | None = None,
         grad_below: float | None = None,
+        forms=None,
     ):
         """Costs (and gradients) per scenario; with ``margin``, ``J = inf`` (no
         gradient) as soon as a scenario has ``ln ρ ≥ −margin`` (its Schur form).
@@ -289,18 +290,22 @@ class _DiscreteScenarios:
 
         ``grad="lazy"`` returns a function computing the gradients on the Schur forms
         already held: a line search rejects most trial steps on ``J`` alone.
+        ``forms``: a list that receives ``(A_cl, T, U)`` of every scenario.
         """
         J = np.empty(self.size)
-        loops = []
-        for s in range(self.size):
+        loops: list = [None] * self.size
+        for s in _first_unstable_first(self):
             A, B, C, D = self.closed(s, Ak, Bk, Ck, Dk)
             st = _Stein(A)
             if margin is not None and st.radius >= np.exp(-margin):
+                self.last_unstable = s
                 return np.full(self.size, np.inf), None
             Pg = st.gramian(B @ B.T)
             Pg = 0.5 * (Pg + Pg.T)
             J[s] = float(np.einsum("ij,jk,ik->", C, Pg, C)) + float(np.sum(D * D))
-            loops.append((A, B, C, D, st, Pg))
+            loops[s] = (A, B, C, D, st, Pg)
+        if forms is not None:
+            forms.extend((A, st.T, st.U) for A, _, _, _, st, _ in loops)
         if not grad:
             return J, None
         floor = -np.inf if grad_below is None else np.max(J) - grad_below

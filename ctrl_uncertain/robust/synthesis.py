@@ -83,7 +83,7 @@ from ..linalg import balance_states
 from ..uncertainty.uss import UncertainStateSpace
 from ._scaling import _PlantScaling
 from ._scenarios import _bfgs, _pack_theta, _Scenarios, _softmax, _unpack_theta
-from ._stabilise import stabilise_box
+from ._stabilise import abscissa_barrier, stabilise_box
 from ._synthesis_steps import (
     _check_margins,
     _check_plants,
@@ -441,16 +441,17 @@ def robust_h2syn(
     def abscissa(scen, a, b, c, d):
         return scen.abscissa(a, b, c, d) if discrete else scen.abscissa(a, b, c)
 
-    def cost(scen, a, b, c, d, grad, margin=None, grad_below=None):
+    def cost(scen, a, b, c, d, grad, margin=None, grad_below=None, forms=None):
         if discrete:
-            return scen.cost(a, b, c, grad=grad, Dk=d, margin=margin, grad_below=grad_below)
-        return scen.cost(a, b, c, grad, margin=margin)
+            return scen.cost(a, b, c, grad, d, margin, grad_below, forms)
+        return scen.cost(a, b, c, grad, margin=margin, forms=forms)
 
     # abscissa margin (scaled units, i.e. 1e-6 ω₀ rad/s; discrete: ln ρ < −1e-6), but
     # never more than half the nominal start's own: modes no controller moves (a
     # narrowband RRO filter at ρ = 1 − 1e-10) would otherwise fail it at any box size
     a0 = float(abscissa(scen_for(np.zeros((1, k))), Ak, Bk, Ck, Dk)[0])
     margin = min(1e-6, -0.5 * a0) if a0 < 0 else 1e-6
+    degree = max(margin, -0.5 * a0)  # of stabilise_box
 
     def all_stable(deltas, alpha, Ak, Bk, Ck, Dk, first) -> tuple[bool, np.ndarray]:
         # the given plants and the scenarios ``first`` (the last ones found unstable)
@@ -503,7 +504,6 @@ def robust_h2syn(
             # stabilise the full box first (HIFOO's two phases), to half the nominal
             # start's stability degree; not again once it failed (it costs a stage)
             full = lambda d: scen_for(d, 1.0)  # noqa: E731 - the given plants too
-            degree = max(margin, -0.5 * a0)
             th_s = stabilise_box(
                 full, np.vstack([base, extra]), deltas, pack(Ak, Bk, Ck, Dk), pack, unpack,
                 Ak.shape[0], degree, margin, abscissa, discrete, max_iter,
@@ -543,11 +543,13 @@ def robust_h2syn(
             a, b, c, d = unpack(th, nk)
             # inf as soon as a scenario's Schur form shows abscissa (ln ρ) >= -margin
             # softmax weights below e^-40 add nothing: no adjoint for those scenarios
-            J, grads = cost(scen, a, b, c, d, "lazy", margin, 40.0 * Jref / beta)
+            forms: list = []
+            J, grads = cost(scen, a, b, c, d, "lazy", margin, 40.0 * Jref / beta, forms)
             if not np.all(np.isfinite(J)):
                 return np.inf, None
             f, w = _softmax(J, Jref, beta)
             phi, pg = pen(a, b, c, d) if pen is not None else (0.0, None)  # eq. M2
+            psi, psi_grad = abscissa_barrier(forms, scen, b, c, 10.0 * margin, margin, discrete)
 
             def gradient():  # only for an accepted step (_bfgs)
                 gs = grads()
@@ -556,9 +558,12 @@ def robust_h2syn(
                 g = pack(gA, gB, gC, gD) / Jref
                 if pg is not None:
                     g = g + pack(*pg[:3], pg[3] if feedthrough else None)
+                if psi:
+                    gp = psi_grad()
+                    g = g + pack(*gp[:3], gp[3] if feedthrough else None)
                 return g
 
-            return f + phi, gradient
+            return f + phi + psi, gradient
 
         def stable(th):  # checked by fun on the Schur forms it computes anyway
             return True
