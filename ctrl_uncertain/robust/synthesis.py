@@ -327,7 +327,7 @@ def robust_h2syn(
     -----
     Times on the dual-stage HDD problem (15 identified drives, 3 parameters, a
     19-state generalised plant, 38-state closed loops; one BLAS thread): with the
-    defaults 6.8 s in all (5 stages, 390 BFGS iterations over up to 41 scenarios, then
+    defaults 7.0 s in all (5 stages, 412 BFGS iterations over up to 41 scenarios, then
     the two final analyses of 1,000 samples and 8 vertices, ~1 s each;
     ``benchmarks/readme_robust.py``).  Time grows about
     linearly with ``max_iter``, ``n_samples`` and the number of vertices (``2^k``);
