@@ -77,6 +77,7 @@ class _Scenarios:
 
     def __init__(self, Ss: np.ndarray, n: int, nz: int, nw: int):
         self.n, self.nz, self.nw = n, nz, nw
+        self.packed = Ss  # for a split of the scenarios (robust/_stage_cost.py)
         self.A = Ss[:, :n, :n]
         self.B1, self.B2 = Ss[:, :n, n : n + nw], Ss[:, :n, n + nw :]
         self.C1, self.C2 = Ss[:, n : n + nz, :n], Ss[:, n + nz :, :n]
@@ -140,7 +141,7 @@ class _Scenarios:
         if not grad:
             return J, None
 
-        def gradients():
+        def gradients(floor=None):  # every scenario (no floor in continuous time)
             Qs = np.empty((N, m, m))
             for s, (T, U, Ct) in enumerate(held):
                 Qt = _lyap_schur(T, -(Ct.T @ Ct), transposed=True)

@@ -1,5 +1,6 @@
-"""Helpers of :func:`~ctrl_uncertain.robust.robust_h2syn`: the reduced-order start, the
-stall warning and the final data-margin check."""
+"""Helpers of :func:`~ctrl_uncertain.robust.robust_h2syn`: the nominal controller of the
+scaled plant, the reduced-order start, the stall warning and the final data-margin
+check."""
 
 from __future__ import annotations
 
@@ -10,7 +11,9 @@ import numpy as np
 
 from ..reduction.truncation import balanced_truncation
 from ..uncertainty.uss import UncertainStateSpace
+from ._scaling import _PlantScaling
 from .closedloop import _is_discrete
+from .discrete import nominal_dh2syn
 from .frf_checks import frf_loop_checks
 from .frf_margins import FRFMargins
 
@@ -115,3 +118,27 @@ def _too_slow(stage_alpha: list, alpha: float, max_stages: int) -> bool:
     growth = alpha / stage_alpha[-1]
     left = max_stages - len(stage_alpha) - 1
     return growth <= 1.0 or alpha * growth**left < 1.0
+
+
+def _nominal_scaled(nom, nmeas: int, ncon: int, feedthrough: bool, sc: _PlantScaling):
+    """The nominal H2 controller computed on the plant scaled by ``sc``."""
+    n = nom.nstates
+    S = sc.plant(np.block([[nom.A, nom.B], [nom.C, nom.D]]), n)
+    Ps = control.ss(S[:n, :n], S[:n, n:], S[n:, :n], S[n:, n:], nom.dt)
+    if _is_discrete(nom.dt):
+        Ks = nominal_dh2syn(UncertainStateSpace(Ps, []), nmeas, ncon, feedthrough)
+        return sc.controller_back(*(np.asarray(m) for m in (Ks.A, Ks.B, Ks.C, Ks.D)), nom.dt)
+    try:
+        Ks = control.h2syn(Ps, nmeas, ncon)
+    except (ValueError, ArithmeticError) as exc:
+        raise ValueError(f"P: control.h2syn failed on the scaled nominal plant ({exc})") from exc
+    if np.any(np.asarray(Ks.D) != 0):
+        warnings.warn("nominal_h2syn: h2syn returned D_K != 0; it is dropped", stacklevel=3)
+    K = sc.controller_back(np.asarray(Ks.A), np.asarray(Ks.B), np.asarray(Ks.C))
+    poles = nom.lft(K).poles()
+    if poles.size and np.max(poles.real) >= 0:
+        raise ValueError(
+            "P: the nominal H2 controller does not stabilise the plant (check "
+            "stabilisability/detectability and the rank conditions of control.h2syn)"
+        )
+    return K

@@ -246,6 +246,7 @@ class _DiscreteScenarios:
 
     def __init__(self, Ss: np.ndarray, n: int, nz: int, nw: int):
         self.n, self.nz, self.nw = n, nz, nw
+        self.packed = Ss  # for a split of the scenarios (robust/_stage_cost.py)
         (self.A, self.B1, self.B2, self.C1, self.C2, self.D11, self.D12, self.D21, self.D22) = (
             _blocks(Ss, n, nz, nw)
         )
@@ -310,7 +311,7 @@ class _DiscreteScenarios:
             return J, None
         floor = -np.inf if grad_below is None else np.max(J) - grad_below
 
-        def gradients():
+        def gradients(floor=floor):  # a caller's floor: e.g. over several parts
             nk, ny, nu = Ak.shape[0], Bk.shape[1], Ck.shape[0]
             gA, gB = np.zeros((self.size, nk, nk)), np.zeros((self.size, nk, ny))
             gC, gD = np.zeros((self.size, nu, nk)), np.zeros((self.size, nu, ny))

@@ -83,10 +83,12 @@ from ..linalg import balance_states
 from ..uncertainty.uss import UncertainStateSpace
 from ._scaling import _PlantScaling
 from ._scenarios import _bfgs, _pack_theta, _Scenarios, _softmax, _unpack_theta
-from ._stabilise import abscissa_barrier, stabilise_box
+from ._stabilise import stabilise_box
+from ._stage_cost import StageCost, WorkerPool
 from ._synthesis_steps import (
     _check_margins,
     _check_plants,
+    _nominal_scaled,
     _reduced_start,
     _too_slow,
     _warn_stalled,
@@ -94,7 +96,7 @@ from ._synthesis_steps import (
 from .analysis import _corners, robust_h2_analysis
 from .closedloop import _is_discrete
 from .controller import Controller, label_controller
-from .discrete import _check_feedthrough, _DiscreteScenarios, nominal_dh2syn
+from .discrete import _check_feedthrough, _DiscreteScenarios
 from .frf_checks import frf_loop_checks
 from .frf_margins import FRFMargins, _LoopPenalty
 from .results import RobustH2Result
@@ -198,30 +200,6 @@ def nominal_h2syn(P, nmeas: int, ncon: int, feedthrough: bool = False) -> Contro
     return label_controller(K, *labels, "K_h2")
 
 
-def _nominal_scaled(nom, nmeas: int, ncon: int, feedthrough: bool, sc: _PlantScaling):
-    """The nominal H2 controller computed on the plant scaled by ``sc``."""
-    n = nom.nstates
-    S = sc.plant(np.block([[nom.A, nom.B], [nom.C, nom.D]]), n)
-    Ps = control.ss(S[:n, :n], S[:n, n:], S[n:, :n], S[n:, n:], nom.dt)
-    if _is_discrete(nom.dt):
-        Ks = nominal_dh2syn(UncertainStateSpace(Ps, []), nmeas, ncon, feedthrough)
-        return sc.controller_back(*(np.asarray(m) for m in (Ks.A, Ks.B, Ks.C, Ks.D)), nom.dt)
-    try:
-        Ks = control.h2syn(Ps, nmeas, ncon)
-    except (ValueError, ArithmeticError) as exc:
-        raise ValueError(f"P: control.h2syn failed on the scaled nominal plant ({exc})") from exc
-    if np.any(np.asarray(Ks.D) != 0):
-        warnings.warn("nominal_h2syn: h2syn returned D_K != 0; it is dropped", stacklevel=3)
-    K = sc.controller_back(np.asarray(Ks.A), np.asarray(Ks.B), np.asarray(Ks.C))
-    poles = nom.lft(K).poles()
-    if poles.size and np.max(poles.real) >= 0:
-        raise ValueError(
-            "P: the nominal H2 controller does not stabilise the plant (check "
-            "stabilisability/detectability and the rank conditions of control.h2syn)"
-        )
-    return K
-
-
 def robust_h2syn(
     P,
     nmeas: int,
@@ -241,6 +219,7 @@ def robust_h2syn(
     margins: FRFMargins | None = None,
     plants=None,
     progress: bool = True,
+    n_jobs: int = 1,
 ) -> RobustH2Result:
     """Worst-case H2 design over the box, started from the nominal ``h2syn`` controller.
 
@@ -312,6 +291,10 @@ def robust_h2syn(
     progress : bool, optional
         Show a progress bar over the continuation stages (box size, worst cost and
         BFGS iterations as it goes) and the final analyses.
+    n_jobs : {1, 2}, optional
+        Processes evaluating the scenario costs of the BFGS stages: 2 splits them with
+        one worker process (the same design; about 1.5 s to start it, worth it on
+        large plants, where these costs take most of the time).
 
     Returns
     -------
@@ -387,6 +370,8 @@ def robust_h2syn(
     if order is None:
         order = K0.nstates
     order = check_positive_int(order, "order")
+    if n_jobs not in (1, 2) or isinstance(n_jobs, bool):
+        raise ValueError(f"n_jobs: expected 1 or 2, got {n_jobs!r}")
     if order > K0.nstates:
         raise ValueError(f"order: must be at most the plant order {K0.nstates}, got {order}")
     Kinit = K0 if order == K0.nstates else _reduced_start(P, K0, order, feedthrough)
@@ -441,10 +426,8 @@ def robust_h2syn(
     def abscissa(scen, a, b, c, d):
         return scen.abscissa(a, b, c, d) if discrete else scen.abscissa(a, b, c)
 
-    def cost(scen, a, b, c, d, grad, margin=None, grad_below=None, forms=None):
-        if discrete:
-            return scen.cost(a, b, c, grad, d, margin, grad_below, forms)
-        return scen.cost(a, b, c, grad, margin=margin, forms=forms)
+    def cost(scen, a, b, c, d, grad):
+        return scen.cost(a, b, c, grad, d) if discrete else scen.cost(a, b, c, grad)
 
     # abscissa margin (scaled units, i.e. 1e-6 ω₀ rad/s; discrete: ln ρ < −1e-6), but
     # never more than half the nominal start's own: modes no controller moves (a
@@ -484,6 +467,7 @@ def robust_h2syn(
         return 1.0
 
     history: dict = {"stage_alpha": [], "stage_worst": [], "cost": [], "n_scenarios": []}
+    pool = WorkerPool() if n_jobs == 2 else None
     extra = np.zeros((0, k))
     alpha, n_bad = 0.0, 0
     labels = (P.nominal.input_labels, P.nominal.output_labels, nmeas, ncon)
@@ -539,28 +523,27 @@ def robust_h2syn(
             pen_on = bool(stable) or alpha >= 1.0
         pen = penalty if pen_on else None
 
-        def fun(th, scen=scen, Jref=Jref, nk=nk, pen=pen):
+        # the barrier (abscissa_barrier) from 10x the margin to the margin
+        stage_cost = StageCost(scen, discrete, 10.0 * margin, margin, pool)
+
+        def fun(th, stage_cost=stage_cost, Jref=Jref, nk=nk, pen=pen):
             a, b, c, d = unpack(th, nk)
-            # inf as soon as a scenario's Schur form shows abscissa (ln ρ) >= -margin
-            # softmax weights below e^-40 add nothing: no adjoint for those scenarios
-            forms: list = []
-            J, grads = cost(scen, a, b, c, d, "lazy", margin, 40.0 * Jref / beta, forms)
-            if not np.all(np.isfinite(J)):
+            # None as soon as a scenario's Schur form shows abscissa (ln ρ) >= -margin
+            J, psi, grads = stage_cost(a, b, c, d)
+            if J is None:
                 return np.inf, None
             f, w = _softmax(J, Jref, beta)
             phi, pg = pen(a, b, c, d) if pen is not None else (0.0, None)  # eq. M2
-            psi, psi_grad = abscissa_barrier(forms, scen, b, c, 10.0 * margin, margin, discrete)
 
             def gradient():  # only for an accepted step (_bfgs)
-                gs = grads()
+                # softmax weights below e^-40 add nothing: no adjoint for those scenarios
+                gs, gp = grads(np.max(J) - 40.0 * Jref / beta)
                 gA, gB, gC = (np.tensordot(w, gi, 1) for gi in gs[:3])
                 gD = np.tensordot(w, gs[3], 1) if feedthrough else None
                 g = pack(gA, gB, gC, gD) / Jref
-                if pg is not None:
-                    g = g + pack(*pg[:3], pg[3] if feedthrough else None)
-                if psi:
-                    gp = psi_grad()
-                    g = g + pack(*gp[:3], gp[3] if feedthrough else None)
+                for extra_g in (pg, gp):  # the data margins', the barrier's
+                    if extra_g is not None:
+                        g = g + pack(*extra_g[:3], extra_g[3] if feedthrough else None)
                 return g
 
             return f + phi + psi, gradient
@@ -599,6 +582,8 @@ def robust_h2syn(
             if n_bad == 0 and (pen is None or pen.met(Ak, Bk, Ck, Dk)):
                 break
             extra = np.vstack([extra[-3 * n_worst :], bad[: max(n_worst, 1)]])
+    if pool is not None:
+        pool.close()
     if alpha > 0 and (alpha < 1.0 or n_bad):
         _warn_stalled(history, alpha, n_bad)
     K = label_controller(sc.controller_back(Ak, Bk, Ck, Dk, P.dt), *labels, "K_robust")

@@ -1,0 +1,147 @@
+"""The scenario costs of one stage of :func:`~ctrl_uncertain.robust.robust_h2syn`.
+
+One evaluation (a BFGS trial step) closes every scenario's loop, computes its real
+Schur form (stability), its H2 cost and the barrier of
+:func:`~ctrl_uncertain.robust._stabilise.abscissa_barrier`; an accepted step adds the
+adjoint gradients (lazily, on the Schur forms held).  With ``n_jobs=2`` the scenarios
+are split in two parts: the second lives in a worker process (:mod:`._worker`, its
+matrices sent once per stage) and is evaluated there while this process evaluates the
+first.  LAPACK's Schur and Sylvester solvers hold Python's lock, so threads would not
+run them side by side; a process does.  The per-scenario costs and gradients come back
+and are combined in scenario order: the design is the same as in one process (up to
+the rounding of the barrier's sum over both parts, when it is active).
+"""
+
+from __future__ import annotations
+
+import pickle
+import subprocess
+import sys
+import weakref
+
+import numpy as np
+
+from ._stabilise import abscissa_barrier
+
+__all__: list[str] = []
+
+
+class _Part:
+    """Costs, barrier and lazy gradients of a set of scenarios, in this process."""
+
+    def __init__(self, scen, discrete: bool, band: float, margin: float):
+        self.scen, self.discrete, self.band, self.margin = scen, discrete, band, margin
+        self._held = None
+
+    def cost(self, a, b, c, d):
+        """``(J, ψ)``; ``J = None`` when a scenario has abscissa ≥ −margin."""
+        forms: list = []
+        if self.discrete:
+            J, grads = self.scen.cost(a, b, c, "lazy", d, self.margin, None, forms)
+        else:
+            J, grads = self.scen.cost(a, b, c, "lazy", margin=self.margin, forms=forms)
+        if grads is None:
+            self._held = None
+            return None, 0.0
+        psi, psi_grad = abscissa_barrier(
+            forms, self.scen, b, c, self.band, self.margin, self.discrete
+        )
+        self._held = (grads, psi_grad, psi)
+        return J, psi
+
+    def gradient(self, floor):
+        """Per-scenario cost gradients and the summed barrier gradient (or None)."""
+        grads, psi_grad, psi = self._held
+        return list(grads(floor)), (psi_grad() if psi else None)
+
+
+class StageCost:
+    """``(J, ψ, gradient)`` of a controller over one stage's scenarios.
+
+    ``gradient(floor)`` gives the per-scenario cost gradients (scenarios with
+    ``J < floor`` get zeros in discrete time) and the barrier's, of the last call.
+    """
+
+    def __init__(self, scen, discrete: bool, band: float, margin: float, pool=None):
+        N = scen.size
+        self.pool = pool if pool is not None and N >= 2 else None
+        if self.pool is None:
+            self.local = _Part(scen, discrete, band, margin)
+            return
+        half = (N + 1) // 2
+        n, nz, nw = scen.n, scen.nz, scen.nw
+        self.local = _Part(type(scen)(scen.packed[:half], n, nz, nw), discrete, band, margin)
+        self.pool.call("part", scen.packed[half:], n, nz, nw, discrete, band, margin)
+
+    def __call__(self, a, b, c, d):
+        if self.pool is not None:
+            self.pool.send("cost", a, b, c, d)
+        J, psi = self.local.cost(a, b, c, d)
+        if self.pool is not None:
+            J2, psi2 = self.pool.receive()
+            J = None if J is None or J2 is None else np.concatenate([J, J2])
+            psi += psi2
+        if J is None:
+            return None, 0.0, None
+
+        def gradient(floor):
+            if self.pool is not None:
+                self.pool.send("grad", floor)
+            gs, gp = self.local.gradient(floor)
+            if self.pool is not None:
+                gs2, gp2 = self.pool.receive()
+                gs = [np.concatenate([x, y]) for x, y in zip(gs, gs2, strict=True)]
+                if gp is None or gp2 is None:
+                    gp = gp if gp2 is None else gp2
+                else:
+                    gp = [x + y for x, y in zip(gp, gp2, strict=True)]
+            return gs, gp
+
+        return J, psi, gradient
+
+
+class WorkerPool:
+    """One worker process (``python -m ctrl_uncertain.robust._worker``) over pipes.
+
+    A plain subprocess, not :mod:`multiprocessing`: it imports neither the caller's
+    ``__main__`` (a script without a ``__name__`` guard would run again) nor a fork of
+    a threaded process.  Pickled messages; the worker exits when its input closes.
+    """
+
+    def __init__(self):
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "ctrl_uncertain.robust._worker"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+        )
+        self._finalizer = weakref.finalize(self, _stop, self.proc)
+
+    def send(self, *message) -> None:
+        pickle.dump(message, self.proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
+        self.proc.stdin.flush()
+
+    def receive(self):
+        try:
+            status, value = pickle.load(self.proc.stdout)
+        except EOFError:
+            raise RuntimeError("robust_h2syn: the worker process ended (n_jobs=2)") from None
+        if status == "error":
+            raise RuntimeError(f"robust_h2syn: the worker process failed: {value}")
+        return value
+
+    def call(self, *message):
+        self.send(*message)
+        return self.receive()
+
+    def close(self) -> None:
+        self._finalizer()
+
+
+def _stop(proc) -> None:
+    if proc.poll() is None:
+        proc.stdin.close()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:  # pragma: no cover - a hung worker
+            proc.kill()
+    proc.stdout.close()
