@@ -32,7 +32,9 @@ above the Nyquist frequency aliased into the band), in one run, with the public 
    true plant, data GM ≥ 4 dB, PM ≥ 30°, max |S| ≤ 6 dB, worst 3σ ≤ 0.9 × classical,
    design + checks ≤ 60 s.
 
-BLAS is limited to one thread (threadpoolctl). Times are printed, never gated on.
+BLAS is limited to one thread (threadpoolctl); the robust designs run with
+``n_jobs=2`` (``--n-jobs 1`` for one process: the same designs, bit for bit). Times are
+printed, never gated on.
 """
 
 from __future__ import annotations
@@ -228,9 +230,14 @@ def main(argv=None) -> None:
     )
     ap.add_argument("--no-bundled", action="store_true", help="only the hard family")
     ap.add_argument("--w-unm", action="store_true", help="also the W_unm effort-weight design")
+    ap.add_argument(
+        "--n-jobs", type=int, default=2, choices=(1, 2), help="robust_h2syn(n_jobs=): processes"
+    )
     args = ap.parse_args(argv)
     iters = 10 if args.quick else 30
     kw = {"max_iter": iters, "n_samples": 100, "analysis_samples": 200, "progress": False}
+    kw["n_jobs"] = args.n_jobs
+    print(f"robust designs with n_jobs={args.n_jobs} (one BLAS thread per process)")
     warnings.simplefilter("ignore", UserWarning)
     t0 = time.perf_counter()
     with threadpool_limits(limits=1, user_api="blas"):

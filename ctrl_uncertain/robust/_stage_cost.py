@@ -18,10 +18,11 @@ import pickle
 import subprocess
 import sys
 import weakref
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from ._stabilise import abscissa_barrier
+from ._stabilise import _closed_a, abscissa_barrier
 
 __all__: list[str] = []
 
@@ -43,9 +44,11 @@ class _Part:
         if grads is None:
             self._held = None
             return None, 0.0
-        psi, psi_grad = abscissa_barrier(
-            forms, self.scen, b, c, self.band, self.margin, self.discrete
-        )
+        psi, psi_grad = 0.0, None
+        if self.band is not None:  # None: costs only (no margin, no barrier)
+            psi, psi_grad = abscissa_barrier(
+                forms, self.scen, b, c, self.band, self.margin, self.discrete
+            )
         self._held = (grads, psi_grad, psi)
         return J, psi
 
@@ -57,6 +60,9 @@ class _Part:
 
 class StageCost:
     """``(J, ψ, gradient)`` of a controller over one stage's scenarios.
+
+    ``band``, ``margin``: those of the barrier and the stability test; both ``None`` for
+    the costs alone.  One instance at a time per pool (each sends its part).
 
     ``gradient(floor)`` gives the per-scenario cost gradients (scenarios with
     ``J < floor`` get zeros in discrete time) and the barrier's, of the last call.
@@ -115,6 +121,7 @@ class WorkerPool:
             stdout=subprocess.PIPE,
         )
         self._finalizer = weakref.finalize(self, _stop, self.proc)
+        self._threads: ThreadPoolExecutor | None = None
 
     def send(self, *message) -> None:
         pickle.dump(message, self.proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
@@ -133,8 +140,28 @@ class WorkerPool:
         self.send(*message)
         return self.receive()
 
+    def abscissa(self, scen, Ak, Bk, Ck, Dk, discrete: bool) -> np.ndarray:
+        """``scen.abscissa`` with the eigenvalues of the two halves in two threads.
+
+        NumPy's ``eigvals`` releases the GIL, so this process's second core (while the
+        worker waits) computes half; per matrix the same call, so the same values.
+        """
+        A = _closed_a(scen, Ak, Bk, Ck, Dk)
+        half = (A.shape[0] + 1) // 2
+        if half < 2:
+            ev = np.linalg.eigvals(A)
+        else:
+            if self._threads is None:
+                self._threads = ThreadPoolExecutor(max_workers=2)
+            ev = np.concatenate(list(self._threads.map(np.linalg.eigvals, (A[:half], A[half:]))))
+        if discrete:
+            return np.log(np.maximum(np.max(np.abs(ev), axis=1), 1e-300))
+        return np.max(ev.real, axis=1)
+
     def close(self) -> None:
         self._finalizer()
+        if self._threads is not None:
+            self._threads.shutdown()
 
 
 def _stop(proc) -> None:

@@ -424,6 +424,8 @@ def robust_h2syn(
         return a, b, c, (th[m:].reshape(ncon, nmeas) if feedthrough else None)
 
     def abscissa(scen, a, b, c, d):
+        if pool is not None:  # the eigenvalues in two threads (NumPy's LAPACK calls
+            return pool.abscissa(scen, a, b, c, d, discrete)  # run without the GIL)
         return scen.abscissa(a, b, c, d) if discrete else scen.abscissa(a, b, c)
 
     def cost(scen, a, b, c, d, grad):
@@ -432,6 +434,7 @@ def robust_h2syn(
     # abscissa margin (scaled units, i.e. 1e-6 ω₀ rad/s; discrete: ln ρ < −1e-6), but
     # never more than half the nominal start's own: modes no controller moves (a
     # narrowband RRO filter at ρ = 1 − 1e-10) would otherwise fail it at any box size
+    pool = WorkerPool() if n_jobs == 2 else None
     a0 = float(abscissa(scen_for(np.zeros((1, k))), Ak, Bk, Ck, Dk)[0])
     margin = min(1e-6, -0.5 * a0) if a0 < 0 else 1e-6
     degree = max(margin, -0.5 * a0)  # of stabilise_box
@@ -467,7 +470,6 @@ def robust_h2syn(
         return 1.0
 
     history: dict = {"stage_alpha": [], "stage_worst": [], "cost": [], "n_scenarios": []}
-    pool = WorkerPool() if n_jobs == 2 else None
     extra = np.zeros((0, k))
     alpha, n_bad = 0.0, 0
     labels = (P.nominal.input_labels, P.nominal.output_labels, nmeas, ncon)
@@ -505,7 +507,10 @@ def robust_h2syn(
             break
         if samp.shape[0]:
             sc_s = scen_for(alpha * samp)
-            Js, _ = cost(sc_s, Ak, Bk, Ck, Dk, False)
+            if pool is None:
+                Js, _ = cost(sc_s, Ak, Bk, Ck, Dk, False)
+            else:  # the same costs, split with the worker (no margin, no barrier)
+                Js = StageCost(sc_s, discrete, None, None, pool)(Ak, Bk, Ck, Dk)[0]
             worst = samp[np.argsort(Js)[::-1][:n_worst]]
             extra = np.vstack([extra, worst])[-4 * n_worst :]
         scen = scen_for(alpha * np.vstack([base, extra]), alpha)
