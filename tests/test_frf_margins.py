@@ -197,6 +197,7 @@ def test_servo_design_on_a_large_hard_family_model_is_stable_on_the_true_drives(
             n_samples=100,
             analysis_samples=200,
             progress=False,
+            n_jobs=2,  # the same design as one process, in about 2/3 of the time
         )
     assert res.history["stage_alpha"][-1] == 1.0
     chk = frf_loop_checks(batch, res.K, warn=False).worst

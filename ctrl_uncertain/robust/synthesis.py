@@ -431,10 +431,10 @@ def robust_h2syn(
     def cost(scen, a, b, c, d, grad):
         return scen.cost(a, b, c, grad, d) if discrete else scen.cost(a, b, c, grad)
 
+    pool = WorkerPool() if n_jobs == 2 else None  # closed after the stages
     # abscissa margin (scaled units, i.e. 1e-6 ω₀ rad/s; discrete: ln ρ < −1e-6), but
     # never more than half the nominal start's own: modes no controller moves (a
     # narrowband RRO filter at ρ = 1 − 1e-10) would otherwise fail it at any box size
-    pool = WorkerPool() if n_jobs == 2 else None
     a0 = float(abscissa(scen_for(np.zeros((1, k))), Ak, Bk, Ck, Dk)[0])
     margin = min(1e-6, -0.5 * a0) if a0 < 0 else 1e-6
     degree = max(margin, -0.5 * a0)  # of stabilise_box
