@@ -2,12 +2,11 @@
 
 import numpy as np
 import pytest
+from test_stabilise import _uncertain_toy
 
 from ctrl_uncertain.robust import robust_h2syn
 from ctrl_uncertain.robust._stage_cost import StageCost, WorkerPool
 from ctrl_uncertain.robust.discrete import _DiscreteScenarios
-
-from test_stabilise import _uncertain_toy
 
 
 def _scenarios(N, seed=0):
