@@ -14,11 +14,13 @@ the rounding of the barrier's sum over both parts, when it is active).
 
 from __future__ import annotations
 
+import os
 import pickle
 import subprocess
 import sys
 import weakref
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import numpy as np
 
@@ -115,10 +117,15 @@ class WorkerPool:
     """
 
     def __init__(self):
+        # the package as this process found it (also when not installed)
+        root = str(Path(__file__).resolve().parents[2])
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "ctrl_uncertain.robust._worker"],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
+            env=env,
         )
         self._finalizer = weakref.finalize(self, _stop, self.proc)
         self._threads: ThreadPoolExecutor | None = None
