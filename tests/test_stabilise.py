@@ -204,3 +204,43 @@ def test_line_search_goes_on_from_twice_the_last_accepted_step():
         if starts[k] is not None:
             assert starts[k] == pytest.approx(min(0.5, 2.0 * steps[k - 1]), rel=1e-9)
     assert max(x for x, f in trials if np.isfinite(f)) < 0.3
+
+
+def test_a_truncated_start_that_destabilises_the_nominal_plant_is_stabilised_first():
+    # x⁺ = x + b u + w, y = x + v at δ = 0; the start (A_K, B_K, C_K) = (0, ½, ½) has
+    # eigenvalues (1 ± √2)/2 (1.21: unstable); the full-order design (0, ½, −½) has
+    # |λ| = ½. With b = 0 the plant's unstable mode is out of any controller's reach.
+    from ctrl_uncertain.robust._synthesis_steps import _stabilised_start
+
+    def scen_for_gain(gain):
+        def scen_for(deltas):
+            d = np.asarray(deltas, float).reshape(-1, 1)
+            S = np.zeros((d.shape[0], 3, 4))
+            S[:, 0, 0] = 1.0 + 0.5 * d[:, 0]
+            S[:, 0, 1], S[:, 0, 3] = 1.0, gain  # B1 (w), B2 (u)
+            S[:, 1, 0], S[:, 2, 0], S[:, 2, 2] = 1.0, 1.0, 1.0  # C1, C2, D21 (v)
+            return _DiscreteScenarios(S, 1, 1, 2)
+
+        return scen_for
+
+    def abscissa(sc, a, b, c, d):
+        return sc.abscissa(a, b, c, d)
+
+    def unpack(th, nk):
+        return (*_unpack_theta(th, nk, 1, 1), None)
+
+    def pack(a, b, c, d):
+        return _pack_theta(a, b, c)
+
+    full = (np.zeros((1, 1)), np.array([[0.5]]), np.array([[-0.5]]), None)
+    start = (np.zeros((1, 1)), np.array([[0.5]]), np.array([[0.5]]), None)
+    nominal = np.zeros((1, 1))
+    assert abscissa(scen_for_gain(1.0)(nominal), *start)[0] > 0
+    K = _stabilised_start(scen_for_gain(1.0), abscissa, full, start, pack, unpack, 1, 1,
+                          False, True, 50)  # fmt: skip
+    # stable with the synthesis margin (the target, half the full design's degree
+    # ½ ln 2, drives φ; success is read on the margin, as for the box)
+    assert abscissa(scen_for_gain(1.0)(nominal), *K)[0] < -1e-6
+    with pytest.raises(ValueError, match="use a larger order"):
+        _stabilised_start(scen_for_gain(0.0), abscissa, full, start, pack, unpack, 1, 1,
+                          False, True, 20)  # fmt: skip

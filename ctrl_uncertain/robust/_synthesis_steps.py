@@ -20,16 +20,16 @@ from .frf_margins import FRFMargins
 __all__: list[str] = []
 
 
-def _reduced_start(P: UncertainStateSpace, K0, order: int, feedthrough: bool):
+def _reduced_start(K0, order: int, feedthrough: bool):
     """Balanced truncation of the nominal controller to ``order`` states.
 
     :func:`~ctrl_uncertain.reduction.balanced_truncation` in the controller's own time
     base (SLICOT ``AB09AD``, ``DICO='D'`` for a discrete controller: discrete gramians),
-    its marginal/unstable part kept.  ``control.balred`` is always continuous
+    its marginal/unstable part kept (it need not stabilise the nominal plant: the
+    caller checks).  ``control.balred`` is always continuous
     (``DICO='C'``): on a discrete controller it counts every pole with Re z > 0 as
     unstable and cannot reduce below their number.
     """
-    discrete = _is_discrete(P.dt)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)  # reported below, once
@@ -45,15 +45,8 @@ def _reduced_start(P: UncertainStateSpace, K0, order: int, feedthrough: bool):
             stacklevel=3,
         )
     Dkeep = np.asarray(Kr.D) if feedthrough else np.zeros_like(np.asarray(Kr.D))
-    Kr = control.ss(Kr.A, Kr.B, Kr.C, Dkeep, K0.dt)
-    poles = P.nominal.lft(Kr).poles()
-    unstable = np.max(np.abs(poles)) >= 1 if discrete else np.max(poles.real) >= 0
-    if unstable:
-        raise ValueError(
-            f"order: the order-{order} truncation of the nominal controller does not "
-            "stabilise the nominal plant"
-        )
-    return Kr
+    # it may not stabilise the nominal plant: robust_h2syn then stabilises it first
+    return control.ss(Kr.A, Kr.B, Kr.C, Dkeep, K0.dt)
 
 
 def _warn_stalled(history: dict, alpha: float, n_bad: int) -> None:
@@ -142,3 +135,33 @@ def _nominal_scaled(nom, nmeas: int, ncon: int, feedthrough: bool, sc: _PlantSca
             "stabilisability/detectability and the rank conditions of control.h2syn)"
         )
     return K
+
+
+def _stabilised_start(
+    scen_for, abscissa, full, start, pack, unpack, k, order, feedthrough, discrete, max_iter
+):
+    """A truncated nominal controller made to stabilise the nominal plant.
+
+    Balanced truncation keeps the controller's dominant input–output behaviour but not
+    the loop's stability (its error bound is open-loop).  As HIFOO's first phase, the
+    closed-loop eigenvalues of the nominal plant are moved inside half the stability
+    degree of the full-order nominal design (``full``, scaled matrices) by
+    :func:`~ctrl_uncertain.robust._stabilise.stabilise_box` on the one scenario δ = 0.
+    """
+    from ._stabilise import stabilise_box
+
+    nominal = np.zeros((1, k))
+    Dk_full = full[3] if feedthrough else None
+    a_full = float(abscissa(scen_for(nominal), *full[:3], Dk_full)[0])
+    degree = -0.5 * a_full if a_full < 0 else 1e-6
+    th = stabilise_box(
+        scen_for, nominal, nominal, pack(*start), pack, unpack, start[0].shape[0], degree,
+        min(1e-6, degree), abscissa, discrete, max_iter,
+    )  # fmt: skip
+    if th is None:
+        raise ValueError(
+            f"order: the order-{order} truncation of the nominal controller does not "
+            "stabilise the nominal plant, and minimising its closed-loop spectral "
+            "abscissa did not either; use a larger order"
+        )
+    return unpack(th, start[0].shape[0])

@@ -90,6 +90,7 @@ from ._synthesis_steps import (
     _check_plants,
     _nominal_scaled,
     _reduced_start,
+    _stabilised_start,
     _too_slow,
     _warn_stalled,
 )
@@ -374,7 +375,7 @@ def robust_h2syn(
         raise ValueError(f"n_jobs: expected 1 or 2, got {n_jobs!r}")
     if order > K0.nstates:
         raise ValueError(f"order: must be at most the plant order {K0.nstates}, got {order}")
-    Kinit = K0 if order == K0.nstates else _reduced_start(P, K0, order, feedthrough)
+    Kinit = K0 if order == K0.nstates else _reduced_start(K0, order, feedthrough)
     sc = _PlantScaling.of_plant(P, nmeas, ncon)
     penalty = None
     if margins is not None:
@@ -436,6 +437,12 @@ def robust_h2syn(
     # never more than half the nominal start's own: modes no controller moves (a
     # narrowband RRO filter at ρ = 1 − 1e-10) would otherwise fail it at any box size
     a0 = float(abscissa(scen_for(np.zeros((1, k))), Ak, Bk, Ck, Dk)[0])
+    if a0 >= 0:  # a truncated start that does not stabilise the nominal plant
+        Ak, Bk, Ck, Dk = _stabilised_start(
+            scen_for, abscissa, sc.controller_to(K0), (Ak, Bk, Ck, Dk), pack, unpack,
+            k, order, feedthrough, discrete, max_iter,
+        )  # fmt: skip
+        a0 = float(abscissa(scen_for(np.zeros((1, k))), Ak, Bk, Ck, Dk)[0])
     margin = min(1e-6, -0.5 * a0) if a0 < 0 else 1e-6
     degree = max(margin, -0.5 * a0)  # of stabilise_box
 
