@@ -84,12 +84,26 @@ def modal_response(alpha, beta, gamma, Q, P, D, omega, out) -> None:
     if _kernel is None:
         _kernel = _compile()
     alpha, beta, gamma, Q, P, D, omega = (
-        np.ascontiguousarray(v, dtype=float) for v in (alpha, beta, gamma, Q, P, D, omega)
+        _kernel_array(v) for v in (alpha, beta, gamma, Q, P, D, omega)
     )
     _check_no_pole_on_grid(alpha, beta, gamma, omega)
     fixed, fixed_xr, fixed_yr = _fixed_rows(alpha, beta, gamma, omega)
     paired = _pairs_safe(alpha, beta, gamma, fixed, omega)
-    _kernel.kernel(alpha, beta, gamma, fixed, fixed_xr, fixed_yr, Q, P, D, omega, out, paired)
+    _kernel.kernel(
+        alpha, beta, gamma, fixed, fixed_xr, fixed_yr, Q, P, D, omega, out, bool(paired)
+    )
+
+
+def _kernel_array(v) -> np.ndarray:
+    """``v`` as a C-contiguous, writable float array: one type signature per kernel.
+
+    numba types a read-only array apart from a writable one. With both signatures of
+    ``affine_kernel`` in its on-disk cache (a read-only and a writable ω), 16 of 55
+    runs of ``tests/test_sampling_fast.py`` ended in a segmentation fault inside the
+    kernel; with the cache rebuilt holding the one signature this gives, 0 of 10.
+    """
+    a = np.ascontiguousarray(v, dtype=float)
+    return a if a.flags.writeable else a.copy()
 
 
 def _check_no_pole_on_grid(alpha, beta, gamma, omega) -> None:
@@ -167,9 +181,7 @@ def affine_modal_response(delta, S0, basis, n: int, blocks, omega, out) -> None:
         _kernel = _compile()
     one = np.array([g[0] for g in blocks[0]], dtype=np.int64)
     two = np.array(blocks[1], dtype=np.int64).reshape(-1, 2)
-    delta, S0, basis, omega = (
-        np.ascontiguousarray(v, dtype=float) for v in (delta, S0, basis, omega)
-    )
+    delta, S0, basis, omega = (_kernel_array(v) for v in (delta, S0, basis, omega))
     # det(sI − A_k) = −γ s² − β s + α per block, from the A entries only (affine in δ)
     entry = lambda i, j: S0[i, j] + delta @ basis[:, i, j]  # noqa: E731
     alpha = np.empty((delta.shape[0], one.size + two.shape[0]))
@@ -185,5 +197,6 @@ def affine_modal_response(delta, S0, basis, n: int, blocks, omega, out) -> None:
     fixed, fixed_xr, fixed_yr = _fixed_rows(alpha, beta, gamma, omega)
     paired = _pairs_safe(alpha, beta, gamma, fixed, omega)
     _kernel.affine_kernel(
-        delta, S0, basis, n, one, two, alpha, beta, fixed, fixed_xr, fixed_yr, omega, out, paired
-    )
+        delta, S0, basis, int(n), one, two, alpha, beta, fixed, fixed_xr, fixed_yr, omega, out,
+        bool(paired),
+    )  # fmt: skip
