@@ -19,6 +19,32 @@ from ctrl_uncertain.robust.discrete import _DiscreteScenarios
 from ctrl_uncertain.uncertainty import UncertainStateSpace
 
 
+def _scalar_scenarios(gain):
+    """x⁺ = (1 + δ/2) x + w + gain·u, y = x + v (z = x): scenarios of δ."""
+
+    def scenarios(deltas):
+        d = np.asarray(deltas, float).reshape(-1, 1)
+        S = np.zeros((d.shape[0], 3, 4))
+        S[:, 0, 0] = 1.0 + 0.5 * d[:, 0]
+        S[:, 0, 1], S[:, 0, 3] = 1.0, gain  # B1 (w), B2 (u)
+        S[:, 1, 0], S[:, 2, 0], S[:, 2, 2] = 1.0, 1.0, 1.0  # C1, C2, D21 (v)
+        return _DiscreteScenarios(S, 1, 1, 2)
+
+    return scenarios
+
+
+def abscissa(sc, a, b, c, d):
+    return sc.abscissa(a, b, c, d)
+
+
+def unpack(th, nk):
+    return (*_unpack_theta(th, nk, 1, 1), None)
+
+
+def pack(a, b, c, d):
+    return _pack_theta(a, b, c)
+
+
 @pytest.mark.parametrize("discrete", [True, False])
 def test_stability_excess_gradient_matches_finite_differences(discrete):
     rng = np.random.default_rng(0)
@@ -67,23 +93,7 @@ def test_stabilise_box_stabilises_every_point_of_an_unstable_box():
     # x⁺ = a x + u + w, y = x + v, a ∈ [0.5, 1.5]; the start (A_K, B_K, C_K) = (0, ½, −½)
     # has λ² − aλ + ¼ = 0: |λ| = 1.31 at a = 1.5; a first-order controller stabilising
     # every a exists (u = −a₀ x̂ would do for a known a₀)
-    def scenarios(deltas):
-        d = np.asarray(deltas, float).reshape(-1, 1)
-        S = np.zeros((d.shape[0], 3, 4))
-        S[:, 0, 0] = 1.0 + 0.5 * d[:, 0]
-        S[:, 0, 1], S[:, 0, 3] = 1.0, 1.0  # B1 (w), B2 (u)
-        S[:, 1, 0], S[:, 2, 0], S[:, 2, 2] = 1.0, 1.0, 1.0  # C1, C2, D21 (v)
-        return _DiscreteScenarios(S, 1, 1, 2)
-
-    def abscissa(sc, a, b, c, d):
-        return sc.abscissa(a, b, c, d)
-
-    def unpack(th, nk):
-        return (*_unpack_theta(th, nk, 1, 1), None)
-
-    def pack(a, b, c, d):
-        return _pack_theta(a, b, c)
-
+    scenarios = _scalar_scenarios(1.0)
     core = np.array([[-1.0], [1.0]])
     deltas = np.linspace(-1.0, 1.0, 41)[:, None]
     th0 = np.array([0.0, 0.5, -0.5])
@@ -212,26 +222,7 @@ def test_a_truncated_start_that_destabilises_the_nominal_plant_is_stabilised_fir
     # |λ| = ½. With b = 0 the plant's unstable mode is out of any controller's reach.
     from ctrl_uncertain.robust._synthesis_steps import _stabilised_start
 
-    def scen_for_gain(gain):
-        def scen_for(deltas):
-            d = np.asarray(deltas, float).reshape(-1, 1)
-            S = np.zeros((d.shape[0], 3, 4))
-            S[:, 0, 0] = 1.0 + 0.5 * d[:, 0]
-            S[:, 0, 1], S[:, 0, 3] = 1.0, gain  # B1 (w), B2 (u)
-            S[:, 1, 0], S[:, 2, 0], S[:, 2, 2] = 1.0, 1.0, 1.0  # C1, C2, D21 (v)
-            return _DiscreteScenarios(S, 1, 1, 2)
-
-        return scen_for
-
-    def abscissa(sc, a, b, c, d):
-        return sc.abscissa(a, b, c, d)
-
-    def unpack(th, nk):
-        return (*_unpack_theta(th, nk, 1, 1), None)
-
-    def pack(a, b, c, d):
-        return _pack_theta(a, b, c)
-
+    scen_for_gain = _scalar_scenarios
     full = (np.zeros((1, 1)), np.array([[0.5]]), np.array([[-0.5]]), None)
     start = (np.zeros((1, 1)), np.array([[0.5]]), np.array([[0.5]]), None)
     nominal = np.zeros((1, 1))
