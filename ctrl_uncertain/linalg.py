@@ -177,3 +177,18 @@ def solve_observability_gramian(
     qt = sla.solve_continuous_lyapunov(at.T, -(ct.T @ ct))
     qt = 0.5 * (qt + qt.T)
     return qt / np.outer(d, d) / w0
+
+
+def _scaled_lstsq(m: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Real least squares of stacked real/imaginary parts, columns normalised.
+
+    ``argmin_x ‖M x − y‖`` over real ``x`` for complex ``M`` (rows, columns) and ``y``:
+    the columns of the bases fitted here differ by decades (``s/den`` and ``1/den``
+    by ~ω), and an unscaled SVD cut-off would drop the small ones.
+    """
+    mr = np.concatenate([m.real, m.imag], axis=0)
+    yr = np.concatenate([y.real, y.imag], axis=0)
+    s = np.linalg.norm(mr, axis=0)
+    s[s == 0] = 1.0
+    sol = np.linalg.lstsq(mr / s, yr, rcond=None)[0]
+    return sol / s

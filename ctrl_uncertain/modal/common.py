@@ -46,6 +46,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..data.frf import FRFBatch
+from ..linalg import _scaled_lstsq
 from ..modal_sum import (
     apparent_pole,
     continuous_pole,
@@ -167,11 +168,7 @@ def _align_images(members: dict, hold_time: float, fraction: float) -> dict:
         h_b, h_a = zoh_basis(z, [t.wn], [t.zeta], hold_time, fraction)
         g_b, g_a = zoh_basis(z, [wn], [zeta], hold_time, fraction)
         rhs = t.numerator[0] * h_a[0] + t.numerator[1] * h_b[0]
-        cols = np.stack([g_a[0], g_b[0]], axis=1)
-        rows = np.concatenate([cols.real, cols.imag])
-        scale = np.linalg.norm(rows, axis=0)
-        sol = np.linalg.lstsq(rows / scale, np.concatenate([rhs.real, rhs.imag]), rcond=None)
-        num = sol[0] / scale
+        num = _scaled_lstsq(np.stack([g_a[0], g_b[0]], axis=1), rhs)
         out[p] = replace(t, wn=wn, zeta=zeta, numerator=(float(num[0]), float(num[1])))
     return out
 
@@ -269,13 +266,10 @@ def refit_numerators(
             np.exp(1j * omega * hold_time), hold_time, fraction
         )  # fmt: skip
         cols = np.concatenate([h_a, h_b, one[None]]) * w  # a's, b's, D (D z^{ε/h−1})
-        rows = np.concatenate([cols.real, cols.imag], axis=1).T
-        rhs = np.concatenate([(rest[c] * w).real, (rest[c] * w).imag])
         # unit-norm columns: the s/den and 1/den columns differ by ~ω (1e5), and an
         # unscaled SVD cut-off would drop the small ones (the own numerators are a
         # feasible point, so the re-fit must not fit worse than the plant's own model)
-        scale = np.maximum(np.linalg.norm(rows, axis=0), np.finfo(float).tiny)
-        sol = np.linalg.lstsq(rows / scale, rhs, rcond=None)[0] / scale
+        sol = _scaled_lstsq(cols.T, rest[c] * w)
         n = len(idx)
         for j, k in enumerate(idx):
             terms[k] = replace(terms[k], numerator=(float(sol[j]), float(sol[n + j])))

@@ -22,7 +22,7 @@ import control
 import numpy as np
 
 from .._validation import as_finite_array, check_frequencies, check_statespace
-from ..linalg import balance_states, is_discrete, time_scale
+from ..linalg import _scaled_lstsq, balance_states, is_discrete, time_scale
 from .refinement import RefinementResult, _check_tol_iter, _free_masks
 
 __all__ = ["check_sampled_data", "refine_pointwise"]
@@ -74,16 +74,6 @@ def _pointwise_weight(weight, omega: np.ndarray, frf: np.ndarray) -> np.ndarray:
     if w.shape != shape:
         raise ValueError(f"weight: expected shape ({shape[2]},) or {shape}, got {w.shape}")
     return w
-
-
-def _scaled_lstsq(m: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Real least squares of stacked real/imaginary parts (eq. 21), columns normalised."""
-    mr = np.concatenate([m.real, m.imag], axis=0)
-    yr = np.concatenate([y.real, y.imag], axis=0)
-    s = np.linalg.norm(mr, axis=0)
-    s[s == 0] = 1.0
-    sol = np.linalg.lstsq(mr / s, yr, rcond=None)[0]
-    return sol / s
 
 
 def refine_pointwise(

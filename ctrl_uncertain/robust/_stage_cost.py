@@ -40,7 +40,7 @@ class _Part:
         """``(J, ψ)``; ``J = None`` when a scenario has abscissa ≥ −margin."""
         forms: list = []
         if self.discrete:
-            J, grads = self.scen.cost(a, b, c, "lazy", d, self.margin, None, forms)
+            J, grads = self.scen.cost(a, b, c, "lazy", d, margin=self.margin, forms=forms)
         else:
             J, grads = self.scen.cost(a, b, c, "lazy", margin=self.margin, forms=forms)
         if grads is None:

@@ -12,6 +12,7 @@ import numpy as np
 from ..reduction.truncation import balanced_truncation
 from ..uncertainty.uss import UncertainStateSpace
 from ._scaling import _PlantScaling
+from ._stabilise import stabilise_box
 from .closedloop import _is_discrete
 from .discrete import nominal_dh2syn
 from .frf_checks import frf_loop_checks
@@ -137,6 +138,19 @@ def _nominal_scaled(nom, nmeas: int, ncon: int, feedthrough: bool, sc: _PlantSca
     return K
 
 
+def _margin_and_degree(a0: float) -> tuple[float, float]:
+    """Stability margin and degree from a start's abscissa ``a0`` (scaled units).
+
+    The margin is 1e-6 (1e-6 ω₀ rad/s; discrete: ln ρ < −1e-6) but never more than half
+    the start's own: modes no controller moves (a narrowband RRO filter at
+    ρ = 1 − 1e-10) would otherwise fail it at any box size.  The degree that
+    :func:`~ctrl_uncertain.robust._stabilise.stabilise_box` aims at is half the start's
+    (at least the margin).
+    """
+    margin = min(1e-6, -0.5 * a0) if a0 < 0 else 1e-6
+    return margin, max(margin, -0.5 * a0)
+
+
 def _stabilised_start(
     scen_for, abscissa, full, start, pack, unpack, k, order, feedthrough, discrete, max_iter
 ):
@@ -148,15 +162,12 @@ def _stabilised_start(
     degree of the full-order nominal design (``full``, scaled matrices) by
     :func:`~ctrl_uncertain.robust._stabilise.stabilise_box` on the one scenario δ = 0.
     """
-    from ._stabilise import stabilise_box
-
     nominal = np.zeros((1, k))
     Dk_full = full[3] if feedthrough else None
-    a_full = float(abscissa(scen_for(nominal), *full[:3], Dk_full)[0])
-    degree = -0.5 * a_full if a_full < 0 else 1e-6
+    margin, degree = _margin_and_degree(float(abscissa(scen_for(nominal), *full[:3], Dk_full)[0]))
     th = stabilise_box(
         scen_for, nominal, nominal, pack(*start), pack, unpack, start[0].shape[0], degree,
-        min(1e-6, degree), abscissa, discrete, max_iter,
+        margin, abscissa, discrete, max_iter,
     )  # fmt: skip
     if th is None:
         raise ValueError(

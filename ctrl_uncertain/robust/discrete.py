@@ -279,18 +279,16 @@ class _DiscreteScenarios:
         grad: bool | str,
         Dk=None,
         margin: float | None = None,
-        grad_below: float | None = None,
         forms=None,
     ):
         """Costs (and gradients) per scenario; with ``margin``, ``J = inf`` (no
         gradient) as soon as a scenario has ``ln ρ ≥ −margin`` (its Schur form).
 
-        ``grad_below``: scenarios with ``J < max J − grad_below`` get a zero gradient
-        (their weight in the smooth maximum is below ``e^{−β grad_below / J_ref}``; the
-        caller chooses it so): their adjoint equations are not solved.
-
-        ``grad="lazy"`` returns a function computing the gradients on the Schur forms
-        already held: a line search rejects most trial steps on ``J`` alone.
+        ``grad="lazy"`` returns a function ``gradients(floor=-inf)`` computing the
+        gradients on the Schur forms already held (a line search rejects most trial
+        steps on ``J`` alone); scenarios with ``J < floor`` get a zero gradient and no
+        adjoint solve (the caller puts the floor where their weight in the smooth
+        maximum is negligible).
         ``forms``: a list that receives ``(A_cl, T, U)`` of every scenario.
         """
         J = np.empty(self.size)
@@ -309,9 +307,8 @@ class _DiscreteScenarios:
             forms.extend((A, st.T, st.U) for A, _, _, _, st, _ in loops)
         if not grad:
             return J, None
-        floor = -np.inf if grad_below is None else np.max(J) - grad_below
 
-        def gradients(floor=floor):  # a caller's floor: e.g. over several parts
+        def gradients(floor=-np.inf):
             nk, ny, nu = Ak.shape[0], Bk.shape[1], Ck.shape[0]
             gA, gB = np.zeros((self.size, nk, nk)), np.zeros((self.size, nk, ny))
             gC, gD = np.zeros((self.size, nu, nk)), np.zeros((self.size, nu, ny))

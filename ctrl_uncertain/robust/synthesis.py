@@ -88,6 +88,7 @@ from ._stage_cost import StageCost, WorkerPool
 from ._synthesis_steps import (
     _check_margins,
     _check_plants,
+    _margin_and_degree,
     _nominal_scaled,
     _reduced_start,
     _stabilised_start,
@@ -433,9 +434,6 @@ def robust_h2syn(
         return scen.cost(a, b, c, grad, d) if discrete else scen.cost(a, b, c, grad)
 
     pool = WorkerPool() if n_jobs == 2 else None  # closed after the stages
-    # abscissa margin (scaled units, i.e. 1e-6 ω₀ rad/s; discrete: ln ρ < −1e-6), but
-    # never more than half the nominal start's own: modes no controller moves (a
-    # narrowband RRO filter at ρ = 1 − 1e-10) would otherwise fail it at any box size
     a0 = float(abscissa(scen_for(np.zeros((1, k))), Ak, Bk, Ck, Dk)[0])
     if a0 >= 0:  # a truncated start that does not stabilise the nominal plant
         Ak, Bk, Ck, Dk = _stabilised_start(
@@ -443,8 +441,7 @@ def robust_h2syn(
             k, order, feedthrough, discrete, max_iter,
         )  # fmt: skip
         a0 = float(abscissa(scen_for(np.zeros((1, k))), Ak, Bk, Ck, Dk)[0])
-    margin = min(1e-6, -0.5 * a0) if a0 < 0 else 1e-6
-    degree = max(margin, -0.5 * a0)  # of stabilise_box
+    margin, degree = _margin_and_degree(a0)
 
     def all_stable(deltas, alpha, Ak, Bk, Ck, Dk, first) -> tuple[bool, np.ndarray]:
         # the given plants and the scenarios ``first`` (the last ones found unstable)
@@ -513,11 +510,8 @@ def robust_h2syn(
             )
             break
         if samp.shape[0]:
-            sc_s = scen_for(alpha * samp)
-            if pool is None:
-                Js, _ = cost(sc_s, Ak, Bk, Ck, Dk, False)
-            else:  # the same costs, split with the worker (no margin, no barrier)
-                Js = StageCost(sc_s, discrete, None, None, pool)(Ak, Bk, Ck, Dk)[0]
+            # their costs (no margin, no barrier), split with the worker if any
+            Js = StageCost(scen_for(alpha * samp), discrete, None, None, pool)(Ak, Bk, Ck, Dk)[0]
             worst = samp[np.argsort(Js)[::-1][:n_worst]]
             extra = np.vstack([extra, worst])[-4 * n_worst :]
         scen = scen_for(alpha * np.vstack([base, extra]), alpha)
