@@ -1,5 +1,6 @@
 """Stabilising a whole box before its H2 design (robust/_stabilise.py)."""
 
+import importlib
 import warnings
 
 import control
@@ -17,6 +18,8 @@ from ctrl_uncertain.robust._stabilise import (
 from ctrl_uncertain.robust._synthesis_steps import _too_slow
 from ctrl_uncertain.robust.discrete import _DiscreteScenarios
 from ctrl_uncertain.uncertainty import UncertainStateSpace
+
+synthesis = importlib.import_module("ctrl_uncertain.robust.synthesis")
 
 
 def _scalar_scenarios(gain):
@@ -123,20 +126,27 @@ def test_too_slow_projects_the_last_growth():
     assert _too_slow([0.6], 0.8, 2)  # no stage left after this one
 
 
-def test_slow_continuation_jumps_to_the_full_box_with_the_same_design():
-    # with two stages the continuation (0.62 → 0.82 → ... → 1 in five stages) cannot
-    # reach the full box; the second stage stabilises it first, then designs on it
+def test_first_stage_stabilises_the_full_box_and_the_continuation_is_the_fallback(
+    monkeypatch,
+):
+    # the nominal start stabilises only 62 % of the box: the first stage stabilises
+    # all of it (HIFOO's first phase), then designs on it; when that phase fails the
+    # continuation (0.62 -> 0.82 -> ... -> 1) reaches the same design in more stages
     u = _uncertain_toy()
     opts = {"order": 1, "feedthrough": True, "max_iter": 15, "n_samples": 10,
             "analysis_samples": 20, "bound": False}  # fmt: skip
     with warnings.catch_warnings():
         warnings.simplefilter("error", UserWarning)  # no "stages stalled"
-        short = robust_h2syn(u, 1, 1, max_stages=2, **opts)
-    assert short.history["stage_alpha"][0] < 0.7 and short.history["stage_alpha"][-1] == 1.0
-    assert short.analysis.robustly_stable
-    long = robust_h2syn(u, 1, 1, **opts)
-    assert len(long.history["stage_alpha"]) > 2
-    assert short.worst_h2 == pytest.approx(long.worst_h2, rel=0.02)
+        first = robust_h2syn(u, 1, 1, **opts)
+    assert first.history["stage_alpha"][0] == 1.0 and first.analysis.robustly_stable
+    monkeypatch.setattr(synthesis, "stabilise_box", lambda *args, **kw: None)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        cont = robust_h2syn(u, 1, 1, **opts)
+    alpha = cont.history["stage_alpha"]
+    assert alpha[0] < 0.7 and alpha[-1] == 1.0 and len(alpha) > len(first.history["stage_alpha"])
+    assert cont.analysis.robustly_stable
+    assert first.worst_h2 == pytest.approx(cont.worst_h2, rel=0.02)
 
 
 @pytest.mark.parametrize("discrete", [True, False])

@@ -41,21 +41,27 @@ interpolating parabola, kept within 1/10 to 1/2 of the step; gradients only for 
 steps).
 
 The nominal H2 controller of a lightly damped plant often destabilises part
-of the box; the optimisation therefore runs a continuation on the box size: at
-each stage the largest ``α ≤ 1`` for which the current controller stabilises
-every scenario of the ``α``-box (with a margin) is found by bisection (to 2 % of
-``α``: the box then steps to 95 % of it) and the
-worst-case cost is minimised on that box; minimising the H2 norm pushes the
-closed-loop poles away from the axis, so ``α`` grows stage by stage until the
-full box (``α = 1``) is reached; the design is accepted once a fresh sample
-of ``max(n_samples, analysis_samples)`` points of the full box is stable too
-(destabilised points join the scenario set otherwise).  When the box grows too slowly
-to reach ``α = 1`` within ``max_stages`` (the last stage's growth factor, repeated),
-the stage first tries to stabilise the full box by minimising the squared excess of
-every closed-loop eigenvalue over half the nominal start's stability degree
-(:mod:`ctrl_uncertain.robust._stabilise`, HIFOO's first phase) and, if that succeeds,
-minimises the cost on the full box.  On the hard family's 82-state models the
-continuation alone stalled near ``α ≈ 0.7`` after 12 stages.
+of the box.  The design therefore first tries to **stabilise the full box** (HIFOO's
+two phases: Burke, Henrion, Lewis & Overton 2006): it minimises the squared excess
+of every closed-loop eigenvalue of the vertices and the nominal over half the
+nominal start's stability degree (:mod:`ctrl_uncertain.robust._stabilise`), checks a
+random sample of the box and adds its unstable points (three rounds), and then
+minimises the worst-case cost on the full box, stage after stage (each with fresh
+worst samples); the design is accepted once a fresh sample of
+``max(n_samples, analysis_samples)`` points of the full box is stable too
+(destabilised points join the scenario set otherwise).  Only when that first phase
+fails does it fall back on a **continuation on the box size**: at each stage the
+largest ``α ≤ 1`` for which the current controller stabilises every scenario of the
+``α``-box (with a margin) is found by bisection (to 2 % of ``α``: the box then steps
+to 95 % of it) and the worst-case cost is minimised on that box; minimising the H2
+norm pushes the closed-loop poles away from the axis, so ``α`` grows stage by stage
+until the full box is reached.  Measured on the sampled track-following designs
+(``benchmarks/track_following.py``; bundled batch and hard family seeds 0–5): the
+continuation took 5–12 stages (its box grew by 0.05–0.15 a stage on the 82-state
+models), stabilising first 2–5, in 0.26–0.86x the design time, with a worst expected
+3σ on the true drives 0.84–0.98x the continuation's on six of the seven datasets
+(1.24x on hard seed 5); the README's continuous design: 2 stages instead of 5, the
+same worst H2 norm to 0.1 %.
 
 Discrete time
 -------------
@@ -226,7 +232,8 @@ def robust_h2syn(
     """Worst-case H2 design over the box, started from the nominal ``h2syn`` controller.
 
     See the module docstring for the cost, its analytic gradient, the smoothing
-    and the continuation on the box size.
+    and the two phases (the full box stabilised first, the box-size continuation as
+    the fallback).
 
     Parameters
     ----------
@@ -255,7 +262,7 @@ def robust_h2syn(
     beta : float, optional
         Sharpness of the log-sum-exp smooth maximum (of costs normalised to ~1).
     max_stages : int, optional
-        Maximum number of continuation stages (the last one is on the full box).
+        Maximum number of stages (first phase and full-box stages, or the continuation's).
     analysis_samples : int, optional
         Samples of the final :func:`robust_h2_analysis` of both controllers.
     bound : bool, optional
@@ -288,10 +295,11 @@ def robust_h2syn(
         ``(N, n + ny, n + nu)``: generalised plants of the measured drives in the state
         order of ``P`` (e.g. :meth:`~ctrl_uncertain.robust.SampledProblem.plant_matrices`
         of the identified models), optimised and kept stable beside the box: a box of
-        ``k`` parameters need not contain the drives themselves.  The continuation
-        reaches them on the path ``S₀ + α (S_j − S₀)`` from the nominal plant.
+        ``k`` parameters need not contain the drives themselves.  They are stabilised
+        with the full box (a continuation reaches them on the path
+        ``S₀ + α (S_j − S₀)`` from the nominal plant).
     progress : bool, optional
-        Show a progress bar over the continuation stages (box size, worst cost and
+        Show a progress bar over the stages (box size, worst cost and
         BFGS iterations as it goes) and the final analyses.
     n_jobs : {1, 2}, optional
         Processes evaluating the scenario costs of the BFGS stages: 2 splits them with
@@ -312,9 +320,11 @@ def robust_h2syn(
     -----
     Times on the dual-stage HDD problem (15 identified drives, 3 parameters, a
     19-state generalised plant, 38-state closed loops; one BLAS thread): with the
-    defaults 7.0 s in all (5 stages, 412 BFGS iterations over up to 41 scenarios, then
-    the two final analyses of 1,000 samples and 8 vertices, ~1 s each;
-    ``benchmarks/readme_robust.py``).  Time grows about
+    defaults 7.2 s in all (2 stages on the full box, 164 BFGS iterations over up to 25
+    scenarios, then the two final analyses of 1,000 samples and 8 vertices, ~1 s each;
+    ``benchmarks/readme_robust.py``; the continuation on the box size took 16.4 s, 5
+    stages and 445 iterations on the same machine, for the same worst H2 norm to
+    0.1 %).  Time grows about
     linearly with ``max_iter``, ``n_samples`` and the number of vertices (``2^k``);
     ``bound=True`` adds the bound's time (see :func:`guaranteed_h2_bound`).
 
@@ -488,11 +498,12 @@ def robust_h2syn(
         if (
             a_stab < 1.0
             and not jump_failed
-            and _too_slow(history["stage_alpha"], 0.95 * a_stab, max_stages)
+            and (stage == 0 or _too_slow(history["stage_alpha"], 0.95 * a_stab, max_stages))
         ):
-            # the continuation would not reach the full box in the stages left: try to
             # stabilise the full box first (HIFOO's two phases), to half the nominal
-            # start's stability degree; not again once it failed (it costs a stage)
+            # start's stability degree: at the first stage, and when the continuation
+            # would not reach the full box in the stages left; not again once it failed
+            # (it costs a stage)
             full = lambda d: scen_for(d, 1.0)  # noqa: E731 - the given plants too
             th_s = stabilise_box(
                 full, np.vstack([base, extra]), deltas, pack(Ak, Bk, Ck, Dk), pack, unpack,
