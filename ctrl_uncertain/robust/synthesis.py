@@ -58,7 +58,7 @@ norm pushes the closed-loop poles away from the axis, so ``α`` grows stage by s
 until the full box is reached.  Measured on the sampled track-following designs
 (``benchmarks/track_following.py``; bundled batch and hard family seeds 0–5): the
 continuation took 5–12 stages (its box grew by 0.05–0.15 a stage on the 82-state
-models), stabilising first 2–5, in 0.26–0.86x the design time, with a worst expected
+models), stabilising first 2–5, in 0.29–0.93x the design time, with a worst expected
 3σ on the true drives 0.84–0.98x the continuation's on six of the seven datasets
 (1.24x on hard seed 5); the README's continuous design: 2 stages instead of 5, the
 same worst H2 norm to 0.1 %.
