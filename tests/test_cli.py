@@ -278,7 +278,7 @@ def test_outputs_follow_the_umask_and_list_themselves(hostile_run):
 
 @pytest.mark.parametrize(("signum", "code"), [("SIGTERM", 143), ("SIGINT", 130)])
 def test_signal_while_writing_keeps_the_old_outputs(
-    hostile_run, monkeypatch, capsys, signum, code
+    hostile_run, monkeypatch, capsys, request, signum, code
 ):
     """SIGTERM is handled like SIGINT: cleaned up, the previous outputs stay (items 3-4)."""
     import signal
@@ -289,6 +289,11 @@ def test_signal_while_writing_keeps_the_old_outputs(
     folder, result = hostile_run
     before = (folder / "out" / "report.html").read_bytes()
     monkeypatch.setattr(pipeline, "run_pipeline", lambda *a, **k: result)
+    # a process started in the background of a script ignores SIGINT (and Python then
+    # installs no KeyboardInterrupt handler): give this test the interactive default
+    old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
+    if old_int is not None:
+        request.addfinalizer(lambda: signal.signal(signal.SIGINT, old_int))
 
     def interrupt(step):
         if step == "written":  # every file of the new run is in the staging folder
