@@ -1,9 +1,9 @@
 """Move the closed-loop eigenvalues of many scenarios inside a stability degree.
 
-Used by :func:`~ctrl_uncertain.robust.robust_h2syn` at its first stage (and when its
-fallback, the box-size continuation, grows too slowly to reach the full box): the
-controller is first made to stabilise the full box, then its H2 cost is minimised
-there (the two-phase approach of HIFOO: Burke,
+Used by :func:`~ctrl_uncertain.robust.robust_h2syn` at its first stage (and at a later
+stage whose box the controller no longer stabilises, unless a try failed: the box-size
+continuation is then the fallback): the controller is first made to stabilise the
+full box, then its H2 cost is minimised there (the two-phase approach of HIFOO: Burke,
 Henrion, Lewis & Overton, *HIFOO — a MATLAB package for fixed-order controller design
 and H∞ optimization*, IFAC ROCOND 2006).
 

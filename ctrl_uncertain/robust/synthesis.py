@@ -501,9 +501,10 @@ def robust_h2syn(
             and (stage == 0 or _too_slow(history["stage_alpha"], 0.95 * a_stab, max_stages))
         ):
             # stabilise the full box first (HIFOO's two phases), to half the nominal
-            # start's stability degree: at the first stage, and when the continuation
-            # would not reach the full box in the stages left; not again once it failed
-            # (it costs a stage)
+            # start's stability degree: at the first stage, and again at a later one
+            # whose box (with the scenarios added since) the controller no longer
+            # stabilises and would not regrow in the stages left; never after a failed
+            # try (it costs a stage), so the fallback continuation runs without it
             full = lambda d: scen_for(d, 1.0)  # noqa: E731 - the given plants too
             th_s = stabilise_box(
                 full, np.vstack([base, extra]), deltas, pack(Ak, Bk, Ck, Dk), pack, unpack,
