@@ -1,5 +1,7 @@
 """The scenario costs of robust_h2syn split with a worker process (n_jobs=2)."""
 
+import os
+
 import numpy as np
 import pytest
 from test_stabilise import _uncertain_toy
@@ -57,3 +59,29 @@ def test_robust_h2syn_with_two_processes_gives_the_same_design():
         assert np.array_equal(getattr(r1.K, X), getattr(r2.K, X))
     with pytest.raises(ValueError, match="n_jobs"):
         robust_h2syn(u, 1, 1, n_jobs=3, **opts)
+
+
+def test_a_part_that_finds_an_unstable_scenario_stops_the_other():
+    # scenario 6 (the worker's part: 4..6) is unstable for this controller, every other
+    # one is stable: the worker sets the shared flag; a part that sees the flag set
+    # gives no cost even for scenarios it would find stable
+    scen = _scenarios(7)
+    scen.A[6] += 3.0 * np.eye(4)
+    K = (0.1 * np.eye(3), np.zeros((3, 1)), np.zeros((2, 3)), np.zeros((2, 1)))
+    pool = WorkerPool()
+    try:
+        two = StageCost(scen, True, 1e-5, 1e-6, pool)
+        assert two(*K)[0] is None and pool.stop.is_set()
+        ok = StageCost(_scenarios(7), True, 1e-5, 1e-6, pool)  # all stable
+        J, _, _ = ok(*K)  # the flag is cleared for each cost
+        assert J is not None and np.all(np.isfinite(J)) and not pool.stop.is_set()
+        pool.stop.set()
+        assert ok.local.cost(*K) == (None, 0.0)  # stopped before its first Schur form
+        pool.stop.clear()
+        assert ok.local.cost(*K)[0] is not None
+        # costs without a margin (the stage's sample) never stop
+        pool.stop.set()
+        assert StageCost(_scenarios(7), True, None, None, pool).local.cost(*K)[0] is not None
+    finally:
+        pool.close()
+    assert not os.path.exists(pool.stop_path)  # the pool's own file, removed

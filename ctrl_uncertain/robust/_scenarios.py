@@ -72,6 +72,20 @@ def _first_unstable_first(scen) -> list[int]:
     return [first, *(s for s in range(scen.size) if s != first)] if scen.size else []
 
 
+def _stopped(stop) -> bool:
+    """Whether the other part of a split cost (robust/_stage_cost.py) found a scenario
+    beyond the margin: the cost is then infinite whatever this part's scenarios give."""
+    return stop is not None and stop.is_set()
+
+
+def _unstable(scen, s: int, stop) -> None:
+    """Scenario ``s`` is beyond the margin: tried first next time, and the other part
+    (if any) may stop."""
+    scen.last_unstable = s
+    if stop is not None:
+        stop.set()
+
+
 class _Scenarios:
     """Scaled plant blocks for a set of δ, and cost/gradient of a controller."""
 
@@ -110,7 +124,9 @@ class _Scenarios:
         A, _, _ = self.closed_all(Ak, Bk, Ck)
         return np.max(np.linalg.eigvals(A).real, axis=1)
 
-    def cost(self, Ak, Bk, Ck, grad: bool | str, margin: float | None = None, forms=None):
+    def cost(
+        self, Ak, Bk, Ck, grad: bool | str, margin: float | None = None, forms=None, stop=None
+    ):
         """``J_s = ‖T_s‖₂²`` per scenario and (optionally) ∂J_s/∂(A_K, B_K, C_K).
 
         With ``margin``, returns ``J = inf`` (and no gradient) as soon as a scenario's
@@ -118,6 +134,7 @@ class _Scenarios:
         ``grad="lazy"`` returns a function computing the gradients on the Schur forms
         already held: a line search rejects most trial steps on ``J`` alone.
         ``forms``: a list that receives ``(A_cl, T, U)`` of every scenario.
+        ``stop``: a flag shared with another set of scenarios (:func:`_stopped`).
         """
         n = self.n
         A, B, C = self.closed_all(Ak, Bk, Ck)
@@ -126,9 +143,11 @@ class _Scenarios:
         Ps = np.empty((N, m, m))
         held: list = [None] * N
         for s in _first_unstable_first(self):
+            if _stopped(stop):
+                return np.full(N, np.inf), None
             T, U = _schur(A[s])
             if margin is not None and np.max(np.diag(T)) >= -margin:
-                self.last_unstable = s
+                _unstable(self, s, stop)
                 return np.full(N, np.inf), None
             Bt, Ct = U.T @ B[s], C[s] @ U
             Pt = _lyap_schur(T, -(Bt @ Bt.T), transposed=False)

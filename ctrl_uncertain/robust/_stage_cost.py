@@ -10,14 +10,21 @@ first.  LAPACK's Schur and Sylvester solvers hold Python's lock, so threads woul
 run them side by side; a process does.  The per-scenario costs and gradients come back
 and are combined in scenario order: the design is the same as in one process (up to
 the rounding of the barrier's sum over both parts, when it is active).
+
+Most trial steps of a line search destabilise a scenario, and their cost is then
+infinite whatever the other scenarios give: the part that finds one sets a byte both
+processes share (:class:`_StopFlag`), and the other part stops at its next scenario
+instead of finishing its Schur forms for nothing.
 """
 
 from __future__ import annotations
 
+import mmap
 import os
 import pickle
 import subprocess
 import sys
+import tempfile
 import weakref
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -29,20 +36,52 @@ from ._stabilise import _closed_a, abscissa_barrier
 __all__: list[str] = []
 
 
-class _Part:
-    """Costs, barrier and lazy gradients of a set of scenarios, in this process."""
+class _StopFlag:
+    """One byte in a memory-mapped file, shared by this process and the worker.
 
-    def __init__(self, scen, discrete: bool, band: float, margin: float):
+    Set by the part whose Schur forms first show a scenario at or beyond the margin;
+    the other part checks it before each scenario.  The file is the pool's own (a
+    temporary file, removed when the pool closes).
+    """
+
+    def __init__(self, path: str):
+        self._file = open(path, "r+b")  # noqa: SIM115 - closed by close()
+        self._map = mmap.mmap(self._file.fileno(), 1)
+
+    def clear(self) -> None:
+        self._map[0] = 0
+
+    def set(self) -> None:
+        self._map[0] = 1
+
+    def is_set(self) -> bool:
+        return self._map[0] != 0
+
+    def close(self) -> None:
+        self._map.close()
+        self._file.close()
+
+
+class _Part:
+    """Costs, barrier and lazy gradients of a set of scenarios, in this process.
+
+    ``stop``: a :class:`_StopFlag` shared with the other part (or None).
+    """
+
+    def __init__(self, scen, discrete: bool, band: float, margin: float, stop=None):
         self.scen, self.discrete, self.band, self.margin = scen, discrete, band, margin
+        self.stop = stop if margin is not None else None
         self._held = None
 
     def cost(self, a, b, c, d):
-        """``(J, ψ)``; ``J = None`` when a scenario has abscissa ≥ −margin."""
+        """``(J, ψ)``; ``J = None`` when a scenario has abscissa ≥ −margin (this part's
+        or, through ``stop``, the other part's)."""
         forms: list = []
+        opts = {"margin": self.margin, "forms": forms, "stop": self.stop}
         if self.discrete:
-            J, grads = self.scen.cost(a, b, c, "lazy", d, margin=self.margin, forms=forms)
+            J, grads = self.scen.cost(a, b, c, "lazy", d, **opts)
         else:
-            J, grads = self.scen.cost(a, b, c, "lazy", margin=self.margin, forms=forms)
+            J, grads = self.scen.cost(a, b, c, "lazy", **opts)
         if grads is None:
             self._held = None
             return None, 0.0
@@ -78,11 +117,13 @@ class StageCost:
             return
         half = (N + 1) // 2
         n, nz, nw = scen.n, scen.nz, scen.nw
-        self.local = _Part(type(scen)(scen.packed[:half], n, nz, nw), discrete, band, margin)
+        first = type(scen)(scen.packed[:half], n, nz, nw)
+        self.local = _Part(first, discrete, band, margin, self.pool.stop)
         self.pool.call("part", scen.packed[half:], n, nz, nw, discrete, band, margin)
 
     def __call__(self, a, b, c, d):
         if self.pool is not None:
+            self.pool.stop.clear()  # the worker is idle: it answered the last message
             self.pool.send("cost", a, b, c, d)
         J, psi = self.local.cost(a, b, c, d)
         if self.pool is not None:
@@ -121,13 +162,17 @@ class WorkerPool:
         root = str(Path(__file__).resolve().parents[2])
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
+        fd, flag_path = tempfile.mkstemp(prefix="ctrl_uncertain_stop_")
+        os.write(fd, b"\0")
+        os.close(fd)
+        self.stop, self.stop_path = _StopFlag(flag_path), flag_path
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "ctrl_uncertain.robust._worker"],
+            [sys.executable, "-m", "ctrl_uncertain.robust._worker", flag_path],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             env=env,
         )
-        self._finalizer = weakref.finalize(self, _stop, self.proc)
+        self._finalizer = weakref.finalize(self, _stop, self.proc, self.stop, flag_path)
         self._threads: ThreadPoolExecutor | None = None
 
     def send(self, *message) -> None:
@@ -171,11 +216,17 @@ class WorkerPool:
             self._threads.shutdown()
 
 
-def _stop(proc) -> None:
+def _stop(proc, stop: _StopFlag, flag_path: str) -> None:
     if proc.poll() is None:
         proc.stdin.close()
         try:
             proc.wait(timeout=10)
         except subprocess.TimeoutExpired:  # pragma: no cover - a hung worker
             proc.kill()
+            proc.wait()
     proc.stdout.close()
+    stop.close()
+    try:
+        os.remove(flag_path)  # the pool's own temporary file
+    except FileNotFoundError:  # pragma: no cover - removed by someone else
+        pass

@@ -1,6 +1,6 @@
 """Helpers of :func:`~ctrl_uncertain.robust.robust_h2syn`: the nominal controller of the
-scaled plant, the reduced-order start, the stall warning and the final data-margin
-check."""
+scaled plant, the reduced-order start, the stall warning, the final data-margin check,
+the stable box size of a stage and the memo of exact scenarios."""
 
 from __future__ import annotations
 
@@ -176,3 +176,91 @@ def _stabilised_start(
             "abscissa did not either; use a larger order"
         )
     return unpack(th, start[0].shape[0])
+
+
+class _BoxLimit:
+    """The largest box size ``α ≤ 1`` whose sample the controller stabilises (margin).
+
+    ``scen_for(deltas, alpha=None)`` gives the scenarios (``alpha``: the given plants
+    too, on their path), ``abscissa(scen, A_K, B_K, C_K, D_K)`` their closed loops'
+    abscissae; ``given``: whether plants were given.  Called as
+    ``alpha_max(deltas, A_K, B_K, C_K, D_K)``.
+    """
+
+    def __init__(self, scen_for, abscissa, given: bool, margin: float):
+        self.scen_for, self.abscissa, self.given, self.margin = scen_for, abscissa, given, margin
+
+    def all_stable(self, deltas, alpha, K, first) -> tuple[bool, np.ndarray]:
+        """Whether every scenario of ``alpha * deltas`` (and the given plants) is stable.
+
+        The given plants and the scenarios ``first`` (the last ones found unstable) are
+        checked before the rest, which is needed only when they are all stable: the same
+        answer as checking all at once, for a fraction of the eigenvalues.  Returns the
+        answer and the scenarios found unstable (``first`` when all are stable).
+        """
+        if self.given:
+            a = self.abscissa(self.scen_for(deltas[:0], alpha), *K)
+            if not np.all(a < -self.margin):
+                return False, first
+        rest = np.setdiff1d(np.arange(deltas.shape[0]), first)
+        for idx in (first, rest):
+            if idx.size:
+                a = self.abscissa(self.scen_for(alpha * deltas[idx]), *K)
+                if not np.all(a < -self.margin):
+                    return False, idx[a >= -self.margin]
+        return True, first
+
+    def __call__(self, deltas, Ak, Bk, Ck, Dk) -> float:
+        K = (Ak, Bk, Ck, Dk)
+        ok, bad = self.all_stable(deltas, 1.0, K, np.zeros(0, dtype=int))
+        if ok:
+            return 1.0
+        # to 2 % of the limit (the step backs off 5 % from it), at most 12 halvings
+        lo, hi = 0.0, 1.0
+        for _ in range(12):
+            if hi - lo <= 0.02 * hi:
+                break
+            mid = 0.5 * (lo + hi)
+            ok, bad = self.all_stable(deltas, mid, K, bad)
+            lo, hi = (mid, hi) if ok else (lo, mid)
+        return lo
+
+
+class _ScenarioMemo:
+    """``scenarios(deltas)`` computed once per δ.
+
+    The stages ask for the same δ many times: the vertices and the kept worst points at
+    every stage, a stage's sample in its stability test and (at α = 1) in its costs, the
+    first phase's points, and the two final analyses (the robust and the nominal
+    controller on the same samples).  For sampled problems each is an exact
+    discretisation (matrix exponentials), so each distinct row of ``deltas`` is computed
+    once; a callable that gives each δ's matrices independently of the others (as every
+    plant model does) gives the same values.  At most ``max_bytes`` of matrices are
+    held, the oldest dropped first.
+    """
+
+    def __init__(self, scenarios, shape: tuple[int, int], max_bytes: float = 2e8):
+        self.scenarios, self.shape = scenarios, shape
+        self.max_size = max(1, int(max_bytes // (8 * shape[0] * shape[1])))
+        self.held: dict[bytes, np.ndarray] = {}  # insertion order: oldest first
+
+    def __call__(self, deltas) -> np.ndarray:
+        d = np.ascontiguousarray(deltas, dtype=float)
+        if d.ndim != 2:  # not a batch of δ: the callable's own answer (or error)
+            return self.scenarios(deltas)
+        keys = [row.tobytes() for row in d]
+        new = list(dict.fromkeys(key for key in keys if key not in self.held))
+        if new:
+            first = {key: i for i, key in reversed(list(enumerate(keys)))}
+            S = np.asarray(self.scenarios(d[[first[key] for key in new]]), dtype=float)
+            if S.shape != (len(new), *self.shape):
+                raise ValueError(
+                    f"scenarios: returned shape {S.shape}, expected {(len(new), *self.shape)}"
+                )
+            self.held.update(zip(new, S, strict=True))
+        out = np.empty((len(keys), *self.shape))
+        for i, key in enumerate(keys):
+            out[i] = self.held[key]
+        for old in list(self.held)[: max(0, len(self.held) - self.max_size)]:
+            del self.held[old]
+        return out

@@ -1,7 +1,8 @@
 """Worker process of :class:`~ctrl_uncertain.robust._stage_cost.WorkerPool`.
 
 Reads pickled ``(kind, *args)`` messages on standard input and answers each with
-``("ok", value)`` or ``("error", text)`` on standard output, one BLAS thread:
+``("ok", value)`` or ``("error", text)`` on standard output, one BLAS thread.  Its
+argument: the path of the pool's stop flag (:class:`~._stage_cost._StopFlag`).
 
 * ``("part", packed, n, nz, nw, discrete, band, margin)``: hold these scenarios;
 * ``("cost", A_K, B_K, C_K, D_K)``: their ``(J or None, ψ)``;
@@ -21,10 +22,10 @@ def main() -> None:
     from threadpoolctl import threadpool_limits
 
     from ._scenarios import _Scenarios
-    from ._stage_cost import _Part
+    from ._stage_cost import _Part, _StopFlag
     from .discrete import _DiscreteScenarios
 
-    part = None
+    part, stop = None, _StopFlag(sys.argv[1])
     with threadpool_limits(limits=1):
         while True:
             try:
@@ -35,7 +36,7 @@ def main() -> None:
                 if kind == "part":
                     packed, n, nz, nw, discrete, band, margin = args
                     cls = _DiscreteScenarios if discrete else _Scenarios
-                    part, value = _Part(cls(packed, n, nz, nw), discrete, band, margin), None
+                    part, value = _Part(cls(packed, n, nz, nw), discrete, band, margin, stop), None
                 elif kind == "cost":
                     value = part.cost(*args)
                 elif kind == "grad":

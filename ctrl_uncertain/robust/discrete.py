@@ -60,7 +60,7 @@ import scipy.linalg as sla
 
 from ..linalg import balance_states
 from ..uncertainty.uss import UncertainStateSpace
-from ._scenarios import _first_unstable_first, _lyap_schur, _schur
+from ._scenarios import _first_unstable_first, _lyap_schur, _schur, _stopped, _unstable
 from .closedloop import _dt_value, _is_discrete, closed_loop_points, points_h2
 
 __all__: list[str] = []
@@ -280,6 +280,7 @@ class _DiscreteScenarios:
         Dk=None,
         margin: float | None = None,
         forms=None,
+        stop=None,
     ):
         """Costs (and gradients) per scenario; with ``margin``, ``J = inf`` (no
         gradient) as soon as a scenario has ``ln ρ ≥ −margin`` (its Schur form).
@@ -290,14 +291,17 @@ class _DiscreteScenarios:
         adjoint solve (the caller puts the floor where their weight in the smooth
         maximum is negligible).
         ``forms``: a list that receives ``(A_cl, T, U)`` of every scenario.
+        ``stop``: a flag shared with another set of scenarios (``_scenarios._stopped``).
         """
         J = np.empty(self.size)
         loops: list = [None] * self.size
         for s in _first_unstable_first(self):
+            if _stopped(stop):
+                return np.full(self.size, np.inf), None
             A, B, C, D = self.closed(s, Ak, Bk, Ck, Dk)
             st = _Stein(A)
             if margin is not None and st.radius >= np.exp(-margin):
-                self.last_unstable = s
+                _unstable(self, s, stop)
                 return np.full(self.size, np.inf), None
             Pg = st.gramian(B @ B.T)
             Pg = 0.5 * (Pg + Pg.T)

@@ -92,11 +92,13 @@ from ._scenarios import _bfgs, _pack_theta, _Scenarios, _softmax, _unpack_theta
 from ._stabilise import stabilise_box
 from ._stage_cost import StageCost, WorkerPool
 from ._synthesis_steps import (
+    _BoxLimit,
     _check_margins,
     _check_plants,
     _margin_and_degree,
     _nominal_scaled,
     _reduced_start,
+    _ScenarioMemo,
     _stabilised_start,
     _too_slow,
     _warn_stalled,
@@ -405,6 +407,8 @@ def robust_h2syn(
     base = np.vstack([np.zeros((1, k)), vert])
 
     shape = (n + ny, n + nu)
+    if exact is not None:  # each δ's exact plant once (also for the final analyses)
+        scenarios = exact = _ScenarioMemo(exact, shape)
 
     fixed = _check_plants(plants, shape)
     S_nom = None if fixed is None else np.asarray(scenarios(np.zeros((1, k))), float)[0]
@@ -453,35 +457,7 @@ def robust_h2syn(
         a0 = float(abscissa(scen_for(np.zeros((1, k))), Ak, Bk, Ck, Dk)[0])
     margin, degree = _margin_and_degree(a0)
 
-    def all_stable(deltas, alpha, Ak, Bk, Ck, Dk, first) -> tuple[bool, np.ndarray]:
-        # the given plants and the scenarios ``first`` (the last ones found unstable)
-        # are checked before the rest, which is needed only when they are all stable:
-        # the same answer as checking all at once, for a fraction of the eigenvalues
-        if fixed is not None:
-            a = abscissa(scen_for(deltas[:0], alpha), Ak, Bk, Ck, Dk)
-            if not np.all(a < -margin):
-                return False, first
-        rest = np.setdiff1d(np.arange(deltas.shape[0]), first)
-        for idx in (first, rest):
-            if idx.size:
-                a = abscissa(scen_for(alpha * deltas[idx]), Ak, Bk, Ck, Dk)
-                if not np.all(a < -margin):
-                    return False, idx[a >= -margin]
-        return True, first
-
-    def alpha_max(deltas, Ak, Bk, Ck, Dk) -> float:
-        ok, bad = all_stable(deltas, 1.0, Ak, Bk, Ck, Dk, np.zeros(0, dtype=int))
-        if not ok:
-            # to 2 % of the limit (the step backs off 5 % from it), at most 12 halvings
-            lo, hi = 0.0, 1.0
-            for _ in range(12):
-                if hi - lo <= 0.02 * hi:
-                    break
-                mid = 0.5 * (lo + hi)
-                ok, bad = all_stable(deltas, mid, Ak, Bk, Ck, Dk, bad)
-                lo, hi = (mid, hi) if ok else (lo, mid)
-            return lo
-        return 1.0
+    alpha_max = _BoxLimit(scen_for, abscissa, fixed is not None, margin)
 
     history: dict = {"stage_alpha": [], "stage_worst": [], "cost": [], "n_scenarios": []}
     extra = np.zeros((0, k))
