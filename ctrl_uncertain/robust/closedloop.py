@@ -217,19 +217,26 @@ def _h2_scaled(St: np.ndarray, n: int, discrete: bool = False) -> tuple[np.ndarr
     """Squared H2 norms (scaled units) and spectral abscissae of scaled realisations.
 
     Continuous: ``D`` is ignored (the callers check it is zero).  Discrete: Stein
-    equation plus ``tr(D Dᵀ)``; the second output is ``ln ρ(A)`` (per sample).
+    equation plus ``tr(D Dᵀ)``; the second output is ``ln ρ(A)`` (per sample).  Both
+    from one real Schur form per loop (``discrete._Stein``: ``ρ`` from its blocks, the
+    gramian by the Cayley transform and ``trsyl``), about half the time of
+    ``eigvals`` plus ``solve_discrete_lyapunov``.
     """
     N = St.shape[0]
     A, B, C = St[:, :n, :n], St[:, :n, n:], St[:, n:, :n]
     if discrete:
-        rho = np.max(np.abs(np.linalg.eigvals(A)), axis=1) if n else np.zeros(N)
-        absc = np.log(np.maximum(rho, 1e-300))
+        from .discrete import _Stein  # (discrete.py imports this module)
+
         dd = np.einsum("kij,kij->k", St[:, n:, n:], St[:, n:, n:])
-        val = np.full(N, np.inf)
-        for s in np.flatnonzero(rho < 1.0):
-            q = sla.solve_discrete_lyapunov(A[s], B[s] @ B[s].T) if n else np.zeros((0, 0))
-            tr = float(np.einsum("ij,jk,ik->", C[s], 0.5 * (q + q.T), C[s])) if n else 0.0
-            val[s] = max(tr + float(dd[s]), 0.0)
+        val, absc = np.full(N, np.inf), np.full(N, -np.inf)
+        for s in range(N):
+            st = _Stein(A[s]) if n else None
+            rho = st.radius if n else 0.0
+            absc[s] = np.log(max(rho, 1e-300))
+            if rho < 1.0:
+                q = st.gramian(B[s] @ B[s].T) if n else np.zeros((0, 0))
+                tr = float(np.einsum("ij,jk,ik->", C[s], 0.5 * (q + q.T), C[s])) if n else 0.0
+                val[s] = max(tr + float(dd[s]), 0.0)
         return val, absc
     absc = np.max(np.linalg.eigvals(A).real, axis=1) if n else np.full(N, -np.inf)
     val = np.full(N, np.inf)
