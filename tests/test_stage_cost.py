@@ -85,3 +85,21 @@ def test_a_part_that_finds_an_unstable_scenario_stops_the_other():
     finally:
         pool.close()
     assert not os.path.exists(pool.stop_path)  # the pool's own file, removed
+
+
+def test_without_a_temporary_file_the_parts_finish_their_scenarios(monkeypatch):
+    def refuse(*args, **kwargs):
+        raise OSError("read-only file system")
+
+    monkeypatch.setattr("tempfile.mkstemp", refuse)
+    scen = _scenarios(7)
+    scen.A[6] += 3.0 * np.eye(4)
+    K = (0.1 * np.eye(3), np.zeros((3, 1)), np.zeros((2, 3)), np.zeros((2, 1)))
+    pool = WorkerPool()
+    try:
+        assert pool.stop is None
+        assert StageCost(scen, True, 1e-5, 1e-6, pool)(*K)[0] is None
+        J = StageCost(_scenarios(7), True, 1e-5, 1e-6, pool)(*K)[0]
+        assert np.array_equal(J, StageCost(_scenarios(7), True, 1e-5, 1e-6)(*K)[0])
+    finally:
+        pool.close()

@@ -123,7 +123,8 @@ class StageCost:
 
     def __call__(self, a, b, c, d):
         if self.pool is not None:
-            self.pool.stop.clear()  # the worker is idle: it answered the last message
+            if self.pool.stop is not None:  # the worker is idle: it answered the last message
+                self.pool.stop.clear()
             self.pool.send("cost", a, b, c, d)
         J, psi = self.local.cost(a, b, c, d)
         if self.pool is not None:
@@ -162,17 +163,14 @@ class WorkerPool:
         root = str(Path(__file__).resolve().parents[2])
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
-        fd, flag_path = tempfile.mkstemp(prefix="ctrl_uncertain_stop_")
-        os.write(fd, b"\0")
-        os.close(fd)
-        self.stop, self.stop_path = _StopFlag(flag_path), flag_path
+        self.stop, self.stop_path = _new_flag()  # (None, "") without a temporary file
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "ctrl_uncertain.robust._worker", flag_path],
+            [sys.executable, "-m", "ctrl_uncertain.robust._worker", self.stop_path],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             env=env,
         )
-        self._finalizer = weakref.finalize(self, _stop, self.proc, self.stop, flag_path)
+        self._finalizer = weakref.finalize(self, _stop, self.proc, self.stop, self.stop_path)
         self._threads: ThreadPoolExecutor | None = None
 
     def send(self, *message) -> None:
@@ -216,7 +214,21 @@ class WorkerPool:
             self._threads.shutdown()
 
 
-def _stop(proc, stop: _StopFlag, flag_path: str) -> None:
+def _new_flag() -> tuple[_StopFlag | None, str]:
+    """A stop flag in a new temporary file; ``(None, "")`` where none can be made (the
+    parts then finish their scenarios: the same costs, more time)."""
+    try:
+        fd, path = tempfile.mkstemp(prefix="ctrl_uncertain_stop_")
+    except OSError:
+        return None, ""
+    try:
+        os.write(fd, b"\0")
+    finally:
+        os.close(fd)
+    return _StopFlag(path), path
+
+
+def _stop(proc, stop: _StopFlag | None, flag_path: str) -> None:
     if proc.poll() is None:
         proc.stdin.close()
         try:
@@ -225,6 +237,8 @@ def _stop(proc, stop: _StopFlag, flag_path: str) -> None:
             proc.kill()
             proc.wait()
     proc.stdout.close()
+    if stop is None:
+        return
     stop.close()
     try:
         os.remove(flag_path)  # the pool's own temporary file

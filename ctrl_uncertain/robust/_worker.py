@@ -2,7 +2,8 @@
 
 Reads pickled ``(kind, *args)`` messages on standard input and answers each with
 ``("ok", value)`` or ``("error", text)`` on standard output, one BLAS thread.  Its
-argument: the path of the pool's stop flag (:class:`~._stage_cost._StopFlag`).
+argument: the path of the pool's stop flag (:class:`~._stage_cost._StopFlag`; empty for
+none).
 
 * ``("part", packed, n, nz, nw, discrete, band, margin)``: hold these scenarios;
 * ``("cost", A_K, B_K, C_K, D_K)``: their ``(J or None, ψ)``;
@@ -25,7 +26,7 @@ def main() -> None:
     from ._stage_cost import _Part, _StopFlag
     from .discrete import _DiscreteScenarios
 
-    part, stop = None, _StopFlag(sys.argv[1])
+    part, stop = None, (_StopFlag(sys.argv[1]) if sys.argv[1:] and sys.argv[1] else None)
     with threadpool_limits(limits=1):
         while True:
             try:
