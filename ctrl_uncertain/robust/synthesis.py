@@ -283,7 +283,9 @@ def robust_h2syn(
         the affine model); e.g. exactly sampled plants,
         :meth:`~ctrl_uncertain.robust.SampledProblem.matrices`.  The final analyses
         use them too (``robust_h2_analysis(..., scenarios=)``: the loop closed point by
-        point, no guaranteed bound, which is of the affine model only).
+        point, no guaranteed bound, which is of the affine model only).  Each row of
+        ``deltas`` is asked for once (a memo of up to 200 MB): its matrices must not
+        depend on the other rows.
     margins : FRFMargins, optional
         Keep the gain and phase margins and max ``|S|`` on every measured FRF
         (:mod:`~ctrl_uncertain.robust.frf_margins`, eqs. M1, M2: an exterior penalty
