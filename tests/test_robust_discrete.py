@@ -24,12 +24,8 @@ from ctrl_uncertain.robust import (
     track_following_problem,
 )
 from ctrl_uncertain.robust._scenarios import _schur
-from ctrl_uncertain.robust.discrete import (
-    _dare_controller,
-    _DiscreteScenarios,
-    _spectral_radius,
-    _stein_pair,
-)
+from ctrl_uncertain.robust._stein import _spectral_radius, _stein_pair
+from ctrl_uncertain.robust.discrete import _dare_controller, _DiscreteScenarios
 from ctrl_uncertain.uncertainty import UncertainStateSpace, c2d_delay, c2d_uncertain
 
 

@@ -42,6 +42,7 @@ import scipy.linalg as sla
 from ..linalg import balance_states, time_scale
 from ..uncertainty.interconnect import lft as uss_lft
 from ..uncertainty.uss import UncertainStateSpace
+from ._stein import _Stein
 from .controller import as_lft_controller
 
 __all__ = [
@@ -218,15 +219,13 @@ def _h2_scaled(St: np.ndarray, n: int, discrete: bool = False) -> tuple[np.ndarr
 
     Continuous: ``D`` is ignored (the callers check it is zero).  Discrete: Stein
     equation plus ``tr(D Dᵀ)``; the second output is ``ln ρ(A)`` (per sample).  Both
-    from one real Schur form per loop (``discrete._Stein``: ``ρ`` from its blocks, the
+    from one real Schur form per loop (``_stein._Stein``: ``ρ`` from its blocks, the
     gramian by the Cayley transform and ``trsyl``), about half the time of
     ``eigvals`` plus ``solve_discrete_lyapunov``.
     """
     N = St.shape[0]
     A, B, C = St[:, :n, :n], St[:, :n, n:], St[:, n:, :n]
     if discrete:
-        from .discrete import _Stein  # (discrete.py imports this module)
-
         dd = np.einsum("kij,kij->k", St[:, n:, n:], St[:, n:, n:])
         val, absc = np.full(N, np.inf), np.full(N, -np.inf)
         for s in range(N):
