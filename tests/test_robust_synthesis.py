@@ -133,6 +133,27 @@ def test_bfgs_halves_destabilising_steps_and_converges():
     assert calls["g"] == len(history) + 1  # the start and every accepted step
 
 
+def test_bfgs_backtracks_past_30_halvings_on_a_badly_scaled_start():
+    # f = ½ 1e20 (x − 1)², finite only within 2e-11 of the start x₀ = 1 + 1e-11: the
+    # unit step along −g/|g| needs 2^-k ≤ 3e-11, k ≥ 35 halvings of destabilising
+    # trials (no parabola without a value); 30 trials used to end the search there
+    def fun(x):
+        if abs(x[0] - (1.0 + 1e-11)) > 2e-11:
+            return np.inf, None
+        return 0.5e20 * (x[0] - 1.0) ** 2, 1e20 * (x - 1.0)
+
+    history = []
+    x = _bfgs(fun, np.array([1.0 + 1e-11]), 20, lambda th: True, history, tol=1e-14)
+    assert history and history[-1] < 1e-6 * 0.5e20 * 1e-22
+    assert abs(x[0] - 1.0) < 1e-13
+    # a step below 1e-13 |θ| is not tried: from a minimum the search gives up
+    calls = []
+    x0 = np.array([1.0])
+    _bfgs(lambda x: (calls.append(1) or 0.5 * (x[0] - 1.0) ** 2 + 1.0, x - 1.0 + 1e-3),
+          x0, 5, lambda th: True, [])  # fmt: skip
+    assert len(calls) <= 1 + 60
+
+
 @pytest.mark.filterwarnings("ignore:guaranteed_h2_bound")
 def test_robust_design_not_worse_than_nominal_and_stabilises_the_box():
     P, nm, nc = _toy()

@@ -203,6 +203,9 @@ def _softmax(J, Jref, beta):
     return f, w / np.sum(w)
 
 
+_MAX_TRIALS = 200  # line-search trials of one BFGS step (see _bfgs)
+
+
 def _bfgs(fun, th0, max_iter, stable, history, tol=1e-6, callback=None):
     """BFGS with Armijo backtracking; steps that destabilise a scenario are rejected.
 
@@ -221,7 +224,13 @@ def _bfgs(fun, th0, max_iter, stable, history, tol=1e-6, callback=None):
             H = np.eye(th.size) / max(np.linalg.norm(g), 1e-12)
             p = -H @ g
         t, accepted, slope = 1.0, False, g @ p
-        for _ls in range(30):
+        # at most 30 trials, and on until the step is negligible (a relative change of
+        # 1e-13 of θ): a badly conditioned start (a gradient of 1e10 whose slope holds
+        # over steps of 1e-10 only) needs more than 30 halvings from t = 1
+        negligible = 1e-13 * max(np.linalg.norm(th), 1.0) / max(np.linalg.norm(p), 1e-300)
+        for _ls in range(_MAX_TRIALS):
+            if _ls >= 30 and t < negligible:
+                break
             cand = th + t * p
             fc = np.inf
             if stable(cand):
