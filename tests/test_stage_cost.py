@@ -103,3 +103,21 @@ def test_without_a_temporary_file_the_parts_finish_their_scenarios(monkeypatch):
         assert np.array_equal(J, StageCost(_scenarios(7), True, 1e-5, 1e-6)(*K)[0])
     finally:
         pool.close()
+
+
+def test_a_flag_file_that_cannot_be_mapped_is_removed(monkeypatch, tmp_path):
+    from ctrl_uncertain.robust import _stage_cost
+
+    def refuse(*args, **kwargs):
+        raise OSError("no memory map here")
+
+    made = []
+    real = _stage_cost.tempfile.mkstemp
+    monkeypatch.setattr(
+        _stage_cost.tempfile,
+        "mkstemp",
+        lambda **kw: made.append(real(dir=tmp_path, **kw)) or made[-1],
+    )
+    monkeypatch.setattr(_stage_cost.mmap, "mmap", refuse)
+    assert _stage_cost._new_flag() == (None, "")
+    assert made and not os.path.exists(made[0][1])  # not left behind

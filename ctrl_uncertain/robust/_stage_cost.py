@@ -46,7 +46,11 @@ class _StopFlag:
 
     def __init__(self, path: str):
         self._file = open(path, "r+b")  # noqa: SIM115 - closed by close()
-        self._map = mmap.mmap(self._file.fileno(), 1)
+        try:
+            self._map = mmap.mmap(self._file.fileno(), 1)
+        except OSError:
+            self._file.close()
+            raise
 
     def clear(self) -> None:
         self._map[0] = 0
@@ -222,10 +226,14 @@ def _new_flag() -> tuple[_StopFlag | None, str]:
     except OSError:
         return None, ""
     try:
-        os.write(fd, b"\0")
-    finally:
-        os.close(fd)
-    return _StopFlag(path), path
+        try:
+            os.write(fd, b"\0")
+        finally:
+            os.close(fd)
+        return _StopFlag(path), path
+    except OSError:  # e.g. no memory map on this file system: the pool's own file goes
+        os.remove(path)
+        return None, ""
 
 
 def _stop(proc, stop: _StopFlag | None, flag_path: str) -> None:
