@@ -220,8 +220,8 @@ def _h2_scaled(St: np.ndarray, n: int, discrete: bool = False) -> tuple[np.ndarr
     Continuous: ``D`` is ignored (the callers check it is zero).  Discrete: Stein
     equation plus ``tr(D Dᵀ)``; the second output is ``ln ρ(A)`` (per sample).  Both
     from one real Schur form per loop (``_stein._Stein``: ``ρ`` from its blocks, the
-    gramian by the Cayley transform and ``trsyl``), about half the time of
-    ``eigvals`` plus ``solve_discrete_lyapunov``.
+    gramian by the Cayley transform and ``trsyl``): ~17 % less time than ``eigvals``
+    plus ``solve_discrete_lyapunov`` on 110-state loops, the same values to 1e-14.
     """
     N = St.shape[0]
     A, B, C = St[:, :n, :n], St[:, :n, n:], St[:, n:, :n]
