@@ -249,10 +249,12 @@ class _ScenarioMemo:
         if d.ndim != 2:  # not a batch of δ: the callable's own answer (or error)
             return self.scenarios(deltas)
         keys = [row.tobytes() for row in d]
-        new = list(dict.fromkeys(key for key in keys if key not in self.held))
+        new: dict[bytes, int] = {}  # δ not held yet -> its first row
+        for i, key in enumerate(keys):
+            if key not in self.held:
+                new.setdefault(key, i)
         if new:
-            first = {key: i for i, key in reversed(list(enumerate(keys)))}
-            S = np.asarray(self.scenarios(d[[first[key] for key in new]]), dtype=float)
+            S = np.asarray(self.scenarios(d[list(new.values())]), dtype=float)
             if S.shape != (len(new), *self.shape):
                 raise ValueError(
                     f"scenarios: returned shape {S.shape}, expected {(len(new), *self.shape)}"

@@ -227,14 +227,15 @@ def _h2_scaled(St: np.ndarray, n: int, discrete: bool = False) -> tuple[np.ndarr
     A, B, C = St[:, :n, :n], St[:, :n, n:], St[:, n:, :n]
     if discrete:
         dd = np.einsum("kij,kij->k", St[:, n:, n:], St[:, n:, n:])
-        val, absc = np.full(N, np.inf), np.full(N, -np.inf)
+        if n == 0:  # static: ρ = 0, ‖T‖₂² = tr(D Dᵀ)
+            return np.maximum(dd, 0.0), np.full(N, np.log(1e-300))
+        val, absc = np.full(N, np.inf), np.empty(N)
         for s in range(N):
-            st = _Stein(A[s]) if n else None
-            rho = st.radius if n else 0.0
-            absc[s] = np.log(max(rho, 1e-300))
-            if rho < 1.0:
-                q = st.gramian(B[s] @ B[s].T) if n else np.zeros((0, 0))
-                tr = float(np.einsum("ij,jk,ik->", C[s], 0.5 * (q + q.T), C[s])) if n else 0.0
+            st = _Stein(A[s])
+            absc[s] = np.log(max(st.radius, 1e-300))
+            if st.radius < 1.0:
+                q = st.gramian(B[s] @ B[s].T)
+                tr = float(np.einsum("ij,jk,ik->", C[s], 0.5 * (q + q.T), C[s]))
                 val[s] = max(tr + float(dd[s]), 0.0)
         return val, absc
     absc = np.max(np.linalg.eigvals(A).real, axis=1) if n else np.full(N, -np.inf)
