@@ -620,25 +620,44 @@ def test_intersample_criterion_sees_the_ringing_between_samples():
         sampled_problem(u, Ts, tau, w, intersample=1)
 
 
-def test_vcm_disturbances_without_dc_power_warn_the_problem_is_singular_at_dc():
+def test_vcm_disturbances_without_dc_power_are_continued_flat_below_their_band(monkeypatch):
     """A band-pass rotational vibration alone leaves the rigid body unexcited at DC: the
-    H2 controller keeps a closed-loop pole at z = 1 (the benchmark's stalled design)."""
+    H2 controller keeps a closed-loop pole at z = 1 (the benchmark's stalled design).
+    The problem adds the spectrum continued flat below its lowest corner, and warns."""
     from ctrl_uncertain.robust import Disturbance, default_disturbances
+    from ctrl_uncertain.robust.problem import _check_disturbances
 
     u = _dual_stage()
     w = 2 * np.pi
-    rv = Disturbance(
-        "rv", "vcm", control.ss(control.tf([w * 3.0, 0.0], [1, w * 310, w * w * 3e3]))
-    )
+    # corners at 10 and 300 Hz (poles w*10, w*300)
+    h = control.ss(control.tf([w * 3.0, 0.0], [1, w * 310, w * w * 3e3]))
+    rv = Disturbance("rv", "vcm", h)
     runout, _, noise = default_disturbances()
+    with pytest.warns(UserWarning, match="zero at s = 0.*added 'rv_dc'.*10 Hz"):
+        dists = _check_disturbances([runout, rv, noise], None)
+    dc = dists[-1]
+    assert [d.name for d in dists] == ["runout", "rv", "noise", "rv_dc"]
+    # flat at |H(j 2π 10 Hz)| below the corner, 3 dB down at it
+    level = abs(h(1j * w * 10.0))
+    assert abs(dc.filter(0.0)) == pytest.approx(level, rel=1e-12)
+    assert abs(dc.filter(1j * w * 10.0)) == pytest.approx(level / np.sqrt(2), rel=1e-12)
     with pytest.warns(UserWarning, match="zero at s = 0"):
         sp = sampled_problem(u, 1e-4, 5e-5, disturbances=[runout, rv, noise])
+    assert "w_rv_dc" in sp.P.nominal.input_labels
     K = nominal_h2syn(sp.P, 1, 2, feedthrough=True)
-    rho = np.max(np.abs(np.linalg.eigvals(sp.P.nominal.lft(K).A)))
-    assert 1 - rho < 1e-8  # the pole the warning speaks of
+    # regular now: no closed-loop pole near z = 1 (the singular problem's was 1 − 8e-10)
+    assert 1 - np.max(np.abs(np.linalg.eigvals(sp.P.nominal.lft(K).A))) > 1e-3
     with warnings.catch_warnings():  # said once: not again for every exact point
         warnings.simplefilter("error", UserWarning)
         sp.matrices(np.zeros((3, 2)))
+    # the singular problem itself (no continuation): the pole the warning names
+    import ctrl_uncertain.robust.problem as problem
+
+    with monkeypatch.context() as mp:
+        mp.setattr(problem, "_has_dc", lambda h: True)
+        P1 = sampled_problem(u, 1e-4, 5e-5, disturbances=[runout, rv, noise]).P
+    K1 = nominal_h2syn(P1, 1, 2, feedthrough=True)
+    assert 1 - np.max(np.abs(np.linalg.eigvals(P1.nominal.lft(K1).A))) < 1e-8
     with warnings.catch_warnings():
         warnings.simplefilter("error", UserWarning)
         sp = sampled_problem(u, 1e-4, 5e-5, disturbances=default_disturbances())

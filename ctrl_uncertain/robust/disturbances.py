@@ -321,11 +321,19 @@ class Disturbance:
         Returns
         -------
         control.StateSpace
-            Discrete filter driven by unit-variance white sequences.
+            Discrete filter driven by unit-variance white sequences.  Entries of
+            ``e^{A Ts}`` below rounding (``eps`` times its largest) are zero: a filter
+            pole far above the Nyquist frequency (a PSD fit's, say) gives ``e^{−λ Ts}``
+            of 1e-137, which no computation resolves and which misleads the balancing
+            of the H2 problem (its nominal controller then diverges).
         """
         if not (np.isfinite(Ts) and Ts > 0):
             raise ValueError(f"Ts: must be positive, got {Ts}")
-        return control.c2d(self.filter, float(Ts), method="zoh") * (1.0 / np.sqrt(float(Ts)))
+        h = control.c2d(self.filter, float(Ts), method="zoh")
+        A = np.array(h.A, dtype=float)
+        if A.size:
+            A[np.abs(A) < np.finfo(float).eps * np.abs(A).max()] = 0.0
+        return control.ss(A, h.B, h.C, h.D, h.dt) * (1.0 / np.sqrt(float(Ts)))
 
 
 @dataclass(frozen=True, eq=False)

@@ -53,7 +53,10 @@ double pole at s = 0 (assumptions of Zhou et al. §14.5 / SLICOT ``SB10HD``):
   An output disturbance alone (runout) leaves the rigid-body double integrator
   unexcited and the test fails at ω = 0; the windage force entering at the VCM
   input excites it, which is why that channel is part of the problem.  (A
-  physical input disturbance rather than a damping shift of the plant.)
+  physical input disturbance rather than a damping shift of the plant.)  When every
+  VCM-input disturbance given vanishes at DC (a band-pass rotational vibration), the
+  problem adds its spectrum continued flat below its lowest corner (``<name>_dc``,
+  with a warning; :func:`_dc_continuation`).
 
 Discrete time (a plant with ``dt = T`` > 0, e.g. from
 :func:`~ctrl_uncertain.uncertainty.c2d_uncertain`; issue 9)
@@ -251,8 +254,10 @@ def track_following_problem(
         exogenous input ``w_<name>`` per white-noise input of each filter, in order.
         A periodic disturbance (RRO) enters as its narrowband stand-in
         (:meth:`PeriodicDisturbance.narrowband`).  At least one sensor noise with a
-        white part is needed (``D₂₁`` full row rank).  Default
-        :func:`default_disturbances` of ``weights``.
+        white part is needed (``D₂₁`` full row rank).  If every VCM-input disturbance
+        vanishes at DC, one more, ``w_<name>_dc``, continues the spectrum flat below
+        its band (module docstring; warned).  Default :func:`default_disturbances` of
+        ``weights``.
     stroke_limit : float, optional
         Allowed PZT stroke (3σ, position unit): the stroke output is
         ``z_stroke = (3 / stroke_limit) s``, so its share of the cost is
@@ -332,16 +337,64 @@ def _check_disturbances(disturbances, weights) -> list[Disturbance]:
         )
     elif not any(_has_dc(d.filter) for d in out if d.entry == "vcm"):
         # a zero at s = 0 cancels the excitation of the rigid body at DC: the estimator
-        # Riccati equation leaves a closed-loop pole on s = 0 (z = 1), e.g. 1 − 8e-10
+        # Riccati equation leaves a closed-loop pole on s = 0 (z = 1), e.g. 1 − 8e-10,
+        # and the robust design stalls on it; regularise with the spectrum continued flat
+        # below its lowest corner (_dc_continuation)
+        dc = _dc_continuation([d for d in out if d.entry == "vcm"], set(names))
         warnings.warn(
             "disturbances: every VCM-input disturbance has a zero at s = 0 (e.g. a "
-            "band-pass rotational vibration), so nothing excites the rigid body at DC; "
+            "band-pass rotational vibration), so nothing excites the rigid body at DC and "
             "the H2 problem is singular at omega = 0 (a closed-loop pole stays at s = 0 / "
-            "z = 1 and the robust design stalls); add a VCM-input disturbance with DC "
-            "gain, e.g. a small windage",
+            f"z = 1); added {dc.name!r}: the spectrum continued flat below its lowest "
+            f"corner, {dc.corner_hz:.3g} Hz; pass a VCM-input disturbance with DC gain "
+            "(e.g. a windage or bias torque) to choose it yourself",
             stacklevel=3,
         )
+        out.append(dc.disturbance)
     return out
+
+
+@dataclass(frozen=True)
+class _DCContinuation:
+    disturbance: Disturbance
+    corner_hz: float
+
+    @property
+    def name(self) -> str:
+        return self.disturbance.name
+
+
+def _dc_continuation(vcm: list[Disturbance], taken: set) -> _DCContinuation:
+    """The VCM-input disturbances' spectrum continued flat below its lowest corner.
+
+    For each filter ``H`` (zero at s = 0) take its lowest corner ``ω_c`` (smallest
+    non-zero pole magnitude: below it ``|H|`` falls as ``ω`` towards DC) and its level
+    ``‖H(jω_c)‖``; the largest level gives ``H_dc(s) = ‖H(jω_c)‖ ω_c / (s + ω_c)``:
+    flat at the disturbance's level at its corner from DC up to the corner, falling
+    above it, so that the band the user specified keeps its own spectrum.  Why: a band-
+    pass model says nothing about the spectrum below its band, and every real actuator
+    sees bias and windage torques there; continuing the spectrum flat (not to zero)
+    needs no chosen constant, and any DC level makes ``[A − jωI, B₁; C₂, D₂₁]`` full
+    row rank at ω = 0 (module docstring), so the Riccati equations are regular.
+    """
+    best = None
+    for d in vcm:
+        h = d.filter
+        w = np.abs(np.linalg.eigvals(np.asarray(h.A, float)))
+        w = w[w > 0]
+        if w.size == 0:  # a static filter has DC gain; not reached
+            continue
+        wc = float(w.min())
+        level = float(np.linalg.norm(np.atleast_2d(h(1j * wc)), 2))
+        if best is None or level > best[0]:
+            best = (level, wc, d)
+    level, wc, d = best
+    name = f"{d.name}_dc"
+    while name in taken:
+        name += "_"
+    lowpass = control.ss([[-wc]], [[1.0]], [[level * wc]], [[0.0]])
+    dist = Disturbance(name, "vcm", lowpass, unit=d.unit)
+    return _DCContinuation(dist, wc / (2 * np.pi))
 
 
 def _has_dc(h: control.StateSpace) -> bool:
