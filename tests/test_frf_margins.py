@@ -173,6 +173,79 @@ def test_servo_design_works_on_the_true_drives():
     assert worst["robust"] <= 0.9 * worst["classical"], worst
 
 
+def _measured_disturbances(batch, seed):
+    """A user's disturbances (issue 15.4): a measured fan PSD (Welch, 16 averages) at the
+    position, a band-pass rotational vibration (no DC), RRO harmonics, 1 nm noise."""
+    from ctrl_uncertain.reduction.h2 import h2_norm
+    from ctrl_uncertain.robust import (
+        Disturbance,
+        PeriodicDisturbance,
+        default_disturbances,
+        psd_of,
+        rigid_body_gain,
+    )
+
+    def scaled(h, sigma):
+        h = control.ss(h)
+        return h * (sigma / h2_norm(h))
+
+    s, w = control.tf("s"), 2 * np.pi
+    fan = scaled(
+        s * w * 2e3 / (s**2 + 0.9 * w * 2e3 * s + (w * 2e3) ** 2)
+        + 0.25 * s * w * 5.2e3 / (s**2 + 0.08 * w * 5.2e3 * s + (w * 5.2e3) ** 2),
+        1.2,
+    )
+    f = np.geomspace(50.0, 2e4, 500)
+    psd = psd_of(fan, f) * np.random.default_rng(seed).chisquare(32, f.size) / 32
+    accel = scaled(w * 250 * s / ((s + w * 15) * (s + w * 250)), 3e7)
+    T = batch.measurement.sample_time
+    return [
+        default_disturbances()[0],  # runout
+        Disturbance.from_psd(f, psd, "position", "fan", unit="nm"),
+        Disturbance.from_acceleration(accel, float(np.mean(rigid_body_gain(batch)))),
+        PeriodicDisturbance(90.0, 3.0 / np.arange(1, 7), unit="nm"),
+        Disturbance.white_noise(2 * T, unit="nm"),
+    ]
+
+
+@pytest.mark.slow
+def test_servo_design_with_measured_disturbances_works_on_the_true_drives():
+    # the same outcome as above when the user passes the disturbances they measured: a
+    # fan peak near the crossover puts the nominal H2 controller deep inside the margin
+    # disks (the design starts detuned), the band-pass RV leaves DC unexcited (continued
+    # flat below its band); the design and the classical one are judged with them
+    from ctrl_uncertain.robust import classical_design, sampled_pes
+    from ctrl_uncertain.uncertainty import c2d_delay
+
+    batch, truth = cu.datasets.dual_stage_hdd(n_plants=15, seed=0, sampled=True)
+    modes = cu.load_modes(cu.datasets.DUAL_STAGE_MODES_FILE)
+    fit = cu.fit_modal(batch, modes, progress=False)
+    uss = cu.UncertainStateSpace.from_models(fit.statespaces(data=batch), n_params=3)
+    T, tau = batch.measurement.sample_time, batch.measurement.delay
+    dists = _measured_disturbances(batch, seed=3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = servo_design(uss, batch, disturbances=dists, max_iter=30, n_samples=100,
+                           analysis_samples=200, progress=False)  # fmt: skip
+        classical = classical_design(batch, fit, disturbances=dists)
+    assert res.history["start_noise"] > 0
+    chk = frf_loop_checks(batch, res.K, warn=False).worst
+    assert chk["all_stable"] and chk["gain_margin_db"] >= 4.0
+    assert chk["phase_margin_deg"] >= 30.0 and chk["max_sensitivity_db"] <= 6.0
+    worst = {}
+    for name, K in (("robust", res.K), ("classical", classical.K)):
+        three_sigma = []
+        for p in truth.plants:
+            g = p.statespace()
+            loop = control.feedback(c2d_delay(g, T, tau), K, sign=1)
+            assert np.max(np.abs(loop.poles())) < 1.0, name
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                three_sigma.append(sampled_pes(g, K, T, tau, dists).three_sigma)
+        worst[name] = max(three_sigma)
+    assert worst["robust"] <= 0.9 * worst["classical"], worst
+
+
 @pytest.mark.slow
 def test_servo_design_on_a_large_hard_family_model_is_stable_on_the_true_drives():
     # hard family seed 2: an 82-state model (the aliased nuisance terms as states), whose
@@ -236,3 +309,43 @@ def test_design_keeps_the_given_plants_stable(sampled_batch):
         robust_h2syn(sp.P, sp.nmeas, sp.ncon, plants=plants[:, :-1], **kw)
     with pytest.raises(ValueError, match="plants: contains NaN"):
         robust_h2syn(sp.P, sp.nmeas, sp.ncon, plants=plants * np.nan, **kw)
+
+
+def test_detuned_start_is_the_h2_controller_of_an_added_sensor_noise(sampled_batch):
+    # the nominal H2 controller misses the data margins (deep inside the disks); the
+    # design starts instead from the H2 controller of the same problem with an added
+    # white sensor noise (module _synthesis_steps), the least found that meets them.
+    # Checked independently: the same controller from sampled_problem with a second
+    # noise Disturbance of that RMS
+    from ctrl_uncertain.robust import Disturbance, default_disturbances, nominal_h2syn
+    from ctrl_uncertain.robust._synthesis_steps import _DETUNE_MAX, _detuned_start
+
+    batch, truth = sampled_batch
+    uss = cu.UncertainStateSpace.from_models([p.statespace() for p in truth.plants], n_params=1)
+    m = batch.measurement
+    sp = sampled_problem(uss, m.sample_time, m.delay)
+    margins = FRFMargins(batch)
+    K0 = nominal_h2syn(sp.P, 1, 2, feedthrough=True)
+    assert frf_loop_checks(batch, K0, warn=False).fragile.any()
+    K, gain = _detuned_start(sp.P.nominal, 1, 2, True, margins, lambda K: K, K0)
+    assert 0 < gain < _DETUNE_MAX
+    assert not frf_loop_checks(batch, K, thresholds=margins.thresholds, warn=False).fragile.any()
+    # default noise: intensity σ_n² (one-sided PSD 2σ_n²); the added one g² times that
+    sigma_n = cu.robust.TrackFollowingWeights().noise
+    extra = Disturbance.white_noise(2.0 * (gain * sigma_n) ** 2, name="extra")
+    sp2 = sampled_problem(
+        uss, m.sample_time, m.delay, disturbances=[*default_disturbances(), extra]
+    )
+    K2 = nominal_h2syn(sp2.P, 1, 2, feedthrough=True)
+    z = np.exp(1j * batch.omega[::50] * m.sample_time)
+    resp = np.array([K(x) for x in z])
+    np.testing.assert_allclose(resp, np.array([K2(x) for x in z]), rtol=1e-6)
+    # the start that meets the margins already is kept
+    assert _detuned_start(sp.P.nominal, 1, 2, True, margins, lambda K: K, K)[1] == 0.0
+    # robust_h2syn records it
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = robust_h2syn(sp.P, 1, 2, max_iter=2, n_samples=4, analysis_samples=4,
+                           feedthrough=True, scenarios=sp.matrices, margins=margins,
+                           progress=False, max_stages=1)  # fmt: skip
+    assert res.history["start_noise"] == pytest.approx(gain)

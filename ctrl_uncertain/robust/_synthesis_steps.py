@@ -114,6 +114,80 @@ def _too_slow(stage_alpha: list, alpha: float, max_stages: int) -> bool:
     return growth <= 1.0 or alpha * growth**left < 1.0
 
 
+#: largest added sensor noise of the detuned start, relative to the plant's own (RMS)
+_DETUNE_MAX = 2.0**12
+
+
+def _with_sensor_noise(nom, nmeas: int, ncon: int, gain: float):
+    """``nom`` with an extra white sensor noise, ``gain`` times the RMS of its own.
+
+    One exogenous input per measurement, inserted before the controls, entering
+    ``y_i`` only (``B₁``, ``D₁₁`` zero there): ``D₂₁ → [D₂₁, gain·diag(‖D₂₁,i‖)]``.
+    """
+    A, B, C, D = (np.asarray(m, float) for m in (nom.A, nom.B, nom.C, nom.D))
+    ny, nu = D.shape
+    nw = nu - ncon
+    level = gain * np.linalg.norm(D[ny - nmeas :, :nw], axis=1)
+    Dw = np.zeros((ny, nmeas))
+    Dw[ny - nmeas :] = np.diag(level)
+    Bn = np.hstack([B[:, :nw], np.zeros((A.shape[0], nmeas)), B[:, nw:]])
+    Dn = np.hstack([D[:, :nw], Dw, D[:, nw:]])
+    return control.ss(A, Bn, C, Dn, nom.dt)
+
+
+def _detuned_start(nom, nmeas: int, ncon: int, feedthrough: bool, margins, prepare, K):
+    """The nominal H2 controller of the least added sensor noise that keeps the margins.
+
+    The H2 optimum of the nominal plant ignores the data margins (eq. M1); when it
+    misses them on the measured FRFs (a fan or windage peak near the crossover asks for
+    a loop that passes close to −1), the design would start deep inside the excluded
+    disks, where the exterior penalty (eq. M2) dominates the cost and the optimisation
+    stalls.  A larger sensor noise lowers the H2 controller's bandwidth and loop gain
+    smoothly (the classical LQG detuning); the added noise's RMS ``g`` times the plant's
+    own is doubled from 1/4 until the controller, after ``prepare`` (the reduction to
+    the design's order), meets the thresholds on every FRF, then bisected three times
+    in ``log g`` (to 9 %): the start nearest the H2 optimum inside the constraint.
+
+    Returns ``(K, 0.0)`` when the given start ``K`` meets them, else the detuned
+    ``(K_g, g)``, or ``(K, 0.0)`` when no ``g ≤ 2¹²`` meets them.
+    """
+
+    def fragile(K):
+        chk = frf_loop_checks(margins.batch, K, 1, thresholds=margins.thresholds, warn=False)
+        return bool(np.any(chk.fragile))
+
+    if not fragile(K):
+        return K, 0.0
+
+    def meets(gain):
+        Pn = _with_sensor_noise(nom, nmeas, ncon, gain)
+        joint = _PlantScaling.of_plant(UncertainStateSpace(Pn, []), nmeas, ncon)
+        try:
+            with warnings.catch_warnings():  # the reduction's order warning: said once
+                warnings.simplefilter("ignore", UserWarning)
+                Kg = prepare(_nominal_scaled(Pn, nmeas, ncon, feedthrough, joint))
+        except ValueError:  # no stabilising solution (or reduction): not a start
+            return None
+        return None if fragile(Kg) else Kg
+
+    lo, hi, K_hi = 0.0, 0.25, None
+    while hi <= _DETUNE_MAX:
+        K_hi = meets(hi)
+        if K_hi is not None:
+            break
+        lo, hi = hi, 2.0 * hi
+    if K_hi is None:
+        return K, 0.0
+    for _ in range(3 if lo > 0 else 0):
+        mid = np.sqrt(lo * hi)
+        K_mid = meets(mid)
+        if K_mid is None:
+            lo = mid
+        else:
+            hi, K_hi = mid, K_mid
+    return K_hi, float(hi)
+
+
 def _nominal_scaled(nom, nmeas: int, ncon: int, feedthrough: bool, sc: _PlantScaling):
     """The nominal H2 controller computed on the plant scaled by ``sc``."""
     n = nom.nstates

@@ -233,6 +233,8 @@ def servo_design(
         :func:`~ctrl_uncertain.robust.frf_loop_checks` (GM 4 dB, PM 30°, max ``|S|``
         6 dB); ``False`` designs without.  A ``MarginThresholds`` needs ``sampling`` to
         be the batch.  Routes ``"sampled"`` and ``"continuous"`` (continuous data) only.
+        A nominal H2 start that misses them is detuned first (an added sensor noise,
+        the least that meets them: :func:`~ctrl_uncertain.robust.robust_h2syn`).
     models : sequence of control.StateSpace, optional
         Route ``"sampled"``: the identified drives in the realisation of ``plant`` (e.g.
         ``fit.statespaces(data=batch)``, the models ``plant`` was characterised from);

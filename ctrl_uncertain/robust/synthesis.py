@@ -55,13 +55,16 @@ largest ``α ≤ 1`` for which the current controller stabilises every scenario 
 ``α``-box (with a margin) is found by bisection (to 2 % of ``α``: the box then steps
 to 95 % of it) and the worst-case cost is minimised on that box; minimising the H2
 norm pushes the closed-loop poles away from the axis, so ``α`` grows stage by stage
-until the full box is reached.  Measured on the sampled track-following designs
-(``benchmarks/track_following.py``; bundled batch and hard family seeds 0–5): the
-continuation took 5–12 stages (its box grew by 0.05–0.15 a stage on the 82-state
-models), stabilising first 2–5, in 0.29–0.93x the design time, with a worst expected
-3σ on the true drives 0.84–0.98x the continuation's on six of the seven datasets
-(1.24x on hard seed 5); the README's continuous design: 2 stages instead of 5, the
-same worst H2 norm to 0.1 %.
+until the full box is reached.  Measured on the sampled track-following designs of
+``benchmarks/track_following.py``: the continuation took 5–12 stages, stabilising
+first 2–5; the README's continuous design: 2 stages instead of 5, the same worst H2.
+
+With data margins (``margins=``) the nominal H2 optimum ignores them and often lies deep
+inside the excluded disks (a fan peak near the crossover asks for a loop passing close
+to −1): the penalty then dominates the cost (2e4 against ~1) and the stages stalled at
+a box of ~0.5, a drive unstable.  The design then starts from the nominal H2 controller
+of the plant with an added white sensor noise, the least (RMS doubled from 1/4 of the
+plant's, then bisected) whose controller meets the margins on every FRF.
 
 Discrete time
 -------------
@@ -95,6 +98,7 @@ from ._synthesis_steps import (
     _BoxLimit,
     _check_margins,
     _check_plants,
+    _detuned_start,
     _margin_and_degree,
     _nominal_scaled,
     _reduced_start,
@@ -294,7 +298,9 @@ def robust_h2syn(
         box; the box is accepted only with the margins met); the final controller's data
         checks are in
         ``history["frf_worst"]`` and a warning says when they miss the thresholds.  Needs
-        one measurement and two controls (VCM, PZT).
+        one measurement and two controls (VCM, PZT).  A nominal start that misses them
+        is detuned (module docstring; ``history["start_noise"]``: the added noise's RMS
+        over the plant's, 0 for the nominal start).
     plants : array_like, optional
         ``(N, n + ny, n + nu)``: generalised plants of the measured drives in the state
         order of ``P`` (e.g. :meth:`~ctrl_uncertain.robust.SampledProblem.plant_matrices`
@@ -390,11 +396,19 @@ def robust_h2syn(
         raise ValueError(f"n_jobs: expected 1 or 2, got {n_jobs!r}")
     if order > K0.nstates:
         raise ValueError(f"order: must be at most the plant order {K0.nstates}, got {order}")
-    Kinit = K0 if order == K0.nstates else _reduced_start(K0, order, feedthrough)
     sc = _PlantScaling.of_plant(P, nmeas, ncon)
     penalty = None
     if margins is not None:
         penalty = _LoopPenalty.of(margins, sc, P.nominal.input_labels, ncon, nmeas, P.dt)
+
+    def prepare(K):  # the start at the design's order
+        return K if order == K.nstates else _reduced_start(K, order, feedthrough)
+
+    Kinit, start_noise = prepare(K0), 0.0
+    if margins is not None:  # a start that keeps the data margins (eq. M1)
+        Kinit, start_noise = _detuned_start(
+            P.nominal, nmeas, ncon, feedthrough, margins, prepare, Kinit
+        )
     # the controller of the scaled plant (time, states, controls, measurements)
     Ak, Bk, Ck, Dk = sc.controller_to(Kinit)
     Dk = Dk if feedthrough else None
@@ -462,6 +476,7 @@ def robust_h2syn(
     alpha_max = _BoxLimit(scen_for, abscissa, fixed is not None, margin)
 
     history: dict = {"stage_alpha": [], "stage_worst": [], "cost": [], "n_scenarios": []}
+    history["start_noise"] = start_noise
     extra = np.zeros((0, k))
     alpha, n_bad = 0.0, 0
     labels = (P.nominal.input_labels, P.nominal.output_labels, nmeas, ncon)
