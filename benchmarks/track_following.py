@@ -18,7 +18,9 @@ above the Nyquist frequency aliased into the band), in one run, with the public 
    on the exact sampled scenarios (no data margins); the package's route
    ``servo_design(uss, batch)``: servo rate, intersample 3σ, the batch's margins kept
    during the design (``FRFMargins``, eqs. M1, M2), on a model above 60 states (the hard
-   family) with a 16-state controller and no stroke output; with ``--w-unm`` the robust
+   family) with a 16-state controller and no stroke output — with its default
+   disturbances and given the judge's (``disturbances=``, issue 15.4: what a user who
+   measured them would pass); with ``--w-unm`` the robust
    design with the effort weight of the measured unmodelled bound
    (``with_effort_weight``); the package's ``classical_design`` from the FRFs and the
    identified modes;
@@ -28,7 +30,7 @@ above the Nyquist frequency aliased into the band), in one run, with the public 
    expected 3σ with the intersample covariance and RRO, PZT stroke), the small-gain
    margin against the measured bound, the time of design + checks and with the
    identification (fit + export + uncertain model) added;
-4. the issue's targets for ``servo_design``, printed beside the numbers: stable on every
+4. the issue's targets for both ``servo_design`` rows, printed beside the numbers: stable on every
    true plant, data GM ≥ 4 dB, PM ≥ 30°, max |S| ≤ 6 dB, worst 3σ ≤ 0.9 × classical,
    design + checks ≤ 60 s.
 
@@ -66,6 +68,7 @@ from evaluate_controllers import disturbances, evaluate_sampled  # noqa: E402
 
 TARGETS = {"gm": 4.0, "pm": 30.0, "smax": 6.0, "ratio": 0.9, "time": 60.0}
 SERVO = "servo_design"
+SERVO_D = "servo_design + dists"  # given the judge's disturbances (issue 15.4)
 #: generalised plants above this order get a reduced-order controller
 MAX_FULL_ORDER = 60
 CONTROLLER_ORDER = 16
@@ -144,6 +147,12 @@ def run_dataset(
         rs = servo_design(uss, batch, weights=weights, order=order, **kw)
         designs[SERVO] = rs.K
         times[SERVO] = time.perf_counter() - t
+        # what item 4 says a user would do: pass the disturbances they measured (here
+        # the judge's: fan PSD fit, band-pass RV, RRO, noise)
+        t = time.perf_counter()
+        rs = servo_design(uss, batch, weights=weights, order=order, disturbances=dists, **kw)
+        designs[SERVO_D] = rs.K
+        times[SERVO_D] = time.perf_counter() - t
         if w_unm:
             t = time.perf_counter()
             W = _effort_weight(bound, Ts)
@@ -196,8 +205,8 @@ def _f(x, fmt="8.2f"):
 
 
 def _verdict(rows_by_set) -> None:
-    print(f"\ntargets ({SERVO}, and robust H2 + W_unm when run, every dataset):")
-    for design in (SERVO, "robust H2 + W_unm"):
+    print(f"\ntargets ({SERVO} with and without the judge's disturbances, every dataset):")
+    for design in (SERVO, SERVO_D, "robust H2 + W_unm"):
         checks = []
         for label, rows in rows_by_set.items():
             r = next((x for x in rows if x["design"] == design), None)
