@@ -154,6 +154,18 @@ def test_bfgs_backtracks_past_30_halvings_on_a_badly_scaled_start():
     assert len(calls) <= 1 + 60
 
 
+def test_bfgs_scales_its_first_inverse_hessian_by_the_measured_curvature():
+    # f = ½ θᵀ diag(d) θ, curvatures 1e2 … 1e4 over 40 parameters: with H₀ = I/|g| kept
+    # through the updates, 30 iterations leave 7e-4 of f₀; with H₀ = (sᵀy/yᵀy) I before
+    # the first update (Nocedal & Wright eq. 6.20) they leave 3e-5
+    d = np.geomspace(1e2, 1e4, 40)
+    history = []
+    _bfgs(lambda th: (0.5 * th @ (d * th), d * th), np.ones(40), 30, lambda th: True,
+          history, tol=0.0)  # fmt: skip
+    assert len(history) == 30
+    assert history[-1] < 1e-4 * 0.5 * d.sum()
+
+
 @pytest.mark.filterwarnings("ignore:guaranteed_h2_bound")
 def test_robust_design_not_worse_than_nominal_and_stabilises_the_box():
     P, nm, nc = _toy()
@@ -247,7 +259,10 @@ def test_badly_scaled_plant_gives_the_design_of_the_well_scaled_one(discrete):
     r = robust_h2syn(P, 1, 2, progress=False, **opts, **kw)
     rb = robust_h2syn(Pb, 1, 2, progress=False, **opts, **kw)
     assert len(rb.history["cost"]) > 0 and rb.analysis.robustly_stable
-    assert rb.worst_h2 == pytest.approx(r.worst_h2, rel=2e-3)
+    # the scalings are powers of 2: the two scaled problems differ by factors within
+    # [1/√2, √2], and so do the BFGS paths (2.5e-3 apart in the discrete case since
+    # BFGS scales its first inverse Hessian by the measured curvature; 5e-4 before)
+    assert rb.worst_h2 == pytest.approx(r.worst_h2, rel=4e-3)
     assert rb.worst_h2 < rb.analysis_nominal.worst
 
 

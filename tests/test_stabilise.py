@@ -133,7 +133,9 @@ def test_first_stage_stabilises_the_full_box_and_the_continuation_is_the_fallbac
     # all of it (HIFOO's first phase), then designs on it; when that phase fails the
     # continuation (0.62 -> 0.82 -> ... -> 1) reaches the same design in more stages
     u = _uncertain_toy()
-    opts = {"order": 1, "feedthrough": True, "max_iter": 15, "n_samples": 10,
+    # (30 iterations a stage: with BFGS's first inverse Hessian scaled by the measured
+    # curvature the first phase needs 30 on this 4-parameter toy, 2.68 after 15)
+    opts = {"order": 1, "feedthrough": True, "max_iter": 30, "n_samples": 10,
             "analysis_samples": 20, "bound": False}  # fmt: skip
     with warnings.catch_warnings():
         warnings.simplefilter("error", UserWarning)  # no "stages stalled"

@@ -259,6 +259,14 @@ def _bfgs(fun, th0, max_iter, stable, history, tol=1e-6, callback=None):
         if callback is not None:
             callback(it + 1, f)
         sy = s @ y
+        if it == 0 and sy > 0:
+            # before the first update, H₀ = (sᵀy / yᵀy) I (Shanno & Phua; Nocedal & Wright
+            # 2006, eq. 6.20): the curvature measured along the first step, not 1/|g|
+            # (on a hard-family design 3e-11 against 2.5e-6: with 1/|g| every direction
+            # the updates had not seen yet started 1e5 too long).  Measured: worst 3σ on
+            # the true drives 0.43-0.85x the classical's over 20 sampled datasets
+            # (0.40-1.0x with 1/|g|), same time
+            H = (sy / (y @ y)) * np.eye(th.size)
         if sy > 1e-12 * np.linalg.norm(s) * np.linalg.norm(y):
             # H+ = (I - ρ s yᵀ) H (I - ρ y sᵀ) + ρ s sᵀ, expanded (H symmetric): O(m²)
             rho = 1.0 / sy
