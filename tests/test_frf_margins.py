@@ -139,40 +139,6 @@ def test_bad_margins_are_refused(sampled_batch):
         servo_design(u, batch, route="tustin", margins=True, progress=False)
 
 
-@pytest.mark.slow
-def test_servo_design_works_on_the_true_drives():
-    # issue 15's outcome, from noisy sampled FRFs alone: the package's route is stable on
-    # every true full-order sampled plant, keeps the data margins, and beats the package's
-    # classical design's worst expected 3σ (true plants, the hold and delay, intersample
-    # covariance) by 10 %
-    from ctrl_uncertain.robust import classical_design, default_disturbances, sampled_pes
-    from ctrl_uncertain.uncertainty import c2d_delay
-
-    batch, truth = cu.datasets.dual_stage_hdd(n_plants=15, seed=0, sampled=True)
-    modes = cu.load_modes(cu.datasets.DUAL_STAGE_MODES_FILE)
-    fit = cu.fit_modal(batch, modes, progress=False)
-    uss = cu.UncertainStateSpace.from_models(fit.statespaces(data=batch), n_params=3)
-    T, tau = batch.measurement.sample_time, batch.measurement.delay
-    dists = default_disturbances()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        res = servo_design(uss, batch, max_iter=30, n_samples=100, analysis_samples=200)
-        classical = classical_design(batch, fit, disturbances=dists)
-    chk = frf_loop_checks(batch, res.K, warn=False).worst
-    assert chk["all_stable"] and chk["gain_margin_db"] >= 4.0
-    assert chk["phase_margin_deg"] >= 30.0 and chk["max_sensitivity_db"] <= 6.0
-    worst = {}
-    for name, K in (("robust", res.K), ("classical", classical.K)):
-        three_sigma = []
-        for p in truth.plants:
-            g = p.statespace()
-            loop = control.feedback(c2d_delay(g, T, tau), K, sign=1)
-            assert np.max(np.abs(loop.poles())) < 1.0, name
-            three_sigma.append(sampled_pes(g, K, T, tau, dists).three_sigma)
-        worst[name] = max(three_sigma)
-    assert worst["robust"] <= 0.9 * worst["classical"], worst
-
-
 def _measured_disturbances(batch, seed):
     """A user's disturbances (issue 15.4): a measured fan PSD (Welch, 16 averages) at the
     position, a band-pass rotational vibration (no DC), RRO harmonics, 1 nm noise."""
@@ -209,12 +175,16 @@ def _measured_disturbances(batch, seed):
 
 
 @pytest.mark.slow
-def test_servo_design_with_measured_disturbances_works_on_the_true_drives():
-    # the same outcome as above when the user passes the disturbances they measured: a
-    # fan peak near the crossover puts the nominal H2 controller deep inside the margin
-    # disks (the design starts detuned), the band-pass RV leaves DC unexcited (continued
-    # flat below its band); the design and the classical one are judged with them
-    from ctrl_uncertain.robust import classical_design, sampled_pes
+@pytest.mark.parametrize("measured", [False, True], ids=["default", "measured"])
+def test_servo_design_works_on_the_true_drives(measured):
+    # issue 15's outcome, from noisy sampled FRFs alone: the package's route is stable on
+    # every true full-order sampled plant, keeps the data margins, and beats the package's
+    # classical design's worst expected 3σ (true plants, the hold and delay, intersample
+    # covariance) by 10 % — with the default disturbances, and when the user passes the
+    # ones they measured: a fan peak near the crossover puts the nominal H2 controller
+    # deep inside the margin disks (the design starts detuned), the band-pass RV leaves
+    # DC unexcited (continued flat below its band); both designs are judged with them
+    from ctrl_uncertain.robust import classical_design, default_disturbances, sampled_pes
     from ctrl_uncertain.uncertainty import c2d_delay
 
     batch, truth = cu.datasets.dual_stage_hdd(n_plants=15, seed=0, sampled=True)
@@ -222,13 +192,14 @@ def test_servo_design_with_measured_disturbances_works_on_the_true_drives():
     fit = cu.fit_modal(batch, modes, progress=False)
     uss = cu.UncertainStateSpace.from_models(fit.statespaces(data=batch), n_params=3)
     T, tau = batch.measurement.sample_time, batch.measurement.delay
-    dists = _measured_disturbances(batch, seed=3)
+    dists = _measured_disturbances(batch, seed=3) if measured else default_disturbances()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = servo_design(uss, batch, disturbances=dists, max_iter=30, n_samples=100,
-                           analysis_samples=200, progress=False)  # fmt: skip
+        res = servo_design(uss, batch, disturbances=dists if measured else None,
+                           max_iter=30, n_samples=100, analysis_samples=200,
+                           progress=False)  # fmt: skip
         classical = classical_design(batch, fit, disturbances=dists)
-    assert res.history["start_noise"] > 0
+    assert res.history["start_noise"] > 0  # the nominal H2 controller misses the margins
     chk = frf_loop_checks(batch, res.K, warn=False).worst
     assert chk["all_stable"] and chk["gain_margin_db"] >= 4.0
     assert chk["phase_margin_deg"] >= 30.0 and chk["max_sensitivity_db"] <= 6.0

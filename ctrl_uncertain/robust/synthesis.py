@@ -34,7 +34,8 @@ and through ``A_cl = [[A, B₂C_K], [B_K C₂, A_K + B_K D₂₂ C_K]]``,
 
 (``G = 2QP`` in blocks, ``H₂`` the controller rows of ``2QB_cl``, ``E₂`` the
 controller columns of ``2C_clP``).  The maximum over scenarios is smoothed by a
-log-sum-exp ``(1/β) log Σ exp(β J_i / J_ref)`` and minimised by BFGS with a
+log-sum-exp ``(1/β) log Σ exp(β J_i / J_ref)`` and minimised by BFGS (first inverse
+Hessian ``(sᵀy/yᵀy) I``, Nocedal & Wright eq. 6.20) with a
 backtracking line search that rejects any step destabilising a scenario (halving
 the step then; a stable step that fails the Armijo test is cut to the minimiser of the
 interpolating parabola, kept within 1/10 to 1/2 of the step; gradients only for accepted
