@@ -69,9 +69,14 @@ def _warn_stalled(history: dict, alpha: float, n_bad: int) -> None:
     )
 
 
+def _data_checks(margins: FRFMargins, K):
+    """:func:`frf_loop_checks` of ``K`` (u = +K y) on the margins' FRFs and thresholds."""
+    return frf_loop_checks(margins.batch, K, thresholds=margins.thresholds, warn=False)
+
+
 def _check_margins(margins: FRFMargins, K, history: dict) -> None:
     """The final controller's data checks into ``history``; warn when they miss."""
-    chk = frf_loop_checks(margins.batch, K, thresholds=margins.thresholds, warn=False)
+    chk = _data_checks(margins, K)
     keys = ("all_stable", "n_unstable", "gain_margin_db", "phase_margin_deg", "max_sensitivity_db")
     history["frf_worst"] = {key: chk.worst[key] for key in keys}
     if np.any(chk.fragile):
@@ -153,8 +158,7 @@ def _detuned_start(nom, nmeas: int, ncon: int, feedthrough: bool, margins, prepa
     """
 
     def fragile(K):
-        chk = frf_loop_checks(margins.batch, K, 1, thresholds=margins.thresholds, warn=False)
-        return bool(np.any(chk.fragile))
+        return bool(np.any(_data_checks(margins, K).fragile))
 
     if not fragile(K):
         return K, 0.0

@@ -340,32 +340,24 @@ def _check_disturbances(disturbances, weights) -> list[Disturbance]:
         # Riccati equation leaves a closed-loop pole on s = 0 (z = 1), e.g. 1 − 8e-10,
         # and the robust design stalls on it; regularise with the spectrum continued flat
         # below its lowest corner (_dc_continuation)
-        dc = _dc_continuation([d for d in out if d.entry == "vcm"], set(names))
+        dc, corner_hz = _dc_continuation([d for d in out if d.entry == "vcm"], set(names))
         warnings.warn(
             "disturbances: every VCM-input disturbance has a zero at s = 0 (e.g. a "
             "band-pass rotational vibration), so nothing excites the rigid body at DC and "
             "the H2 problem is singular at omega = 0 (a closed-loop pole stays at s = 0 / "
             f"z = 1); added {dc.name!r}: the spectrum continued flat below its lowest "
-            f"corner, {dc.corner_hz:.3g} Hz; pass a VCM-input disturbance with DC gain "
+            f"corner, {corner_hz:.3g} Hz; pass a VCM-input disturbance with DC gain "
             "(e.g. a windage or bias torque) to choose it yourself",
             stacklevel=3,
         )
-        out.append(dc.disturbance)
+        out.append(dc)
     return out
 
 
-@dataclass(frozen=True)
-class _DCContinuation:
-    disturbance: Disturbance
-    corner_hz: float
-
-    @property
-    def name(self) -> str:
-        return self.disturbance.name
-
-
-def _dc_continuation(vcm: list[Disturbance], taken: set) -> _DCContinuation:
+def _dc_continuation(vcm: list[Disturbance], taken: set) -> tuple[Disturbance, float]:
     """The VCM-input disturbances' spectrum continued flat below its lowest corner.
+
+    Returns the added disturbance and its corner in Hz.
 
     For each filter ``H`` (zero at s = 0) take its lowest corner ``ω_c`` (smallest
     non-zero pole magnitude: below it ``|H|`` falls as ``ω`` towards DC) and its level
@@ -393,8 +385,7 @@ def _dc_continuation(vcm: list[Disturbance], taken: set) -> _DCContinuation:
     while name in taken:
         name += "_"
     lowpass = control.ss([[-wc]], [[1.0]], [[level * wc]], [[0.0]])
-    dist = Disturbance(name, "vcm", lowpass, unit=d.unit)
-    return _DCContinuation(dist, wc / (2 * np.pi))
+    return Disturbance(name, "vcm", lowpass, unit=d.unit), wc / (2 * np.pi)
 
 
 def _has_dc(h: control.StateSpace) -> bool:
